@@ -1,0 +1,37 @@
+"""TSP-Bot: multi-colour TSP pen art from any image, and the robot motion that draws it.
+
+Pipeline (data flows one way)::
+
+    image -> colour -> stipple -> tour -> path -> Drawing -> export (SVG, G-code)
+                                                        \\-> cell -> motion -> export (robot) / sim
+
+Implements Song et al., "TSP-Bot: Robotic TSP Pen Art using High-DoF Manipulators".
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from tspbot.drawing import Drawing, Layer, Pen, Stroke
+from tspbot.errors import (
+    IKError,
+    InputError,
+    ParameterError,
+    ReachabilityError,
+    TspBotError,
+    ValidationError,
+)
+
+__all__ = [
+    "__version__",
+    "Drawing",
+    "Layer",
+    "Pen",
+    "Stroke",
+    "TspBotError",
+    "InputError",
+    "ParameterError",
+    "ReachabilityError",
+    "IKError",
+    "ValidationError",
+]
