@@ -1,0 +1,126 @@
+"""Colour separation benchmark: which palette mode reproduces the image best, and how fast.
+
+    python benchmarks/bench_colour.py            # native-size images, 5 timing repeats, 1 MP timing
+    python benchmarks/bench_colour.py --quick    # images shrunk to <= 0.1 MP, 3 repeats
+
+Modes: naive CMYK (no black generation: K = 0; the baseline), CMYK with full grey-component
+replacement, the ink model onto the same ideal CMYK pens (cmyk-ink) and onto the presets cmy+k /
+stabilo88 / triplus, and kmeans:4 / kmeans:6.
+Images: the bundled Starry Night and skimage.data's astronaut, coffee and chelsea.
+
+Fidelity: the channels rebuilt with the subtractive ink model, blurred (in linear light) at the stipple
+spacing ``s = sqrt(H * W / N)`` of an N = 20,000-point drawing, CIEDE2000 against the input
+(``tspbot.colour.separation_fidelity``). Time: median wall and CPU seconds of ``separate`` (numba compiled
+beforehand). Writes ``benchmarks/results/colour.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+N_POINTS = 20_000
+MODES = ["cmyk-naive", "cmyk", "cmyk-ink", "cmy+k", "stabilo88", "triplus", "kmeans:4", "kmeans:6"]
+
+
+def _images(quick: bool) -> dict[str, np.ndarray]:
+    from skimage import data
+
+    from tspbot.imageio import downscale_to, load_image
+
+    imgs = {"starry_night": load_image(str(resources.files("tspbot") / "data" / "starry_night_576x448.jpg"))}
+    for name in ("astronaut", "coffee", "chelsea"):
+        imgs[name] = load_image(getattr(data, name)())
+    if quick:
+        imgs = {k: downscale_to(v, 100_000) for k, v in imgs.items()}
+    return imgs
+
+
+def _separate(rgb: np.ndarray, mode: str):
+    from tspbot.colour import Separation, load_palette, rgb_to_cmyk, separate
+    from tspbot.colour.palette import preset_path
+
+    if mode == "cmyk-naive":
+        return Separation(pens=load_palette("cmyk").pens, channels=rgb_to_cmyk(rgb, gcr=0.0),
+                          mode="cmyk-naive")
+    if mode == "cmyk-ink":  # the same four ideal process pens, separated with the ink model
+        return separate(rgb, preset_path("cmyk"))
+    return separate(rgb, mode, rng=0)
+
+
+def _timed(fn, repeats: int) -> tuple[Any, float, float]:
+    walls, cpus, out = [], [], None
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return out, statistics.median(walls), statistics.median(cpus)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="small images, fewer repeats (< 1 min)")
+    args = ap.parse_args(argv)
+    repeats = 3 if args.quick else 5
+
+    from tspbot import fsutil
+    from tspbot.colour import separation_fidelity, stipple_spacing
+
+    imgs = _images(args.quick)
+    _separate(next(iter(imgs.values()))[:8, :8], "cmy+k")  # compile the kernel outside the timings
+
+    rows: list[dict[str, Any]] = []
+    for iname, rgb in imgs.items():
+        sigma = stipple_spacing(rgb.shape, N_POINTS)
+        base = None
+        for mode in MODES:
+            sep, wall, cpu = _timed(lambda rgb=rgb, mode=mode: _separate(rgb, mode), repeats)
+            fid = separation_fidelity(rgb, sep, sigma_px=sigma)
+            row = {"image": iname, "shape": list(rgb.shape[:2]), "mode": mode, "pens": len(sep.pens),
+                   "sigma_px": sigma, **fid, "wall_s": wall, "cpu_s": cpu}
+            if base is None:
+                base = row
+            row["de_mean_vs_naive"] = fid["delta_e_mean"] / base["delta_e_mean"]
+            row["time_vs_naive"] = wall / base["wall_s"]
+            rows.append(row)
+
+    print(f"N = {N_POINTS} points -> blur sigma = stipple spacing; medians of {repeats} runs; "
+          "ratios against naive CMYK (no GCR) on the same image")
+    hdr = f"{'image':13s} {'mode':11s} {'pens':>4s} {'dE mean':>8s} {'dE p95':>7s} {'xnaive':>7s} " \
+          f"{'wall s':>8s} {'CPU s':>8s} {'t xnaive':>8s}"
+    print(hdr)
+    print("-" * len(hdr))
+    for r in rows:
+        print(f"{r['image']:13s} {r['mode']:11s} {r['pens']:4d} {r['delta_e_mean']:8.2f} "
+              f"{r['delta_e_p95']:7.2f} {r['de_mean_vs_naive']:7.2f} {r['wall_s']:8.4f} {r['cpu_s']:8.4f} "
+              f"{r['time_vs_naive']:8.1f}")
+
+    # separation time at one megapixel (the working-resolution budget: under ~1 s)
+    from skimage.transform import resize
+
+    mp = resize(imgs["astronaut"], (1000, 1000, 3), order=1)
+    timing = []
+    for mode in (["cmyk", "cmy+k", "kmeans:6"] if args.quick else MODES):
+        _, wall, cpu = _timed(lambda mode=mode: _separate(mp, mode), repeats)
+        timing.append({"mode": mode, "megapixels": 1.0, "wall_s": wall, "cpu_s": cpu})
+    print("\nseparation of a 1-megapixel image (astronaut resized to 1000 x 1000):")
+    for t in timing:
+        print(f"  {t['mode']:11s} wall {t['wall_s']:.3f} s  CPU {t['cpu_s']:.3f} s")
+
+    result = {"benchmark": "colour", "quick": args.quick, "n_points": N_POINTS, "repeats": repeats,
+              "rows": rows, "one_megapixel": timing}
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    fsutil.write_json(RESULTS / "colour.json", result)
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,451 @@
+"""Placement: scale the drawing onto the canvas and turn its strokes into pen-tip poses (SE(3))."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tspbot.cell._geom import inv_pose
+from tspbot.cell.canvas import (
+    Region,
+    _mobile_reach,
+    clip_strokes_to_regions,
+    count_base_moves,
+    drawable_canvas,
+    largest_canvas,
+    plan_regions,
+    with_standoff,
+)
+from tspbot.cell.cell import Cell, PenDock
+from tspbot.cell.reach import ReachMap, Rect, canvas_poses, get_robot, reachable_poses
+from tspbot.drawing import Drawing, Pen, Stroke
+from tspbot.errors import ParameterError, ReachabilityError
+
+__all__ = ["ArmWork", "PenWork", "PlacedStroke", "Placement", "place", "sample_stroke"]
+
+
+@dataclass
+class PlacedStroke:
+    """One pen-down path for one arm.
+
+    Attributes
+    ----------
+    poses : ndarray, shape (N, 4, 4)
+        Pen-tip poses in the arm's base frame (m) at contact (pen-down); tool z = -canvas normal (into
+        the surface), tool x = canvas x (the pen's yaw is free: the planner may rotate about tool z).
+    canvas_mm : ndarray, shape (N, 2)
+        Canvas-plane points (mm) the poses come from (the drawing scaled and offset onto the canvas).
+    region : int
+        Index into :attr:`Placement.regions` (which base pose to use; 0 for a static cell).
+    layer : int
+        Layer index in the drawing.
+    stroke : int
+        Index of the source stroke in its layer; one stroke may give several pieces (cut at region
+        borders or arm hand-overs, consecutive pieces share their end point exactly).
+    piece : int
+        Piece number within the source stroke.
+    """
+
+    poses: np.ndarray
+    canvas_mm: np.ndarray
+    region: int
+    layer: int
+    stroke: int
+    piece: int = 0
+
+    def lifted(self, height_mm: float) -> np.ndarray:
+        """The poses moved ``height_mm`` off the canvas along its normal (against tool z), (N, 4, 4)."""
+        out = self.poses.copy()
+        out[:, :3, 3] -= (height_mm * 1e-3) * self.poses[:, :3, 2]
+        return out
+
+
+@dataclass
+class PenWork:
+    """Everything one arm draws with one pen.
+
+    Attributes
+    ----------
+    pen : Pen
+    layer : int
+        Layer index in the drawing.
+    dock : PenDock or None
+        Where the arm picks this pen (None: no dock, e.g. a fixed tool).
+    dock_pose : ndarray (4, 4) or None
+        The seated pen-tip pose of that dock in the arm's base frame (m), z up out of the dock; the
+        tool pose at the dock has tool z = -dock z. Heights of the pick stages: ``Cell.dock_geometry``.
+    strokes : list of PlacedStroke
+        In drawing order, grouped by region (all of region 0 first, ...).
+    """
+
+    pen: Pen
+    layer: int
+    dock: PenDock | None
+    dock_pose: np.ndarray | None
+    strokes: list[PlacedStroke] = field(default_factory=list)
+
+    @property
+    def n_poses(self) -> int:
+        return int(sum(len(s.poses) for s in self.strokes))
+
+
+@dataclass
+class ArmWork:
+    """The work of one arm.
+
+    Attributes
+    ----------
+    name, model : str
+    tcp_m : float
+        Pen length from the flange (m) the poses assume.
+    base : ndarray, shape (4, 4)
+        Nominal base pose in the world (m).
+    region_bases : list of ndarray (4, 4)
+        Base pose in the world for each region (same as ``base`` for a fixed arm).
+    canvas_in_base : list of ndarray (4, 4)
+        Canvas frame in the arm's base frame for each region (m).
+    pens : list of PenWork
+    """
+
+    name: str
+    model: str
+    tcp_m: float
+    base: np.ndarray
+    region_bases: list[np.ndarray]
+    canvas_in_base: list[np.ndarray]
+    pens: list[PenWork] = field(default_factory=list)
+
+    @property
+    def n_poses(self) -> int:
+        return int(sum(p.n_poses for p in self.pens))
+
+
+@dataclass
+class Placement:
+    """The drawing placed in the cell: what the motion planner consumes.
+
+    Attributes
+    ----------
+    cell : str
+        Cell name.
+    mode : str
+        ``"shared"`` (canvas inside every arm's reach) or ``"split"`` (each arm draws what it reaches).
+    canvas : Rect
+        The drawing's rectangle on the canvas plane (mm).
+    scale : float
+        Canvas mm per drawing mm; canvas point = (canvas.x, canvas.y) + scale · drawing point.
+    regions : list of Region
+        Sub-canvases with base poses (one region for a static cell), in drawing order.
+    arms : list of ArmWork
+    lift_mm, travel_mm : float
+        Pen-up and travel heights above the canvas (mm); :meth:`PlacedStroke.lifted` gives those poses.
+    step_mm : float
+        Sampling step of the strokes on the canvas (mm).
+    report : dict
+        ``cell``, ``mode``, ``canvas_mm`` [x, y, w, h], ``scale``, ``regions`` (list of dicts),
+        ``n_regions``, ``base_moves``, ``reachable_area_m2``, ``max_canvas_mm``, ``n_poses``, ``arms``.
+    """
+
+    cell: str
+    mode: str
+    canvas: Rect
+    scale: float
+    regions: list[Any]
+    arms: list[ArmWork]
+    lift_mm: float
+    travel_mm: float
+    step_mm: float
+    report: dict[str, Any] = field(default_factory=dict)
+
+    def arm(self, name: str) -> ArmWork:
+        for a in self.arms:
+            if a.name == name:
+                return a
+        raise KeyError(name)
+
+
+def _densify(p: np.ndarray, step: float) -> np.ndarray:
+    """Insert points on straight segments so that no gap exceeds ``step`` (same geometry)."""
+    if len(p) < 2:
+        return p
+    n = np.maximum(np.ceil(np.hypot(*np.diff(p, axis=0).T) / step).astype(np.int64), 1)
+    seg = np.repeat(np.arange(len(p) - 1), n)
+    t = (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
+    return np.vstack([p[seg] + t[:, None] * (p[seg + 1] - p[seg]), p[-1:]])
+
+
+def sample_stroke(stroke: Stroke, step_mm: float) -> np.ndarray:
+    """Points (K, 2) in drawing mm along what the pen draws, spaced about ``step_mm`` or less.
+
+    Bézier chains are sampled by arc length (:meth:`Stroke.polyline`, i.e. ``tspbot.path``); straight
+    polylines are subdivided (same path, closing edge included for a closed stroke).
+    """
+    if stroke.beziers is not None and len(stroke.beziers):
+        return np.asarray(stroke.polyline(step_mm), dtype=np.float64)
+    return _densify(np.asarray(stroke.polyline(), dtype=np.float64), step_mm)
+
+
+def _dock_for(cell: Cell, layer: int, pen: Pen) -> PenDock | None:
+    for d in cell.docks:
+        if isinstance(d.pen, str) and d.pen == pen.name:
+            return d
+    for d in cell.docks:
+        if isinstance(d.pen, int) and d.pen == layer:
+            return d
+    return None
+
+
+def _too_big(cell: Cell, mode: str, best: Rect, aspect_best: Rect | None, what: str) -> ReachabilityError:
+    msg = (f"cell {cell.name} cannot reach {what}; it can draw at most {best.w:.0f} x {best.h:.0f} mm "
+           f"at ({best.x:.0f}, {best.y:.0f}) mm on its canvas plane (mode {mode})")
+    if aspect_best is not None and aspect_best.w > 0:
+        msg += (f", or {aspect_best.w:.0f} x {aspect_best.h:.0f} mm at ({aspect_best.x:.0f}, "
+                f"{aspect_best.y:.0f}) mm with the drawing's aspect ratio")
+    return ReachabilityError(msg)
+
+
+def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | None = None,
+          mode: str = "shared", step_mm: float = 1.0, margin_mm: float | None = None,
+          resolution_m: float = 0.01, reach: ReachMap | None = None,
+          standoffs_m: Sequence[float] | None = None) -> Placement:
+    """Scale and place a drawing on the cell's canvas and map its strokes to pen-tip poses.
+
+    Parameters
+    ----------
+    drawing : Drawing
+    cell : Cell
+    canvas : Rect or (w, h), optional
+        Where to draw on the canvas plane (mm). A ``Rect`` fixes position and size, ``(w, h)`` only the
+        size (placed inside the largest reachable canvas of that aspect). Default: a static cell draws
+        on the largest reachable canvas of the drawing's aspect ratio; a mobile cell at the drawing's
+        own size (split into regions).
+        The drawing is scaled uniformly to fit and centred.
+    mode : {"shared", "split"}
+        ``"shared"``: the canvas lies in every arm's reach and each pen is drawn by the arm holding its
+        dock (else round robin), as in the paper. ``"split"``: the canvas may use the union of the
+        reaches; each stroke goes to its pen's arm where that arm reaches it and is handed over to
+        another arm where it does not (cut at a point both reach when there is one).
+    step_mm : float
+        Sampling step along the strokes on the canvas (mm): consecutive poses are at most about this
+        far apart (Bézier chains are sampled by arc length, straight segments subdivided).
+    margin_mm : float, optional
+        Margin from the edge of the reachable set (default the cell's ``canvas.margin_mm``).
+    resolution_m : float
+        Reachability grid step (m).
+    reach : ReachMap, optional
+        A precomputed map (static cells: :func:`reachability_map` of the cell).
+    standoffs_m : sequence of float, optional
+        Mobile wall cells: base distances from the wall to try (see :func:`plan_regions`).
+
+    Returns
+    -------
+    Placement
+
+    Raises
+    ------
+    ReachabilityError
+        The requested canvas, or a pose on it, is out of reach; the message gives the largest canvas.
+    """
+    if mode not in ("shared", "split"):
+        raise ParameterError(f"mode must be 'shared' or 'split', got {mode!r}")
+    if not np.isfinite(step_mm) or step_mm <= 0:
+        raise ParameterError(f"step_mm must be a positive number of mm, got {step_mm!r}")
+    dw, dh = drawing.size_mm
+    aspect = dw / dh
+    margin = cell.canvas.margin_mm if margin_mm is None else float(margin_mm)
+    mobile = cell.is_mobile
+    if mobile and standoffs_m is not None:
+        size = (dw, dh) if canvas is None else (canvas.w, canvas.h) if isinstance(canvas, Rect) else canvas
+        regs = plan_regions(cell, float(size[0]), float(size[1]), resolution_m=resolution_m,
+                            margin_mm=margin, standoffs_m=standoffs_m,
+                            at_mm=(canvas.x, canvas.y) if isinstance(canvas, Rect) else None)
+        arm0 = next(r for r in cell.robots if r.mobile)
+        d = float(np.dot(regs[0].bases[arm0.name][:3, 3] - cell.canvas.pose[:3, 3], cell.canvas.normal))
+        cell = with_standoff(cell, d)
+        reach = None
+    if mobile:
+        rm = reach if reach is not None else _mobile_reach(cell, resolution_m)
+        if canvas is None:
+            crect = None
+            size = (dw, dh)
+        elif isinstance(canvas, Rect):
+            crect, size = canvas, (canvas.w, canvas.h)
+        else:
+            crect, size = None, (float(canvas[0]), float(canvas[1]))
+        regions = plan_regions(cell, size[0], size[1], at_mm=None if crect is None else (crect.x, crect.y),
+                               margin_mm=margin, reach=rm)
+        x0 = min(r.rect.x for r in regions)
+        y0 = min(r.rect.y for r in regions)
+        target = Rect(x0, y0, size[0], size[1])
+        best = largest_canvas(rm.mask, margin_mm=margin, resolution_mm=rm.resolution_mm,
+                              origin_mm=rm.origin_mm)
+        area = rm.area_m2()
+    else:
+        info = drawable_canvas(cell, mode=mode, resolution_m=resolution_m, margin_mm=margin, reach=reach)
+        rm = info["reach"]
+        m = rm.mask if mode == "shared" else rm.union
+        best = info["rect"]
+        area = info["reachable_area_m2"]
+        best_aspect = largest_canvas(m, aspect=aspect, margin_mm=margin, resolution_mm=rm.resolution_mm,
+                                     origin_mm=rm.origin_mm)
+        if best_aspect.w <= 0:
+            raise ReachabilityError(f"cell {cell.name}: no point of its canvas plane is reachable "
+                                    f"(mode {mode}); check the base and canvas poses")
+        if canvas is None:
+            target = best_aspect
+        elif isinstance(canvas, Rect):
+            target = canvas
+        else:
+            w, h = float(canvas[0]), float(canvas[1])
+            if w <= 0 or h <= 0:
+                raise ParameterError(f"canvas size must be positive, got {canvas!r}")
+            cand = largest_canvas(m, aspect=w / h, margin_mm=margin, resolution_mm=rm.resolution_mm,
+                                  origin_mm=rm.origin_mm)
+            if cand.w + 1e-6 < w:
+                raise _too_big(cell, mode, best, cand, f"a {w:.0f} x {h:.0f} mm canvas")
+            target = Rect(cand.x + (cand.w - w) / 2, cand.y + (cand.h - h) / 2, w, h)
+        if target.w <= 0 or target.h <= 0:
+            raise ParameterError(f"canvas size must be positive, got {target.w} x {target.h} mm")
+        # Whole-rectangle check on the grid, before any IK on the strokes.
+        probe = _rect_probe(target, rm.resolution_mm)
+        inside = rm.lookup(probe) if mode == "shared" else _lookup_union(rm, probe)
+        if not inside.all():
+            raise _too_big(cell, mode, best, best_aspect,
+                           f"the {target.w:.0f} x {target.h:.0f} mm canvas at ({target.x:.0f}, {target.y:.0f}) mm")
+        regions = [Region(0, 0, 0, target, {r.name: r.base.copy() for r in cell.robots})]
+    scale = min(target.w / dw, target.h / dh)
+    off = np.array([target.x + (target.w - scale * dw) / 2, target.y + (target.h - scale * dh) / 2])
+
+    arms = cell.robots if not mobile else [r for r in cell.robots if r.mobile]
+    names = [r.name for r in arms]
+    works = {r.name: ArmWork(r.name, r.model, r.tcp_m, r.base.copy(),
+                             [reg.bases[r.name] for reg in regions],
+                             [inv_pose(reg.bases[r.name]) @ cell.canvas.pose for reg in regions])
+             for r in arms}
+    robots = {r.name: get_robot(r.model, r.tcp_m) for r in arms}
+    pen_of: dict[tuple[str, int], PenWork] = {}
+    stats = {"pieces": 0, "handovers": 0, "max_gap_mm": 0.0, "pens_duplicated": []}
+
+    def penwork(arm: str, li: int, pen: Pen) -> PenWork:
+        key = (arm, li)
+        if key not in pen_of:
+            dock = _dock_for(cell, li, pen)
+            if dock is not None and dock.arm != arm:
+                stats["pens_duplicated"].append({"pen": pen.name, "arm": arm})
+                dock = None
+            dpose = None if dock is None else inv_pose(works[arm].base) @ dock.pose
+            pen_of[key] = PenWork(pen, li, dock, dpose)
+            works[arm].pens.append(pen_of[key])
+        return pen_of[key]
+
+    for li, layer in enumerate(drawing.layers):
+        dock = _dock_for(cell, li, layer.pen)
+        home = dock.arm if dock is not None and dock.arm in names else names[li % len(names)]
+        polys = [off + scale * sample_stroke(s, step_mm / scale if scale > 0 else step_mm)
+                 for s in layer.strokes]
+        pieces = clip_strokes_to_regions(polys, regions)
+        for si, plist in enumerate(pieces):
+            for k, (reg, pts) in enumerate(plist):
+                if mode == "split" and len(names) > 1 and not mobile:
+                    assigned = _split_between_arms(pts, home, names, works, robots, stats,
+                                                   cell.reach_options)
+                else:
+                    assigned = [(home, pts)]
+                for arm, q in assigned:
+                    poses = canvas_poses(works[arm].canvas_in_base[reg], q)
+                    penwork(arm, li, layer.pen).strokes.append(
+                        PlacedStroke(poses, q, reg, li, si, k))
+                    stats["pieces"] += 1
+    # Every pose must pass the robot's own check (the grid only samples cell centres).
+    n_poses = 0
+    for w in works.values():
+        for pw in w.pens:
+            pw.strokes.sort(key=lambda s: s.region)
+            for s in pw.strokes:
+                ok = reachable_poses(robots[w.name], s.poses, options=cell.reach_options)
+                n_poses += len(ok)
+                if not ok.all():
+                    k = int(np.flatnonzero(~ok)[0])
+                    c = s.canvas_mm[k]
+                    raise _too_big(cell, mode, best, None,
+                                   f"canvas point ({c[0]:.1f}, {c[1]:.1f}) mm with arm {w.name} (pen "
+                                   f"{pw.pen.name}) on the {target.w:.0f} x {target.h:.0f} mm canvas at "
+                                   f"({target.x:.0f}, {target.y:.0f}) mm; use a smaller canvas or a "
+                                   "larger margin_mm")
+    report = {
+        "cell": cell.name, "mode": mode, "canvas_mm": target.as_list(), "scale": float(scale),
+        "regions": [r.to_dict() for r in regions], "n_regions": len(regions),
+        "base_moves": count_base_moves(regions), "reachable_area_m2": float(area),
+        "max_canvas_mm": best.as_list(),
+        "standoff_m": None if cell.mobile_base is None else cell.mobile_base.standoff_m, "n_poses": n_poses, "step_mm": float(step_mm),
+        "lift_mm": cell.lift_mm, "travel_mm": cell.travel_mm,
+        "arms": {w.name: {"model": w.model, "pens": [p.pen.name for p in w.pens],
+                          "n_strokes": int(sum(len(p.strokes) for p in w.pens)), "n_poses": w.n_poses}
+                 for w in works.values()},
+        **stats,
+    }
+    return Placement(cell.name, mode, target, float(scale), regions, list(works.values()),
+                     cell.lift_mm, cell.travel_mm, float(step_mm), report)
+
+
+def _rect_probe(r: Rect, res: float) -> np.ndarray:
+    """Points covering a rectangle densely enough to hit every grid cell it overlaps."""
+    nx = max(int(np.ceil(r.w / res)) + 1, 2)
+    ny = max(int(np.ceil(r.h / res)) + 1, 2)
+    eps = 1e-6
+    gx, gy = np.meshgrid(np.linspace(r.x + eps, r.x1 - eps, nx), np.linspace(r.y + eps, r.y1 - eps, ny))
+    return np.column_stack([gx.ravel(), gy.ravel()])
+
+
+def _lookup_union(rm: ReachMap, pts: np.ndarray) -> np.ndarray:
+    return np.logical_or.reduce([rm.lookup(pts, a) for a in rm.arms])
+
+
+def _split_between_arms(pts: np.ndarray, home: str, names: list[str], works: dict[str, ArmWork],
+                        robots: dict[str, Any], stats: dict[str, Any], options: dict[str, float]
+                        ) -> list[tuple[str, np.ndarray]]:
+    """Cut a canvas polyline into runs, each drawn by one arm that reaches all of it.
+
+    The home arm (the pen's dock arm) draws as far as it reaches; where it cannot go on, the stroke is
+    handed to an arm that reaches the next point, cut at the last point both reach (shared exactly) or,
+    when they have none in common there, between two samples (the gap is recorded in ``max_gap_mm``).
+    """
+    cover = {a: reachable_poses(robots[a], canvas_poses(works[a].canvas_in_base[0], pts), options=options)
+             for a in names}
+    n = len(pts)
+    order = [home] + [a for a in names if a != home]
+
+    def run_end(arm: str, i: int) -> int:
+        c = cover[arm][i:]
+        bad = np.flatnonzero(~c)
+        return i + (int(bad[0]) - 1 if len(bad) else len(c) - 1)
+
+    cands = [a for a in order if cover[a][0]]
+    if not cands:
+        raise ReachabilityError(f"no arm reaches canvas point ({pts[0, 0]:.1f}, {pts[0, 1]:.1f}) mm")
+    arm = max(cands, key=lambda a: (run_end(a, 0), -order.index(a)))
+    out: list[tuple[str, np.ndarray]] = []
+    start = 0
+    while True:
+        j = run_end(arm, start)
+        if j == n - 1:
+            out.append((arm, pts[start:]))
+            return out
+        nxt_c = [a for a in order if a != arm and cover[a][j + 1]]
+        if not nxt_c:
+            raise ReachabilityError(f"no arm reaches canvas point ({pts[j + 1, 0]:.1f}, "
+                                    f"{pts[j + 1, 1]:.1f}) mm")
+        nxt = max(nxt_c, key=lambda a: (run_end(a, j + 1), -order.index(a)))
+        stats["handovers"] += 1
+        if cover[nxt][j]:  # shared cut point
+            if j > start:
+                out.append((arm, pts[start:j + 1]))
+            start = j
+        else:
+            out.append((arm, pts[start:j + 1]))
+            stats["max_gap_mm"] = max(stats["max_gap_mm"], float(np.hypot(*(pts[j + 1] - pts[j]))))
+            start = j + 1
+        arm = nxt
