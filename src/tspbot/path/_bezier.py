@@ -1,0 +1,221 @@
+"""Compiled cubic Bézier kernels: curvature, handle search, arc-length sampling.
+
+All coordinates are canvas millimetres; curvature is in 1/mm. A plain numpy reference of the curvature
+lives in :mod:`tspbot.path.bezier` (``bezier_curvature``) and is what the tests compare against.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["chain_max_curvature", "curv_at", "sample_chain_kernel", "search_handles", "seg_eval"]
+
+
+@njit(cache=True, nogil=True)
+def curv_at(x0, y0, x1, y1, x2, y2, x3, y3, t):
+    """Unsigned curvature |B' x B''| / |B'|^3 of one cubic at parameter t (inf at a cusp)."""
+    s = 1.0 - t
+    dx = 3.0 * (s * s * (x1 - x0) + 2.0 * s * t * (x2 - x1) + t * t * (x3 - x2))
+    dy = 3.0 * (s * s * (y1 - y0) + 2.0 * s * t * (y2 - y1) + t * t * (y3 - y2))
+    ddx = 6.0 * (s * (x2 - 2.0 * x1 + x0) + t * (x3 - 2.0 * x2 + x1))
+    ddy = 6.0 * (s * (y2 - 2.0 * y1 + y0) + t * (y3 - 2.0 * y2 + y1))
+    sp2 = dx * dx + dy * dy
+    cr = abs(dx * ddy - dy * ddx)
+    if sp2 <= 1e-300:
+        # A stationary point: straight (0) only if the curve does not bend there.
+        return 0.0 if cr == 0.0 else np.inf
+    return cr / (sp2 * np.sqrt(sp2))
+
+
+@njit(cache=True, nogil=True)
+def _dist_seg(px, py, ax, ay, bx, by):
+    dx = bx - ax
+    dy = by - ay
+    ll = dx * dx + dy * dy
+    if ll <= 0.0:
+        return np.hypot(px - ax, py - ay)
+    t = ((px - ax) * dx + (py - ay) * dy) / ll
+    t = min(1.0, max(0.0, t))
+    return np.hypot(px - ax - t * dx, py - ay - t * dy)
+
+
+@njit(cache=True, nogil=True)
+def seg_eval(x0, y0, x1, y1, x2, y2, x3, y3, ref, nsamp, kstop, dstop):
+    """Max curvature and max distance to the 3-vertex reference polyline ``ref`` over nsamp+1 samples.
+
+    Stops early (returning values above the limits) as soon as one sample exceeds ``kstop`` or ``dstop``.
+    """
+    kmax = 0.0
+    dmax = 0.0
+    for j in range(nsamp + 1):
+        t = j / nsamp
+        k = curv_at(x0, y0, x1, y1, x2, y2, x3, y3, t)
+        kmax = max(kmax, k)
+        s = 1.0 - t
+        b0 = s * s * s
+        b1 = 3.0 * s * s * t
+        b2 = 3.0 * s * t * t
+        b3 = t * t * t
+        px = b0 * x0 + b1 * x1 + b2 * x2 + b3 * x3
+        py = b0 * y0 + b1 * y1 + b2 * y2 + b3 * y3
+        d = min(_dist_seg(px, py, ref[0, 0], ref[0, 1], ref[1, 0], ref[1, 1]),
+                _dist_seg(px, py, ref[1, 0], ref[1, 1], ref[2, 0], ref[2, 1]))
+        dmax = max(dmax, d)
+        if kmax > kstop or dmax > dstop:
+            break
+    return kmax, dmax
+
+
+@njit(cache=True, nogil=True)
+def search_handles(w0, t0, w1, t1, a0, b0, amax, bmax, ref, mults, kappa, dlim, nsamp, full_scan):
+    """Choose handle lengths per segment so that curvature <= kappa and deviation <= dlim.
+
+    Segment s runs from ``w0[s]`` (unit tangent ``t0[s]``) to ``w1[s]`` (unit tangent ``t1[s]``) with
+    control points ``w0 + a t0`` and ``w1 - b t1``. Candidates are ``(a0 m0, b0 m1)`` for the multiplier
+    pairs ``mults`` (sorted by distance from (1, 1), the first being (1, 1)), clipped to ``amax``/``bmax``.
+    The first candidate meeting both limits wins; if none does, the one with the smallest
+    ``max(kappa_max / kappa, dev / dlim[s])`` is returned with ``ok = False`` (with ``full_scan[s]``
+    False, the default handles are returned instead, which is all the intermediate rounds need).
+
+    Returns a, b, ok, kmax, dev (arrays of shape (S,)).
+    """
+    ns = w0.shape[0]
+    a_out = np.empty(ns)
+    b_out = np.empty(ns)
+    ok = np.zeros(ns, dtype=np.bool_)
+    k_out = np.empty(ns)
+    d_out = np.empty(ns)
+    # Intermediate rounds try only the candidates closest to the defaults.
+    for s in range(ns):
+        nc = mults.shape[0] if full_scan[s] else min(mults.shape[0], 9)
+        x0, y0 = w0[s, 0], w0[s, 1]
+        x3, y3 = w1[s, 0], w1[s, 1]
+        found = False
+        for c in range(nc):
+            a = min(a0[s] * mults[c, 0], amax[s])
+            b = min(b0[s] * mults[c, 1], bmax[s])
+            x1 = x0 + a * t0[s, 0]
+            y1 = y0 + a * t0[s, 1]
+            x2 = x3 - b * t1[s, 0]
+            y2 = y3 - b * t1[s, 1]
+            km, dm = seg_eval(x0, y0, x1, y1, x2, y2, x3, y3, ref[s], nsamp, kappa, dlim[s])
+            if km <= kappa and dm <= dlim[s]:
+                a_out[s] = a
+                b_out[s] = b
+                k_out[s] = km
+                d_out[s] = dm
+                ok[s] = True
+                found = True
+                break
+        if found:
+            continue
+        if not full_scan[s]:  # intermediate rounds only need to know that nothing fits
+            a_out[s] = min(a0[s], amax[s])
+            b_out[s] = min(b0[s], bmax[s])
+            k_out[s] = np.inf
+            d_out[s] = np.inf
+            continue
+        best = np.inf
+        for c in range(nc):
+            a = min(a0[s] * mults[c, 0], amax[s])
+            b = min(b0[s] * mults[c, 1], bmax[s])
+            x1 = x0 + a * t0[s, 0]
+            y1 = y0 + a * t0[s, 1]
+            x2 = x3 - b * t1[s, 0]
+            y2 = y3 - b * t1[s, 1]
+            # Early exit as soon as this candidate is already worse than the best one.
+            km, dm = seg_eval(x0, y0, x1, y1, x2, y2, x3, y3, ref[s], nsamp, best * kappa,
+                              best * dlim[s])
+            score = max(km / kappa, dm / dlim[s])
+            if score < best:
+                best = score
+                a_out[s] = a
+                b_out[s] = b
+                k_out[s] = km
+                d_out[s] = dm
+    return a_out, b_out, ok, k_out, d_out
+
+
+@njit(cache=True, nogil=True)
+def chain_max_curvature(bz, nsamp):
+    """Max curvature of each segment of ``bz`` (M, 4, 2) over nsamp+1 uniform parameter samples."""
+    m = bz.shape[0]
+    out = np.zeros(m)
+    for i in range(m):
+        km = 0.0
+        for j in range(nsamp + 1):
+            k = curv_at(bz[i, 0, 0], bz[i, 0, 1], bz[i, 1, 0], bz[i, 1, 1], bz[i, 2, 0], bz[i, 2, 1],
+                        bz[i, 3, 0], bz[i, 3, 1], j / nsamp)
+            km = max(km, k)
+        out[i] = km
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _point(bz, i, t):
+    s = 1.0 - t
+    b0 = s * s * s
+    b1 = 3.0 * s * s * t
+    b2 = 3.0 * s * t * t
+    b3 = t * t * t
+    x = b0 * bz[i, 0, 0] + b1 * bz[i, 1, 0] + b2 * bz[i, 2, 0] + b3 * bz[i, 3, 0]
+    y = b0 * bz[i, 0, 1] + b1 * bz[i, 1, 1] + b2 * bz[i, 2, 1] + b3 * bz[i, 3, 1]
+    return x, y
+
+
+@njit(cache=True, nogil=True)
+def sample_chain_kernel(bz, step):
+    """Arc-length samples of a Bézier chain, spacing <= step along each segment, both ends included."""
+    m = bz.shape[0]
+    # Per segment: a fine chord-length table whose resolution follows the control-polygon length.
+    counts = np.empty(m, dtype=np.int64)
+    fines = np.empty(m, dtype=np.int64)
+    lens = np.empty(m)
+    for i in range(m):
+        poly = 0.0
+        for k in range(3):
+            poly += np.hypot(bz[i, k + 1, 0] - bz[i, k, 0], bz[i, k + 1, 1] - bz[i, k, 1])
+        f = int(np.ceil(8.0 * poly / step)) + 8
+        f = min(f, 20000)
+        fines[i] = f
+        px, py = _point(bz, i, 0.0)
+        ln = 0.0
+        for j in range(1, f + 1):
+            x, y = _point(bz, i, j / f)
+            ln += np.hypot(x - px, y - py)
+            px, py = x, y
+        lens[i] = ln
+        # 1 % margin: the table underestimates arc length slightly, chords never exceed arcs.
+        counts[i] = max(1, int(np.ceil(ln * 1.01 / step)))
+    total = 1
+    for i in range(m):
+        total += counts[i]
+    out = np.empty((total, 2))
+    pos = 0
+    for i in range(m):
+        f = fines[i]
+        n = counts[i]
+        cum = np.empty(f + 1)
+        cum[0] = 0.0
+        px, py = _point(bz, i, 0.0)
+        for j in range(1, f + 1):
+            x, y = _point(bz, i, j / f)
+            cum[j] = cum[j - 1] + np.hypot(x - px, y - py)
+            px, py = x, y
+        ln = cum[f]
+        j = 0
+        for k in range(n):
+            target = ln * k / n
+            while j < f - 1 and cum[j + 1] < target:
+                j += 1
+            seg = cum[j + 1] - cum[j]
+            frac = (target - cum[j]) / seg if seg > 0.0 else 0.0
+            t = (j + frac) / f
+            x, y = _point(bz, i, t)
+            out[pos, 0] = x
+            out[pos, 1] = y
+            pos += 1
+    out[pos, 0] = bz[m - 1, 3, 0]
+    out[pos, 1] = bz[m - 1, 3, 1]
+    return out

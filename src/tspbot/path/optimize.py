@@ -1,0 +1,124 @@
+"""Both path steps for one tour: bounded simplification, then the curvature-bounded spline."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tspbot.errors import ParameterError
+from tspbot.path import _geom
+from tspbot.path.bezier import _chain_stats, dedupe, smooth
+from tspbot.path.simplify import check_points, simplify
+
+__all__ = ["PathResult", "count_crossings", "optimize_path"]
+
+
+@dataclass
+class PathResult:
+    """Output of :func:`optimize_path`.
+
+    Attributes
+    ----------
+    kept_indices : ndarray, shape (K,), int64
+        Indices into the input points of the simplified polyline (repeated points removed, then RDP); the
+        spline follows it, interpolating its vertices except at rounded corners.
+    points : ndarray, shape (K, 2)
+        Those vertices in mm.
+    beziers : ndarray, shape (M, 4, 2)
+        The cubic Bézier chain the pen follows, in mm.
+    stats : dict
+        ``points_before``, ``points_after``, ``max_deviation_mm`` (two-sided, between the input tour
+        polyline and the curve sampled every 0.1 mm), ``max_curvature_per_mm`` (257 samples per segment),
+        ``joints_adjusted_share``, ``corners_rounded``, ``crossings_before`` (input tour),
+        ``crossings_simplified``, ``crossings_after`` (the curve), ``seconds`` and per-step times.
+    """
+
+    kept_indices: np.ndarray
+    points: np.ndarray
+    beziers: np.ndarray
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+def count_crossings(segments: np.ndarray, *, chain: bool = False) -> int:
+    """Number of properly crossing pairs among segments (S, 4) ``(x0, y0, x1, y1)`` in mm (grid, compiled).
+
+    With ``chain``, the segments are consecutive pieces of one path and neighbours are never counted.
+    """
+    s = np.ascontiguousarray(segments, dtype=np.float64).reshape(-1, 4)
+    if len(s) < 2:
+        return 0
+    ln = np.hypot(s[:, 2] - s[:, 0], s[:, 3] - s[:, 1])
+    return len(_geom.crossing_pairs(s, 2.0 * float(np.median(ln)) + 1e-9, chain))
+
+
+def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 2.0,
+                  closed: bool = False, max_deviation: float | None = None,
+                  measure: bool = True) -> PathResult:
+    """Simplify a tour with RDP within ``d_eps`` and fit the curvature-bounded Bézier spline.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 2)
+        Tour vertices in drawing order, mm on the canvas.
+    d_eps : float
+        RDP tolerance in mm (paper: 0.5).
+    kappa_eps : float
+        Curvature bound in 1/mm (paper: 2.0), i.e. a turning radius of at least ``1 / kappa_eps`` mm.
+    closed : bool
+        The tour returns to its first point.
+    max_deviation : float, optional
+        Bound in mm on the distance of the curve from the simplified polyline (default 0.5 mm); see
+        :func:`tspbot.path.smooth`.
+    measure : bool
+        Compute the tour-to-curve figures (deviation, crossings before/after); about a third of the time.
+
+    Returns
+    -------
+    PathResult
+
+    Raises
+    ------
+    ParameterError, InputError
+        On impossible parameters or a malformed point array.
+    """
+    t_start = time.perf_counter()
+    if not np.isfinite(d_eps) or d_eps < 0:
+        raise ParameterError(f"d_eps must be a finite distance >= 0 in mm, got {d_eps!r}")
+    p = check_points(points)
+    base = dedupe(p, closed=closed)
+    q = p[base]
+    t0 = time.perf_counter()
+    kept = base[simplify(q, d_eps, closed=closed)] if len(q) else base
+    t1 = time.perf_counter()
+    sm = smooth(p[kept], kappa_eps, closed=closed and len(kept) > 2, max_deviation=max_deviation)
+    t2 = time.perf_counter()
+    st = sm.stats
+    stats: dict[str, Any] = {
+        "points_before": len(p),
+        "points_after": len(kept),
+        "d_eps_mm": float(d_eps),
+        "kappa_eps_per_mm": float(kappa_eps),
+        "max_curvature_per_mm": st["max_curvature_per_mm"],
+        "max_deviation_simplified_mm": st["max_deviation_mm"],
+        "joints_adjusted_share": st["joints_adjusted_share"],
+        "corners_rounded": st["corners_rounded"],
+        "corners_looped": st.get("corners_looped", 0),
+        "corners_over_curvature": st.get("corners_over_curvature", 0),
+        "segments": len(sm.beziers),
+        "crossings_simplified": st["crossings_polyline"],
+        "crossings_after": st["crossings_curve"],
+        "seconds_simplify": t1 - t0,
+        "seconds_smooth": t2 - t1,
+    }
+    if measure and len(sm.beziers):
+        _, dev, _ = _chain_stats(sm.beziers, q, closed)
+        stats["max_deviation_mm"] = dev
+        stats["crossings_before"] = count_crossings(_geom.polyline_segments(q, closed), chain=True)
+    else:
+        stats["max_deviation_mm"] = st["max_deviation_mm"]
+        stats["crossings_before"] = None
+    stats["seconds"] = time.perf_counter() - t_start
+    return PathResult(kept.astype(np.int64), p[kept], sm.beziers, stats)
