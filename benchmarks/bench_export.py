@@ -1,0 +1,209 @@
+"""Export and preview benchmark: a 100k-point, 4-pen drawing (Bézier chains, as the path stage gives).
+
+    python benchmarks/bench_export.py            # 100k points, 5 repeats
+    python benchmarks/bench_export.py --quick    # 100k points, 3 repeats (well under a minute)
+
+Drawing: 4 pens (C, M, Y, K, 0.3 mm) on a 300 x 300 mm canvas, 25k points each in strokes of ~2.5k
+points (seeded random walks, steps ~1 mm), every stroke also as a C1 Bézier chain through its points.
+
+Timed (median of the repeats; wall and CPU = time.process_time):
+- ``render_drawing`` at 150 dpi (1772 x 1772 px). Baseline in the same script: PIL ``ImageDraw.line``
+  (no anti-aliasing, width in whole pixels) per layer on the same flattened polylines, multiplied the
+  same way -- the simple alternative.
+- ``drawing_to_svg``/``write_svg``. Baseline: vpype's ``write_svg`` of the same polylines (a vpype
+  Document built beforehand, not timed), with its own ``M``/``L`` path output.
+- ``drawing_to_gcode`` (generic-z, flattened at 0.02 mm).
+
+Writes ``benchmarks/results/export.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "src"))
+
+from tspbot.drawing import Drawing, Layer, Pen, Stroke
+
+
+def make_drawing(n_points: int = 100_000, *, seed: int = 0, per_stroke: int = 2500) -> Drawing:
+    """The benchmark drawing (see the module docstring)."""
+    rng = np.random.default_rng(seed)
+    pens = [
+        Pen("cyan", "#00ffff"),
+        Pen("magenta", "#ff00ff"),
+        Pen("yellow", "#ffff00"),
+        Pen("black", "#000000"),
+    ]
+    layers = []
+    for pen in pens:
+        strokes = []
+        left = n_points // len(pens)
+        while left > 0:
+            k = min(per_stroke, left)
+            left -= k
+            ang = np.cumsum(rng.normal(0, 0.6, k))
+            p = np.cumsum(np.column_stack([np.cos(ang), np.sin(ang)]), axis=0) + rng.uniform(
+                40, 260, 2
+            )
+            p = np.abs(np.mod(p, 600.0) - 300.0)  # fold back into the canvas
+            # C1 chain through the points (Catmull-Rom tangents)
+            tan = np.gradient(p, axis=0)
+            bz = np.stack([p[:-1], p[:-1] + tan[:-1] / 3, p[1:] - tan[1:] / 3, p[1:]], axis=1)
+            strokes.append(Stroke(p, bz))
+        layers.append(Layer(pen, strokes))
+    return Drawing(300.0, 300.0, layers)
+
+
+def timed(fn: Callable[[], Any], repeats: int) -> dict[str, float]:
+    wall, cpu = [], []
+    for _ in range(repeats):
+        w0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - w0)
+        cpu.append(time.process_time() - c0)
+    return {"wall_s": statistics.median(wall), "cpu_s": statistics.median(cpu), "repeats": repeats}
+
+
+def pil_render(drawing: Drawing, px_per_mm: float, polylines: list[list[np.ndarray]]) -> np.ndarray:
+    from PIL import Image, ImageDraw
+
+    h, w = round(drawing.height_mm * px_per_mm), round(drawing.width_mm * px_per_mm)
+    out = np.ones((h, w, 3), np.float32)
+    for layer, lines in zip(drawing.layers, polylines):
+        im = Image.new("L", (w, h), 0)
+        dr = ImageDraw.Draw(im)
+        width = max(1, round(layer.pen.width_mm * px_per_mm))
+        for p in lines:
+            dr.line(
+                [tuple(v) for v in (p * px_per_mm).tolist()], fill=255, width=width, joint="curve"
+            )
+        a = np.asarray(im, np.float32)[..., None] / 255.0
+        out *= 1.0 - a * (1.0 - np.asarray(layer.pen.rgb, np.float32))
+    return (out * 255).astype(np.uint8)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--points", type=int, default=100_000)
+    args = ap.parse_args(argv)
+    repeats = 3 if args.quick else 5
+
+    from tspbot.export._bezier import stroke_polyline
+    from tspbot.export.gcode import drawing_to_gcode
+    from tspbot.export.svg import drawing_to_svg, write_svg
+    from tspbot.sim.render import render_drawing
+
+    d = make_drawing(args.points)
+    n_pts = sum(layer.n_points for layer in d.layers)
+    ppm = 150 / 25.4
+    polylines = [[stroke_polyline(s, 0.25 / ppm) for s in layer.strokes] for layer in d.layers]
+    n_flat = sum(len(p) for ls in polylines for p in ls)
+
+    # warm-up (numba compile, matplotlib import) outside the timings
+    small = make_drawing(400, per_stroke=100)
+    render_drawing(small, dpi=150)
+    drawing_to_svg(small)
+    drawing_to_gcode(small)
+
+    rows: dict[str, dict[str, Any]] = {}
+    rows["render 150 dpi (ours, Agg AA)"] = timed(lambda: render_drawing(d, dpi=150), repeats)
+    rows["render 150 dpi (PIL lines, baseline)"] = timed(
+        lambda: pil_render(d, ppm, polylines), repeats
+    )
+
+    tmp = Path(tempfile.mkdtemp())
+    rows["svg write, Bezier C (ours)"] = timed(lambda: write_svg(d, tmp / "a.svg"), repeats)
+    poly_d = Drawing(
+        d.width_mm,
+        d.height_mm,
+        [Layer(layer.pen, [Stroke(p) for p in ls]) for layer, ls in zip(d.layers, polylines)],
+    )
+    rows["svg write, polylines L (ours)"] = timed(lambda: write_svg(poly_d, tmp / "b.svg"), repeats)
+    try:
+        import vpype
+
+        doc = vpype.Document(page_size=(d.width_mm * 96 / 25.4, d.height_mm * 96 / 25.4))
+        for i, ls in enumerate(polylines, start=1):
+            doc.add(vpype.LineCollection([(p[:, 0] + 1j * p[:, 1]) * 96 / 25.4 for p in ls]), i)
+
+        def vp_write() -> None:
+            with open(tmp / "c.svg", "w") as fh:
+                vpype.write_svg(fh, doc)
+
+        rows["svg write, polylines (vpype, baseline)"] = timed(vp_write, repeats)
+    except ImportError:
+        pass
+    rows["gcode generic-z (ours)"] = timed(
+        lambda: drawing_to_gcode(d, profile="generic-z"), repeats
+    )
+
+    # the sim's deviation check on a replay that drew the plan exactly (the cost of compare alone)
+    from tspbot.sim.replay import ReplayResult, compare
+
+    fake = ReplayResult({layer.pen.name: ls for layer, ls in zip(d.layers, polylines)})
+    dev: dict[str, Any] = {}
+    rows["sim compare, 0.05 mm samples (ours)"] = timed(
+        lambda: dev.update(compare(fake, d)), max(1, repeats - 2)
+    )
+    sizes = {
+        "svg_bezier_MB": (tmp / "a.svg").stat().st_size / 1e6,
+        "svg_polyline_MB": (tmp / "b.svg").stat().st_size / 1e6,
+    }
+    if (tmp / "c.svg").exists():
+        sizes["svg_vpype_MB"] = (tmp / "c.svg").stat().st_size / 1e6
+
+    baselines = {
+        "render": rows["render 150 dpi (PIL lines, baseline)"],
+        "svg": rows.get("svg write, polylines (vpype, baseline)"),
+    }
+    print(
+        f"export benchmark: {n_pts:,} points, {sum(len(l.strokes) for l in d.layers)} strokes, "
+        f"{n_flat:,} flattened vertices at 150 dpi, median of {repeats}"
+    )
+    print(f"{'case':44s} {'wall s':>8s} {'CPU s':>8s} {'wall ratio':>11s} {'CPU ratio':>10s}")
+    for name, r in rows.items():
+        key = "render" if name.startswith("render") else "svg" if name.startswith("svg") else None
+        b = baselines.get(key) if key else None
+        r["wall_ratio_vs_baseline"] = r["wall_s"] / b["wall_s"] if b else None
+        r["cpu_ratio_vs_baseline"] = r["cpu_s"] / b["cpu_s"] if b and b["cpu_s"] > 0 else None
+        wr, cr = r["wall_ratio_vs_baseline"], r["cpu_ratio_vs_baseline"]
+        print(
+            f"{name:44s} {r['wall_s']:8.3f} {r['cpu_s']:8.3f} "
+            f"{(f'{wr:.2f}x' if wr else '-'):>11s} {(f'{cr:.2f}x' if cr else '-'):>10s}"
+        )
+    print(
+        f"compare on an exact replay: max deviation {dev.get('max_deviation_mm', float('nan')):.4f} mm"
+    )
+    print("file sizes: " + ", ".join(f"{k} {v:.2f}" for k, v in sizes.items()))
+    out = {
+        "compare_max_deviation_mm": dev.get("max_deviation_mm"),
+        "points": n_pts,
+        "strokes": sum(len(l.strokes) for l in d.layers),
+        "repeats": repeats,
+        "quick": bool(args.quick),
+        "rows": rows,
+        "sizes": sizes,
+    }
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "export.json").write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main()

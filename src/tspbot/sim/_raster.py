@@ -1,0 +1,74 @@
+"""Rasterising pen strokes: anti-aliased round-capped lines per layer, multiplied like inks."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from tspbot.errors import ParameterError
+
+
+def lines_to_coverage(
+    polylines: Sequence[np.ndarray], width_px: float, shape: tuple[int, int], px_per_mm: float
+) -> np.ndarray:
+    """Ink coverage in [0, 1], shape (H, W) float32, of polylines (mm) drawn ``width_px`` wide."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
+
+    h, w = shape
+    # dpi 72: one point is one pixel, so linewidth (points) = width in pixels.
+    fig = Figure(figsize=(w / 72.0, h / 72.0), dpi=72)
+    canvas = FigureCanvasAgg(fig)
+    fig.patch.set_alpha(0.0)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.set_axis_off()
+    ax.patch.set_alpha(0.0)
+    ax.set_xlim(0, w)
+    ax.set_ylim(h, 0)
+    lines = [np.asarray(p, dtype=np.float64) * px_per_mm for p in polylines if len(p)]
+    # Agg draws nothing for zero-length lines: dots (a point, or all points equal) become discs
+    is_dot = [len(p) == 1 or not np.ptp(p, axis=0).any() for p in lines]
+    dots = np.array([p[0] for p, d in zip(lines, is_dot) if d]).reshape(-1, 2)
+    lines = [p for p, d in zip(lines, is_dot) if not d]
+    if len(dots):
+        ax.scatter(
+            dots[:, 0], dots[:, 1], s=max(width_px, 0.5) ** 2, c="k", marker="o", linewidths=0
+        )
+    if lines:
+        lc = LineCollection(
+            lines,
+            linewidths=max(width_px, 0.5),
+            colors="k",
+            capstyle="round",
+            joinstyle="round",
+            antialiaseds=True,
+        )
+        ax.add_collection(lc)
+    canvas.draw()
+    rgba = np.asarray(canvas.buffer_rgba())
+    if rgba.shape[:2] != (h, w):  # figure sizes round to whole pixels; pad/crop to be exact
+        out = np.zeros((h, w, 4), dtype=np.uint8)
+        hh, ww = min(h, rgba.shape[0]), min(w, rgba.shape[1])
+        out[:hh, :ww] = rgba[:hh, :ww]
+        rgba = out
+    return rgba[..., 3].astype(np.float32) / 255.0
+
+
+def multiply_layers(
+    coverages: Sequence[np.ndarray],
+    colors: Sequence[tuple[float, float, float]],
+    background: tuple[float, float, float] = (1.0, 1.0, 1.0),
+) -> np.ndarray:
+    """Subtractive composite: paper × Π (1 - a_k (1 - c_k)), shape (H, W, 3) float32 in [0, 1]."""
+    if len(coverages) != len(colors):
+        raise ParameterError("one colour per coverage layer is needed")
+    if not coverages:
+        raise ParameterError("no layers to composite")
+    out = np.empty(coverages[0].shape + (3,), dtype=np.float32)
+    out[:] = np.asarray(background, dtype=np.float32)
+    for a, c in zip(coverages, colors):
+        absorb = 1.0 - np.asarray(c, dtype=np.float32)
+        out *= 1.0 - a[..., None] * absorb
+    return out

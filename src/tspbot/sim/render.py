@@ -1,0 +1,180 @@
+"""Ink on paper: render a drawing (or replayed pen traces) to an RGB image.
+
+Each pen's strokes are drawn anti-aliased in its width into a coverage mask; the masks are then combined
+subtractively (each ink multiplies the light left by the paper and the inks under it), so that cyan over
+yellow gives green as it does with transparent inks on paper.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tspbot import fsutil
+from tspbot.drawing import Drawing, Pen
+from tspbot.errors import ParameterError
+from tspbot.export._bezier import stroke_polyline
+from tspbot.sim._raster import lines_to_coverage, multiply_layers
+
+__all__ = ["image_size", "render_drawing", "render_traces", "write_png"]
+
+_MM_PER_INCH = 25.4
+
+
+def resolution(dpi: float | None, px_per_mm: float | None) -> float:
+    """Pixels per mm from ``dpi`` or ``px_per_mm`` (one of them; default 150 dpi)."""
+    if px_per_mm is not None and dpi is not None:
+        raise ParameterError("give either dpi or px_per_mm, not both")
+    v = px_per_mm if px_per_mm is not None else (150.0 if dpi is None else dpi) / _MM_PER_INCH
+    if not (np.isfinite(v) and v > 0):
+        raise ParameterError(f"resolution must be positive, got {v!r} px/mm")
+    return float(v)
+
+
+def image_size(width_mm: float, height_mm: float, px_per_mm: float) -> tuple[int, int]:
+    """(H, W) in pixels of a canvas rendered at ``px_per_mm``."""
+    h, w = int(round(height_mm * px_per_mm)), int(round(width_mm * px_per_mm))  # noqa: RUF046
+    if h < 1 or w < 1:
+        raise ParameterError(
+            f"a {width_mm} x {height_mm} mm canvas at {px_per_mm:g} px/mm is empty"
+        )
+    if h * w > 200e6:
+        raise ParameterError(f"rendering {w} x {h} px is too large; lower dpi / px_per_mm")
+    return h, w
+
+
+def render_traces(
+    traces: Mapping[Pen, Sequence[np.ndarray]] | Sequence[tuple[Pen, Sequence[np.ndarray]]],
+    width_mm: float,
+    height_mm: float,
+    *,
+    dpi: float | None = None,
+    px_per_mm: float | None = None,
+    background: str | tuple[float, float, float] = "#ffffff",
+) -> np.ndarray:
+    """Render polylines per pen (canvas mm, y down) as ink on paper.
+
+    Parameters
+    ----------
+    traces : mapping or sequence of (Pen, list of ndarray (K, 2))
+        Per pen, in drawing order, the polylines it draws in mm.
+    width_mm, height_mm : float
+        Canvas size, mm.
+    dpi, px_per_mm : float, optional
+        Resolution (one of them; default 150 dpi).
+    background : str or tuple
+        Paper colour ``"#rrggbb"`` or sRGB floats in [0, 1].
+
+    Returns
+    -------
+    ndarray, shape (H, W, 3) uint8
+        sRGB image, row 0 at the top of the canvas.
+    """
+    ppm = resolution(dpi, px_per_mm)
+    shape = image_size(width_mm, height_mm, ppm)
+    items = list(traces.items()) if isinstance(traces, Mapping) else list(traces)
+    bg = (
+        Pen("paper", background).rgb
+        if isinstance(background, str)
+        else tuple(map(float, background))
+    )
+    if not items:
+        out = np.empty(shape + (3,), dtype=np.float32)
+        out[:] = bg
+    else:
+        cov = [lines_to_coverage(lines, pen.width_mm * ppm, shape, ppm) for pen, lines in items]
+        out = multiply_layers(cov, [pen.rgb for pen, _ in items], bg)
+    return np.clip(np.rint(out * 255.0), 0, 255).astype(np.uint8)
+
+
+def render_drawing(
+    drawing: Drawing,
+    *,
+    dpi: float | None = None,
+    px_per_mm: float | None = None,
+    background: str | tuple[float, float, float] = "#ffffff",
+    tolerance_mm: float | None = None,
+) -> np.ndarray:
+    """Render a :class:`~tspbot.drawing.Drawing` as ink on paper (the preview).
+
+    Parameters
+    ----------
+    drawing : Drawing
+        Strokes in canvas mm.
+    dpi, px_per_mm : float, optional
+        Resolution (one of them; default 150 dpi).
+    background : str or tuple
+        Paper colour.
+    tolerance_mm : float, optional
+        Bézier flattening tolerance, mm; default a quarter pixel.
+
+    Returns
+    -------
+    ndarray, shape (H, W, 3) uint8
+        H = round(height_mm · px/mm), W = round(width_mm · px/mm).
+    """
+    ppm = resolution(dpi, px_per_mm)
+    tol = 0.25 / ppm if tolerance_mm is None else tolerance_mm
+    traces = [
+        (layer.pen, [stroke_polyline(s, tol) for s in layer.strokes]) for layer in drawing.layers
+    ]
+    return render_traces(
+        traces, drawing.width_mm, drawing.height_mm, px_per_mm=ppm, background=background
+    )
+
+
+def write_png(image: np.ndarray, path: str | Path) -> Path:
+    """Write an (H, W, 3) or (H, W) uint8 image to ``path`` as PNG, atomically."""
+    import io
+
+    from PIL import Image
+
+    a = np.asarray(image)
+    if a.dtype != np.uint8 or a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (3, 4)):
+        raise ParameterError(
+            f"write_png needs an (H, W[, 3|4]) uint8 array, got {a.dtype} {a.shape}"
+        )
+    buf = io.BytesIO()
+    Image.fromarray(a).save(buf, format="PNG", optimize=False, compress_level=6)
+    return fsutil.write_bytes(path, buf.getvalue())
+
+
+def render(
+    source: Any,
+    *,
+    drawing: Drawing | None = None,
+    dpi: float | None = None,
+    px_per_mm: float | None = None,
+    background: str | tuple[float, float, float] = "#ffffff",
+) -> np.ndarray:
+    """Render a :class:`~tspbot.drawing.Drawing`, or replayed traces with the pens of ``drawing``.
+
+    ``source`` is a Drawing (see :func:`render_drawing`) or a replay result (anything with ``traces``:
+    pen name -> polylines in the drawing's mm), in which case ``drawing`` gives the pens and the canvas.
+    Returns an (H, W, 3) uint8 image.
+    """
+    if isinstance(source, Drawing):
+        return render_drawing(source, dpi=dpi, px_per_mm=px_per_mm, background=background)
+    traces = getattr(source, "traces", source)
+    if drawing is None or not isinstance(traces, Mapping):
+        raise ParameterError(
+            "render needs a Drawing, or traces (pen name -> polylines) and the drawing"
+        )
+    pens = {layer.pen.name: layer.pen for layer in drawing.layers}
+    unknown = sorted(set(traces) - set(pens))
+    if unknown:
+        raise ParameterError(
+            f"traces of pen(s) {', '.join(unknown)} that the drawing does not have"
+        )
+    items = [(pens[n], traces[n]) for n in pens if n in traces]
+    return render_traces(
+        items,
+        drawing.width_mm,
+        drawing.height_mm,
+        dpi=dpi,
+        px_per_mm=px_per_mm,
+        background=background,
+    )

@@ -1,0 +1,335 @@
+"""Replay a motion plan through forward kinematics and see what the pen tip draws.
+
+Each arm's joint trajectory goes through its robot model's FK (pen-tip pose in the URDF base frame), the
+base pose in the world (per sample for a mobile base) and the canvas frame. Where the plan says the pen
+is down *and* the tip lies within a contact tolerance of the canvas plane, the tip leaves ink: those
+stretches, in canvas mm, are the replayed drawing. Comparing them with the planned drawing gives the
+largest deviation (mm) and, rendered, the tone/colour fidelity against the input image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tspbot.drawing import Drawing, Pen
+from tspbot.errors import ParameterError
+from tspbot.export import _plan
+from tspbot.export._bezier import stroke_polyline
+from tspbot.sim._fidelity import fidelity
+from tspbot.sim._geometry import nearest_distance, stack_dense
+from tspbot.sim.render import render_traces, resolution
+
+__all__ = [
+    "ReplayResult",
+    "SimResult",
+    "compare",
+    "fidelity",
+    "placement_frame",
+    "replay",
+    "simulate",
+    "tip_in_canvas",
+]
+
+_UNKNOWN = "?"
+
+
+@dataclass
+class ReplayResult:
+    """What the pen tips drew.
+
+    Attributes
+    ----------
+    traces : dict of str to list of ndarray (K, 2)
+        Per pen name (``"?"`` where the plan does not say which pen), the inked polylines in canvas mm.
+    arms : dict of str to dict
+        Per arm: ``samples``, ``pen_down_samples``, ``contact_samples``, ``lifted_pen_down_samples`` (pen
+        down but the tip off the surface), ``unplanned_contact_samples`` (pen up but touching),
+        ``max_abs_z_pen_down_mm`` (tip height over the plane while drawing), ``duration_s``.
+    contact_tol_mm : float
+        The tolerance used.
+    """
+
+    traces: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    arms: dict[str, dict[str, Any]] = field(default_factory=dict)
+    contact_tol_mm: float = 0.5
+
+
+@dataclass
+class SimResult:
+    """A replay, its rendering and the figures that compare it with the plan."""
+
+    replay: ReplayResult
+    image: np.ndarray
+    stats: dict[str, Any]
+
+
+def tip_in_canvas(traj: Any, cell: Any, *, model: Any = None) -> np.ndarray:
+    """Pen-tip positions of a trajectory in the canvas frame, shape (T, 3), mm (z: height over surface)."""
+    t, q, _ = _plan.trajectory_arrays(traj)
+    model = model if model is not None else _plan.arm_model(traj, cell)
+    tip = np.asarray(model.fk(q), dtype=np.float64).reshape(len(t), 4, 4)
+    world = _plan.base_poses(traj, cell, len(t)) @ tip
+    c = _plan.canvas_pose(cell)
+    r, o = c[:3, :3], c[:3, 3]
+    return (world[:, :3, 3] - o) @ r * 1e3
+
+
+def placement_frame(placement: Any) -> tuple[float, float, float]:
+    """``(x0, y0, scale)``: canvas point (mm) = (x0, y0) + scale · drawing point (mm).
+
+    ``placement`` is a :class:`tspbot.cell.Placement` (its ``canvas`` rectangle and ``scale``), such a
+    tuple, or None (the drawing sits at the canvas origin at scale 1).
+    """
+    if placement is None:
+        return (0.0, 0.0, 1.0)
+    if isinstance(placement, (tuple, list)) and len(placement) == 3:
+        x0, y0, s = map(float, placement)
+    else:
+        rect, s = getattr(placement, "canvas", None), getattr(placement, "scale", None)
+        if rect is None or s is None:
+            raise ParameterError("placement must be a Placement (canvas, scale) or (x0, y0, scale)")
+        x0, y0, s = float(rect.x), float(rect.y), float(s)
+    if not (np.isfinite(s) and s > 0 and np.isfinite(x0) and np.isfinite(y0)):
+        raise ParameterError(
+            f"placement scale must be positive and offsets finite, got {(x0, y0, s)}"
+        )
+    return (x0, y0, s)
+
+
+def _pen_key(p: Any, drawing: Drawing | None) -> str:
+    if p is None:
+        return _UNKNOWN
+    is_index = isinstance(p, (int, np.integer)) and not isinstance(p, bool)
+    if drawing is not None and is_index and 0 <= int(p) < len(drawing.layers):
+        return drawing.layers[int(p)].pen.name
+    return str(getattr(p, "name", p))
+
+
+def replay(
+    plan: Any,
+    cell: Any,
+    *,
+    contact_tol_mm: float = 0.5,
+    drawing: Drawing | None = None,
+    models: dict[str, Any] | None = None,
+) -> ReplayResult:
+    """Replay every arm of ``plan`` in ``cell`` and collect the inked polylines.
+
+    Parameters
+    ----------
+    plan : MotionPlan or ArmTrajectory or sequence of them
+        Per arm ``t (T,)`` s, ``q (T, dof)`` rad, ``pen (T,)`` (1 = down), ``segments`` naming the pen.
+    cell : Cell
+        Robots' base poses and the canvas plane.
+    contact_tol_mm : float
+        The tip inks only within this distance of the plane (mm).
+    drawing : Drawing, optional
+        Resolves pens given by layer index to names.
+    models : dict, optional
+        Robot model per arm name (default: each trajectory's model, or loaded from the cell).
+
+    Returns
+    -------
+    ReplayResult
+    """
+    if not (np.isfinite(contact_tol_mm) and contact_tol_mm > 0):
+        raise ParameterError(f"contact_tol_mm must be a positive number, got {contact_tol_mm!r}")
+    out = ReplayResult(contact_tol_mm=float(contact_tol_mm))
+    for traj in _plan.arm_trajectories(plan):
+        arm = str(getattr(traj, "arm", f"arm{len(out.arms)}"))
+        t, _q, pen = _plan.trajectory_arrays(traj)
+        model = (models or {}).get(arm)
+        p = tip_in_canvas(traj, cell, model=model)
+        touching = np.abs(p[:, 2]) <= contact_tol_mm
+        down = pen == 1
+        ink = down & touching
+        pens = _plan.sample_pens(traj, t)
+        keys = np.array(
+            [_pen_key(x, drawing) for x in pens] if pens is not None else [_UNKNOWN] * len(t),
+            dtype=object,
+        )
+        # a run breaks where ink stops or the pen changes
+        brk = np.ones(len(t) + 1, dtype=bool)
+        if len(t) > 1:
+            brk[1:-1] = ~(ink[1:] & ink[:-1]) | (keys[1:] != keys[:-1])
+        starts = np.flatnonzero(brk[:-1] & ink)
+        cuts = np.flatnonzero(brk)  # brk[len(t)] is set, so every run has an end
+        ends = cuts[np.searchsorted(cuts, starts, side="right")]
+        for s, e in zip(starts, ends):
+            out.traces.setdefault(keys[s], []).append(p[s:e, :2].copy())
+        zd = np.abs(p[down, 2])
+        out.arms[arm] = {
+            "samples": len(t),
+            "pen_down_samples": int(down.sum()),
+            "contact_samples": int(ink.sum()),
+            "lifted_pen_down_samples": int((down & ~touching).sum()),
+            "unplanned_contact_samples": int((~down & touching).sum()),
+            "max_abs_z_pen_down_mm": float(zd.max()) if len(zd) else 0.0,
+            "duration_s": float(t[-1] - t[0]) if len(t) else 0.0,
+        }
+    return out
+
+
+def compare(
+    result: ReplayResult,
+    drawing: Drawing,
+    *,
+    placement: Any = None,
+    step_mm: float = 0.05,
+    tolerance_mm: float = 0.5,
+) -> dict[str, Any]:
+    """Deviation of the replayed ink from the planned drawing (canvas mm).
+
+    The drawing is first put where the placement put it on the canvas (see :func:`placement_frame`).
+
+    The planned strokes are sampled every ``step_mm`` (so distances are exact to ``step_mm / 2``), the
+    replayed polylines every ``4 · step_mm``; per pen, ``max_deviation_mm`` is the largest distance from
+    a replayed point to the planned curves of the same pen (to all pens where the pen is unknown) and
+    ``max_missing_mm`` the largest distance from a planned point to the replayed ink (ink that was
+    planned but not drawn). ``coverage`` is the share of planned samples within ``tolerance_mm`` of ink.
+    """
+    if not (np.isfinite(step_mm) and step_mm > 0):
+        raise ParameterError(f"step_mm must be positive, got {step_mm!r}")
+    x0, y0, sc = placement_frame(placement)
+    planned = {
+        layer.pen.name: stack_dense(
+            [stroke_polyline(s, step_mm / 4 / sc) * sc + (x0, y0) for s in layer.strokes], step_mm
+        )
+        for layer in drawing.layers
+    }
+    all_planned = np.vstack([v for v in planned.values() if len(v)] or [np.empty((0, 2))])
+    replayed = {k: stack_dense(v, 4 * step_mm) for k, v in result.traces.items()}
+    unknown = replayed.get(_UNKNOWN, np.empty((0, 2)))
+    per_pen: dict[str, dict[str, float]] = {}
+    devs, miss, n_cov, n_all = [], [], 0, 0
+    for name in sorted(set(planned) | set(replayed)):
+        # ink of an unknown pen is measured against every pen's curves, and counts for every pen
+        ref = all_planned if name == _UNKNOWN else planned.get(name, np.empty((0, 2)))
+        got = replayed.get(name, np.empty((0, 2)))
+        d = nearest_distance(got, ref)
+        devs.append(d)
+        entry = {
+            "max_deviation_mm": float(d.max()) if len(d) else 0.0,
+            "mean_deviation_mm": float(d.mean()) if len(d) else 0.0,
+        }
+        if name in planned:
+            m = nearest_distance(planned[name], np.vstack([got, unknown]))
+            covered = int(np.sum(m <= tolerance_mm))
+            entry["max_missing_mm"] = float(m.max()) if len(m) else 0.0
+            entry["coverage"] = covered / len(m) if len(m) else 1.0
+            miss.append(m)
+            n_cov += covered
+            n_all += len(m)
+        per_pen[name] = entry
+    alld = np.concatenate(devs) if devs else np.empty(0)
+    allm = np.concatenate(miss) if miss else np.empty(0)
+    return {
+        "max_deviation_mm": float(alld.max()) if len(alld) else 0.0,
+        "p99_deviation_mm": float(np.percentile(alld, 99)) if len(alld) else 0.0,
+        "mean_deviation_mm": float(alld.mean()) if len(alld) else 0.0,
+        "max_missing_mm": float(allm.max()) if len(allm) else 0.0,
+        "coverage": float(n_cov / n_all) if n_all else 1.0,
+        "step_mm": float(step_mm),
+        "per_pen": per_pen,
+    }
+
+
+def _default_blur_mm(drawing: Drawing) -> float:
+    """Mean spacing of the drawing's vertices, ``sqrt(area / n)`` (mm), at least 1 mm.
+
+    TSP art shows tone only at the scale of its point spacing, so that is the blur at which it is
+    compared with its input (as the stippling benchmarks do).
+    """
+    n = sum(layer.n_points for layer in drawing.layers)
+    if n == 0:
+        return 1.0
+    return max(1.0, float(np.sqrt(drawing.width_mm * drawing.height_mm / n)))
+
+
+def _block_mean(image: np.ndarray, k: int) -> np.ndarray:
+    """Mean over k x k pixel blocks (edge rows/columns that do not fill a block are dropped), float."""
+    a = np.asarray(image, dtype=np.float64) / (255.0 if image.dtype == np.uint8 else 1.0)
+    if k == 1:
+        return a
+    h, w = (a.shape[0] // k) * k, (a.shape[1] // k) * k
+    return a[:h, :w].reshape(h // k, k, w // k, k, -1).mean(axis=(1, 3))
+
+
+def simulate(
+    plan: Any,
+    cell: Any,
+    drawing: Drawing,
+    *,
+    placement: Any = None,
+    reference_rgb: np.ndarray | None = None,
+    dpi: float | None = None,
+    px_per_mm: float | None = None,
+    contact_tol_mm: float = 0.5,
+    step_mm: float = 0.05,
+    blur_mm: float | None = None,
+) -> SimResult:
+    """Replay, render (``sim.png``) and compare in one call.
+
+    Parameters
+    ----------
+    plan, cell
+        As for :func:`replay`.
+    drawing : Drawing
+        The planned drawing: pens (colours, widths), canvas size, and the curves to compare with.
+    placement : Placement or (x0, y0, scale), optional
+        Where the drawing lies on the canvas plane (:func:`placement_frame`). The image is rendered in
+        the drawing's frame, pixel for pixel like the preview, but with each pen's physical width: a
+        drawing enlarged by ``scale`` on the canvas shows lines ``scale`` times thinner than the preview.
+    reference_rgb : ndarray (H, W, 3), optional
+        The input image (float in [0, 1] or uint8) covering the canvas, for tone/colour fidelity.
+    dpi, px_per_mm : float, optional
+        Rendering resolution (default 150 dpi).
+    contact_tol_mm, step_mm
+        See :func:`replay` and :func:`compare`.
+    blur_mm : float, optional
+        Gaussian sigma (mm, drawing frame) of the fidelity comparison; default the mean spacing of the
+        drawing's vertices ``sqrt(area / n)``, at least 1 mm.
+
+    Returns
+    -------
+    SimResult
+        ``image`` (H, W, 3) uint8; ``stats`` with the comparison, per-arm figures and, with a reference,
+        ``fidelity`` (``psnr_tone``, ``ssim_tone``, ``delta_e_mean``, ``delta_e_p95``).
+    """
+    res = replay(plan, cell, contact_tol_mm=contact_tol_mm, drawing=drawing)
+    ppm = resolution(dpi, px_per_mm)
+    pens = {layer.pen.name: layer.pen for layer in drawing.layers}
+    fallback = drawing.layers[0].pen if drawing.layers else Pen("ink", "#000000", 0.3)
+    order = [n for n in pens if n in res.traces] + [n for n in res.traces if n not in pens]
+    x0, y0, sc = placement_frame(placement)
+    items = []
+    for n in order:
+        pen = pens.get(n, Pen(n if n != _UNKNOWN else "unknown", fallback.color, fallback.width_mm))
+        # back into drawing mm; a pen's physical width is width_mm on the canvas
+        items.append(
+            (
+                Pen(pen.name, pen.color, pen.width_mm / sc),
+                [(p - (x0, y0)) / sc for p in res.traces[n]],
+            )
+        )
+    image = render_traces(items, drawing.width_mm, drawing.height_mm, px_per_mm=ppm)
+    stats: dict[str, Any] = {
+        "deviation": compare(res, drawing, placement=placement, step_mm=step_mm),
+        "arms": res.arms,
+        "contact_tol_mm": res.contact_tol_mm,
+        "placement": {"x0_mm": x0, "y0_mm": y0, "scale": sc},
+    }
+    stats["max_deviation_mm"] = stats["deviation"]["max_deviation_mm"]
+    if reference_rgb is not None:
+        blur = _default_blur_mm(drawing) if blur_mm is None else float(blur_mm)
+        if not (np.isfinite(blur) and blur > 0):
+            raise ParameterError(f"blur_mm must be a positive number of mm, got {blur_mm!r}")
+        # compared blurred, so 2 px per blur sigma suffice: block-average down to that first
+        k = max(1, min(int(blur * ppm / 2.0), min(image.shape[:2]) // 64))
+        small = _block_mean(image, k)
+        stats["fidelity"] = fidelity(reference_rgb, small, sigma_px=blur * ppm / k)
+        stats["fidelity"]["blur_mm"] = blur
+    return SimResult(res, image, stats)
