@@ -18,6 +18,16 @@ from typing import IO, Any
 __all__ = ["atomic_open", "write_bytes", "write_text", "write_json", "atomic_dir"]
 
 
+def _read_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+# Read once at import: os.umask can only be read by setting it, which would race with threads.
+_UMASK = _read_umask()
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs: Any) -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; rename it onto ``path`` only if the block succeeds."""
@@ -25,6 +35,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", **kwargs: Any) ->
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.close(fd)
+    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual permissions
     try:
         with open(tmp, mode, **kwargs) as fh:
             yield fh
@@ -72,24 +83,25 @@ def write_json(path: str | os.PathLike[str], obj: Any, *, indent: int | None = 2
 
 @contextlib.contextmanager
 def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Build a directory in a temporary sibling and move it onto ``path`` when the block succeeds.
+    """Build a directory in a hidden staging folder and move it onto ``path`` when the block succeeds.
 
-    An existing directory at ``path`` is replaced only after the new one is complete.
+    The yielded directory already has ``path``'s name (tools such as ROS 2 bag writers name files
+    after their directory). An existing directory at ``path`` is replaced only after the new one is
+    complete; on failure nothing at ``path`` changes and the staging folder is removed.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent))
+    stage = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent))
+    os.chmod(stage, 0o777 & ~_UMASK)
+    tmp = stage / path.name
+    tmp.mkdir(mode=0o777 & ~_UMASK)
     try:
         yield tmp
         if path.exists():
-            old = path.with_name(f".{path.name}.old")
-            if old.exists():
-                shutil.rmtree(old)
+            old = stage / ".old"
             os.replace(path, old)
             os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)

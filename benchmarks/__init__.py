@@ -1,0 +1,1 @@
+"""TSP-Bot benchmarks: `python -m benchmarks [STAGE ...] [--quick]` (see README)."""

@@ -1,0 +1,38 @@
+"""Shared fixtures: the location of ../shared (optional) and small test images."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def shared_dir() -> Path | None:
+    """``../shared`` beside the checkout, or ``$TSPBOT_SHARED``; ``None`` when absent."""
+    env = os.environ.get("TSPBOT_SHARED")
+    cand = Path(env) if env else REPO.parent / "shared"
+    return cand if cand.is_dir() else None
+
+
+@pytest.fixture
+def shared() -> Path:
+    d = shared_dir()
+    if d is None:
+        pytest.skip("../shared (the project's reference data) is not present beside the checkout")
+    return d
+
+
+@pytest.fixture
+def small_rgb() -> np.ndarray:
+    """A 48 x 64 colour test image: a dark-to-light ramp with a coloured disc."""
+    h, w = 48, 64
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = np.ones((h, w, 3))
+    img *= (0.2 + 0.8 * xx / (w - 1))[..., None]
+    disc = (yy - 24) ** 2 + (xx - 20) ** 2 < 12**2
+    img[disc] = [0.9, 0.2, 0.1]
+    return img
