@@ -1,0 +1,402 @@
+"""Implementation of :mod:`tspbot.motion.job`: the timeline builder and the per-pen motion."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from tspbot.errors import IKError
+
+from . import toolchange as tc
+from .timing import TimedPath, ptp, time_path
+from .trajectory import Event, GripperEvent, Segment
+from .validate import polyline_distance
+
+
+@dataclass(frozen=True)
+class Options:
+    speed_scale: float
+    accel_scale: float
+    grid_factor: int
+    lift_m: float
+    travel_m: float
+    hop_m: float
+    step_m: float
+    gripper_s: float
+    pause_s: float
+    base_speed_m_s: float
+    base_settle_s: float
+    dt: float
+    heights: dict[str, float]
+    path_tol_m: float = 5e-5
+
+
+class Timeline:
+    """Appends timed pieces to one arm's samples on the plan clock."""
+
+    def __init__(self, q0: np.ndarray, region: int = 0) -> None:
+        self.t = [np.zeros(1)]
+        self.q = [np.asarray(q0, float)[None, :].copy()]
+        self.qd = [np.zeros((1, len(q0)))]
+        self.n = 1
+        self.t_end = 0.0
+        self.q_end = np.asarray(q0, float).copy()
+        self.region = region
+        self.segments: list[Segment] = []
+        self.gripper: list[GripperEvent] = []
+        self.events: list[Event] = []
+        self.layer_s: dict[str, float] = {}
+        self.other_s = 0.0
+
+    def _account(self, layer: str | None, dur: float) -> None:
+        if layer is None:
+            self.other_s += dur
+        else:
+            self.layer_s[layer] = self.layer_s.get(layer, 0.0) + dur
+
+    def add(self, tp: TimedPath, kind: str, *, pen: int = 0, stroke: int = -1, layer: str | None = None) -> None:
+        """Append a timed piece that starts where the timeline ends."""
+        if np.max(np.abs(tp.q[0] - self.q_end)) > 1e-6:
+            raise IKError(f"internal: {kind} piece starts {np.max(np.abs(tp.q[0] - self.q_end)):.2e} rad "
+                          f"away from where the arm is")
+        if tp.duration <= 0.0:
+            return
+        i0 = self.n - 1
+        t0 = self.t_end
+        self.t.append(tp.t[1:] + t0)
+        self.q.append(tp.q[1:])
+        self.qd.append(tp.qd[1:])
+        self.n += len(tp.t) - 1
+        self.t_end = t0 + tp.duration
+        self.q_end = tp.q[-1].copy()
+        self.segments.append(Segment(kind, t0, self.t_end, pen, stroke, i0, self.n - 1, layer, self.region))
+        self._account(layer, tp.duration)
+
+    def hold(self, duration: float, kind: str, *, layer: str | None = None, account: bool = True) -> None:
+        """Stay still for ``duration`` s (one more sample at the end).
+
+        ``account=False`` for waiting while another arm works: that time is already the other arm's.
+        """
+        if duration <= 0.0:
+            return
+        i0 = self.n - 1
+        t0 = self.t_end
+        self.t.append(np.array([t0 + duration]))
+        self.q.append(self.q_end[None, :].copy())
+        self.qd.append(np.zeros((1, len(self.q_end))))
+        self.n += 1
+        self.t_end = t0 + duration
+        self.segments.append(Segment(kind, t0, self.t_end, 0, -1, i0, self.n - 1, layer, self.region))
+        if account:
+            self._account(layer, duration)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        t = np.concatenate(self.t)
+        q = np.concatenate(self.q)
+        qd = np.concatenate(self.qd)
+        pen = np.zeros(len(t), np.int8)
+        base = np.zeros(len(t), np.int32)
+        for s in self.segments:
+            base[s.i0 : s.i1 + 1] = s.region
+        for s in self.segments:
+            if s.pen:
+                pen[s.i0 : s.i1 + 1] = 1
+        return t, q, qd, pen, base
+
+
+def _translate(poses: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    out = np.array(poses, float, copy=True)
+    out[..., :3, 3] += offset
+    return out
+
+
+def _line(T0: np.ndarray, T1: np.ndarray, step_m: float) -> np.ndarray:
+    """Poses from T0 to T1: positions on the straight line, orientation turned about the common tool z."""
+    d = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
+    n = max(int(np.ceil(d / step_m)), 1)
+    Rrel = T0[:3, :3].T @ T1[:3, :3]
+    yaw = float(np.arctan2(Rrel[1, 0], Rrel[0, 0]))
+    f = np.linspace(0.0, 1.0, n + 1)
+    out = np.repeat(T0[None], n + 1, axis=0)
+    out[:, :3, 3] = T0[:3, 3] + f[:, None] * (T1[:3, 3] - T0[:3, 3])
+    c, s = np.cos(f * yaw), np.sin(f * yaw)
+    Rz = np.zeros((n + 1, 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    out[:, :3, :3] = T0[:3, :3] @ Rz
+    return out
+
+
+def follow(robot, poses: np.ndarray, q0: np.ndarray, *, free_yaw: bool, what: str) -> np.ndarray:
+    """Joint path for ``poses`` starting from ``q0``; its first sample is exactly ``q0``."""
+    try:
+        res = robot.follow(poses, q0, free_yaw=free_yaw)
+    except IKError as e:
+        raise IKError(f"{what}: {e}") from None
+    q = np.array(res.q, float, copy=True)
+    return q
+
+
+# A C2 joint spline through a polyline corner rounds it off by about 0.08 x (segment length) x (turn angle
+# in rad): 0.13 mm at 90 deg with 1 mm steps. Corners where that would exceed half the 0.1 mm path
+# tolerance are drawn as a stop at the corner instead (the spline then passes exactly through it).
+CORNER_MM_RAD = 0.6
+
+
+def split_at_corners(q: np.ndarray, poses: np.ndarray) -> list[np.ndarray]:
+    """Split a stroke's joint path where the pen path turns too sharply for its sample spacing.
+
+    A vertex is a corner when (turn angle in rad) x (shorter adjacent segment in mm) exceeds
+    :data:`CORNER_MM_RAD` (about 35 deg at 1 mm spacing).
+    """
+    p = poses[:, :3, 3]
+    d = np.diff(p, axis=0)
+    L = np.linalg.norm(d, axis=1)
+    ok = L > 1e-12
+    d, L, idx = d[ok], L[ok], np.flatnonzero(ok)
+    if len(d) < 2:
+        return [q]
+    u = d / L[:, None]
+    ang = np.arccos(np.clip(np.einsum("ij,ij->i", u[:-1], u[1:]), -1.0, 1.0))
+    short = np.minimum(L[:-1], L[1:]) * 1000.0
+    corners = idx[1:][ang * short > CORNER_MM_RAD]  # vertex index where the turn happens
+    cuts = [0, *corners.tolist(), len(q) - 1]
+    return [q[a : b + 1] for a, b in itertools.pairwise(cuts) if b > a]
+
+
+def follow_any(robot, poses: np.ndarray, q0: np.ndarray, *, what: str) -> np.ndarray:
+    """Follow ``poses`` near ``q0``; if that branch cannot, let the robot pick the best branch."""
+    try:
+        return follow(robot, poses, q0, free_yaw=True, what=what)
+    except IKError:
+        return follow(robot, poses, None, free_yaw=True, what=what)
+
+
+def unwrap_to(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Shift each joint of a path ``q`` (K, dof) by whole turns to start nearest ``ref``, within limits.
+
+    The same poses, but no joint makes a needless full turn on the way from ``ref`` (revolute joints
+    with +-360 deg limits have two equivalent values for every angle).
+    """
+    q = np.array(q, float, copy=True)
+    for j in range(q.shape[1]):
+        k = np.round((ref[j] - q[0, j]) / (2 * np.pi))
+        for kk in (k, k - np.sign(k)):
+            if kk == 0:
+                break
+            cand = q[:, j] + 2 * np.pi * kk
+            if cand.min() >= lower[j] and cand.max() <= upper[j]:
+                q[:, j] = cand
+                break
+    return q
+
+
+def wrap_centre(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Each joint of one configuration moved by whole turns towards 0 while within the limits."""
+    q = np.array(q, float, copy=True)
+    w = (q + np.pi) % (2 * np.pi) - np.pi
+    ok = (w >= lower) & (w <= upper)
+    q[ok] = w[ok]
+    return q
+
+
+def _ik_near(robot, pose: np.ndarray, seed: np.ndarray, what: str) -> np.ndarray:
+    sols = np.asarray(robot.ik(pose, seed), float).reshape(-1, int(robot.dof))
+    if len(sols) == 0:
+        raise IKError(f"{what}: pose at {np.round(pose[:3, 3], 3).tolist()} m is out of reach")
+    return sols[0]
+
+
+class ArmPlanner:
+    """Builds the motion of one arm: tool changes, strokes, travel, parking."""
+
+    def __init__(self, robot, name: str, timeline: Timeline, opts: Options, canvas: np.ndarray,
+                 canvas_size_mm: tuple[float, float] | None = None) -> None:
+        self.robot = robot
+        self.name = name
+        self.tl = timeline
+        self.o = opts
+        self.canvas = canvas  # (R, 4, 4) canvas frame in the base frame per region
+        self.normals = canvas[:, :3, 2].copy()
+        self.size_m = (np.inf, np.inf) if canvas_size_mm is None else (canvas_size_mm[0] * 1e-3,
+                                                                      canvas_size_mm[1] * 1e-3)
+        self.planned: list[np.ndarray] = []
+        self.n_strokes = 0
+        self.height = opts.travel_m  # current pen height above the canvas after a lift (m)
+
+    # --- primitive moves ---------------------------------------------------------------------
+    def time(self, q: np.ndarray) -> TimedPath:
+        return time_path(self.robot, q, speed_scale=self.o.speed_scale, accel_scale=self.o.accel_scale,
+                         grid_factor=self.o.grid_factor)
+
+    def move_joint(self, q1: np.ndarray, kind: str, *, layer: str | None) -> None:
+        tp = ptp(self.tl.q_end, q1, self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale, dt=self.o.dt)
+        self.tl.add(tp, kind, layer=layer)
+
+    def move_path(self, q: np.ndarray, kind: str, *, layer: str | None, pen: int = 0, stroke: int = -1) -> None:
+        q = np.asarray(q, float)
+        gap = float(np.max(np.abs(q[0] - self.tl.q_end)))
+        if gap > 1e-9:
+            # the path solver picked a slightly different yaw at the start: turn in place first
+            self.move_joint(q[0], kind if kind != "draw" else "approach", layer=layer)
+            q = q.copy()
+            q[0] = self.tl.q_end
+        self.tl.add(self.time(q), kind, pen=pen, stroke=stroke, layer=layer)
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        return np.asarray(self.robot.fk(np.asarray(q, float)), float)
+
+    # --- tool changes -------------------------------------------------------------------------
+    def toolchange(self, dock: np.ndarray, ops: list[tc.ToolOp], pen: str, *, first_to_ready: bool) -> None:
+        h = self.o.heights
+        if first_to_ready:
+            ready = tc.stage_pose(dock, h["ready"])
+            self.clear_ptp(_ik_near(self.robot, ready, self.tl.q_end, f"tool change {pen!r}, ready pose"),
+                           self.tl.region, "toolchange", layer=pen)
+        for op in ops:
+            if op.kind == "grip":
+                self.tl.gripper.append(GripperEvent(self.tl.t_end, op.command, pen, op.stage))
+                self.tl.hold(self.o.gripper_s, "toolchange", layer=pen)
+                continue
+            poses = tc.line_poses(dock, op.h0, op.h1, self.o.step_m)
+            q = follow(self.robot, poses, self.tl.q_end, free_yaw=False, what=f"tool change {pen!r}, {op.stage}")
+            self.move_path(q, "toolchange", layer=pen)
+
+    # --- drawing --------------------------------------------------------------------------------
+    def verified_pieces(self, q: np.ndarray, poses: np.ndarray) -> list[TimedPath]:
+        """Timed pieces of a stroke whose pen tip (FK of every sample) stays within the path tolerance.
+
+        The stroke is cut at sharp corners first; a piece whose joint spline still strays from the
+        planned polyline is cut again at the waypoint nearest to its worst sample (each piece starts and
+        ends at rest, passing exactly through its end waypoints), until it complies.
+        """
+        p = poses[:, :3, 3]
+        out: list[TimedPath] = []
+        todo = []
+        start = 0
+        for piece in split_at_corners(q, poses):
+            todo.append((start, start + len(piece) - 1))
+            start += len(piece) - 1
+        todo.reverse()
+        while todo:
+            a, b = todo.pop()
+            tp = self.time(q[a : b + 1])
+            if b - a >= 2 and len(tp.t) > 2:
+                tip = self.fk(tp.q)[:, :3, 3]
+                d = polyline_distance(tip, p[a : b + 1])
+                k = int(np.argmax(d))
+                if d[k] > self.o.path_tol_m:
+                    c = a + int(np.argmin(np.linalg.norm(p[a : b + 1] - tip[k], axis=1)))
+                    c = min(max(c, a + 1), b - 1)
+                    todo.append((c, b))
+                    todo.append((a, c))
+                    continue
+            out.append(tp)
+        return out
+
+    def clear_ptp(self, q1: np.ndarray, region: int, kind: str, *, layer: str | None) -> None:
+        """Joint move to ``q1`` that stays clear of the canvas: via a high point when the line dips."""
+        tp = ptp(self.tl.q_end, q1, self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale, dt=self.o.dt)
+        if self.min_height(tp.q, region) >= 0.5 * self.o.lift_m:
+            self.tl.add(tp, kind, layer=layer)
+            return
+        C = self.canvas[region]
+        a, b = self.fk(self.tl.q_end), self.fk(q1)
+        for extra in (0.05, 0.1, 0.2, 0.35):
+            lift_a = _translate(a, max(extra, 0.0) * C[:3, 2])
+            lift_b = _translate(b, max(extra, 0.0) * C[:3, 2])
+            try:
+                qa = follow(self.robot, _line(a, lift_a, self.o.step_m), self.tl.q_end, free_yaw=True, what="")
+                qb = follow(self.robot, _line(b, lift_b, self.o.step_m), q1, free_yaw=True, what="")
+            except IKError:
+                continue
+            mid = ptp(qa[-1], qb[-1], self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale, dt=self.o.dt)
+            if self.min_height(mid.q, region) >= 0.5 * self.o.lift_m:
+                qa[0], qb[0] = self.tl.q_end, q1
+                self.move_path(qa, kind, layer=layer)
+                self.tl.add(mid, kind, layer=layer)
+                self.move_path(qb[::-1].copy(), kind, layer=layer)
+                return
+        # a branch change: through a hub high above the middle of the canvas, on either end's branch
+        size = [v if np.isfinite(v) else 0.2 for v in self.size_m]
+        hub = b.copy()
+        hub[:3, 3] = C[:3, 3] + 0.5 * size[0] * C[:3, 0] + 0.5 * size[1] * C[:3, 1] + 0.3 * C[:3, 2]
+        for seed in (q1, self.tl.q_end):
+            sols = np.asarray(self.robot.ik(hub, seed), float).reshape(-1, int(self.robot.dof))
+            if not len(sols):
+                continue
+            legs = [ptp(self.tl.q_end, sols[0], self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale,
+                        dt=self.o.dt)]
+            legs.append(ptp(sols[0], q1, self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale,
+                            dt=self.o.dt))
+            if all(self.min_height(leg.q, region) >= 0.5 * self.o.lift_m for leg in legs):
+                for leg in legs:
+                    self.tl.add(leg, kind, layer=layer)
+                return
+        raise IKError(f"arm {self.name}: no joint move between {np.round(a[:3, 3], 3).tolist()} and "
+                      f"{np.round(b[:3, 3], 3).tolist()} m keeps the pen off the canvas")
+
+    def min_height(self, q: np.ndarray, region: int) -> float:
+        """Lowest pen-tip height (m) above the canvas along joint samples ``q`` (where over the canvas)."""
+        C = self.canvas[region]
+        rel = self.fk(q)[:, :3, 3] - C[:3, 3]
+        x, y, z = rel @ C[:3, 0], rel @ C[:3, 1], rel @ C[:3, 2]
+        m = 0.01  # 10 mm around the sheet
+        over = (x > -m) & (x < self.size_m[0] + m) & (y > -m) & (y < self.size_m[1] + m)
+        return float(np.min(z[over])) if over.any() else np.inf
+
+    def draw_strokes(self, strokes: list[np.ndarray], pen: str, region: int, *, from_far: bool) -> None:
+        """Draw ``strokes`` (pen-tip poses (N, 4, 4), base frame) in order; the arm ends lifted."""
+        n_up = self.normals[region]
+        for k, poses in enumerate(strokes):
+            poses = np.asarray(poses, float)
+            sid = self.n_strokes
+            self.n_strokes += 1
+            self.planned.append(poses[:, :3, 3].copy())
+            far = k == 0 and from_far
+            h = self.o.travel_m if far else self.height
+            top_pose = _translate(poses[0], h * n_up)
+            chain = None
+            if not far:
+                # Cartesian hop at the current height, descent, stroke: all continuous from here
+                try:
+                    here = self.fk(self.tl.q_end)
+                    top_pose[:3, :3] = here[:3, :3]
+                    q_t = follow(self.robot, _line(here, top_pose, self.o.step_m), self.tl.q_end,
+                                 free_yaw=True, what="")
+                    q_d = follow(self.robot, _line(self.fk(q_t[-1]), _translate(self.fk(q_t[-1]), -h * n_up),
+                                                   self.o.step_m), q_t[-1], free_yaw=True, what="")
+                    q_s = follow(self.robot, poses, q_d[-1], free_yaw=True, what="")
+                    chain = (q_t, q_d, q_s)
+                except IKError:
+                    chain = None
+            if chain is None:
+                # stroke first (any branch), descent built upwards from it, joint move to its top
+                q_s = follow_any(self.robot, poses, self.tl.q_end, what=f"pen {pen!r}, stroke {sid}")
+                q_s = unwrap_to(q_s, self.tl.q_end, np.asarray(self.robot.lower), np.asarray(self.robot.upper))
+                contact = self.fk(q_s[0])
+                q_up = follow(self.robot, _line(contact, _translate(contact, h * n_up), self.o.step_m), q_s[0],
+                              free_yaw=True, what=f"pen {pen!r}, stroke {sid} approach")
+                q_up[0] = q_s[0]
+                q_d = q_up[::-1].copy()
+                self.clear_ptp(q_d[0], region, "travel", layer=pen)
+            else:
+                q_t, q_d, q_s = chain
+                self.move_path(q_t, "travel", layer=pen)
+            self.move_path(q_d, "approach", layer=pen, stroke=sid)
+            if np.max(np.abs(q_s[0] - self.tl.q_end)) > 1e-9:
+                self.move_joint(q_s[0], "approach", layer=pen)
+            q_s = q_s.copy()
+            q_s[0] = self.tl.q_end
+            for tp in self.verified_pieces(q_s, poses):
+                self.tl.add(tp, "draw", pen=1, stroke=sid, layer=pen)
+            # lift: a short hop to the next stroke stays low, anything else goes to travel height
+            nxt = strokes[k + 1][0, :3, 3] if k + 1 < len(strokes) else None
+            hop = nxt is not None and np.linalg.norm(nxt - poses[-1, :3, 3]) <= self.o.hop_m
+            h = self.o.lift_m if hop else self.o.travel_m
+            here = self.fk(self.tl.q_end)
+            q = follow(self.robot, _line(here, _translate(here, h * n_up), self.o.step_m), self.tl.q_end,
+                       free_yaw=True, what=f"pen {pen!r}, stroke {sid} lift")
+            self.move_path(q, "lift", layer=pen, stroke=sid)
+            self.height = h

@@ -1,0 +1,459 @@
+"""The drawing job: per-pen tool changes, strokes, travel and parking, timed, for every arm of a cell.
+
+:func:`plan_motion` turns a :class:`tspbot.cell.Placement` into a :class:`MotionPlan`; it only converts
+the placement into :class:`ArmTask` objects (in :func:`tasks_from_placement`, the one place that knows the
+placement's fields) and calls :func:`plan_tasks`, which does the work:
+
+- **Order.** Each pen is drawn by one arm; :func:`assign_pens` picks the arm where a pen is available on
+  several (balancing the arms' drawing time), and orders the work as one block per arm in layer order, so
+  that every pen is picked and put back exactly once and the arms hand over once per block. The arms share
+  the canvas, so they work one at a time: the idle arm waits at its park pose (beside its docks, clear of
+  the canvas) and the total time is the sum of the arms' work.
+- **Per pen.** Pick it from its dock (:mod:`tspbot.motion.toolchange`), then for each stroke: move above
+  its first point (travel height, or the lower lift height for a short hop), descend along the canvas
+  normal to contact, follow the stroke with the pen down, lift; finally put the pen back. A pen without a
+  dock (fixed tool) gets a ``pause`` event asking the operator to change it.
+- **Mobile base.** Strokes are grouped by region; the arm parks while the base moves (``base_move``),
+  its duration estimated from the base speed plus a settle time.
+- **Timing.** Every Cartesian piece is joint-space IK (``robot.follow``) timed by
+  :func:`tspbot.motion.timing.time_path`, rest to rest; joint moves are :func:`~tspbot.motion.timing.ptp`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tspbot.errors import IKError, ParameterError
+
+from . import toolchange as tc
+from ._job import ArmPlanner, Options, Timeline, _ik_near, _translate, wrap_centre
+from .trajectory import ArmTrajectory, Event, MotionPlan
+
+__all__ = ["ArmTask", "PenTask", "assign_pens", "plan_motion", "plan_tasks", "tasks_from_placement"]
+
+
+@dataclass
+class PenTask:
+    """What one arm draws with one pen.
+
+    Attributes
+    ----------
+    pen : str
+        Pen (layer) name.
+    layer : int
+        Layer index in the drawing (drawing order).
+    strokes : list of ndarray, shape (N, 4, 4)
+        Pen-tip poses at contact in the arm's base frame (m), tool z into the canvas, in drawing order.
+    regions : list of int
+        Base pose index of each stroke (all 0 for a fixed arm).
+    dock : ndarray, shape (4, 4), or None
+        Seated pen-tip pose of the pen's dock in the arm's base frame (m), z up; None for a fixed tool.
+    canvas_mm : list of ndarray, shape (N, 2), optional
+        Canvas points (mm) of each stroke.
+    """
+
+    pen: str
+    layer: int
+    strokes: list[np.ndarray]
+    regions: list[int] = field(default_factory=list)
+    dock: np.ndarray | None = None
+    canvas_mm: list[np.ndarray] | None = None
+
+    def __post_init__(self) -> None:
+        self.strokes = [np.asarray(s, float) for s in self.strokes if len(s)]
+        if not self.regions:
+            self.regions = [0] * len(self.strokes)
+        if len(self.regions) != len(self.strokes):
+            raise ParameterError(f"pen {self.pen!r}: {len(self.regions)} region indices for "
+                                 f"{len(self.strokes)} strokes")
+        for s in self.strokes:
+            if s.ndim != 3 or s.shape[1:] != (4, 4) or not np.all(np.isfinite(s)):
+                raise ParameterError(f"pen {self.pen!r}: strokes must be finite (N, 4, 4) pose arrays")
+
+    @property
+    def length_m(self) -> float:
+        """Total pen-down path length (m)."""
+        return float(sum(np.linalg.norm(np.diff(s[:, :3, 3], axis=0), axis=1).sum() for s in self.strokes))
+
+
+@dataclass
+class ArmTask:
+    """One arm, its robot model and the pens it can draw.
+
+    Attributes
+    ----------
+    arm : str
+    robot : RobotModel
+        ``dof``, ``joint_names``, ``lower``/``upper``/``vmax``/``amax``, ``fk``, ``ik``, ``follow``.
+    pens : list of PenTask
+    canvas_in_base : ndarray, shape (R, 4, 4)
+        Canvas frame in the arm's base frame per region (m), z out of the surface.
+    base_poses : ndarray, shape (R, 4, 4), optional
+        Base pose in the world per region (mobile arms); identity otherwise.
+    park_q : ndarray, shape (dof,), optional
+        Where the arm waits; default the ready pose above its first dock, or 0.15 m above the middle of
+        its first stroke when it has no dock.
+    """
+
+    arm: str
+    robot: Any
+    pens: list[PenTask]
+    canvas_in_base: np.ndarray
+    base_poses: np.ndarray | None = None
+    park_q: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.canvas_in_base = np.asarray(self.canvas_in_base, float).reshape(-1, 4, 4)
+        if self.base_poses is None:
+            self.base_poses = np.repeat(np.eye(4)[None], len(self.canvas_in_base), axis=0)
+        self.base_poses = np.asarray(self.base_poses, float).reshape(-1, 4, 4)
+
+
+def assign_pens(
+    costs: Mapping[str, Mapping[str, float]],
+    layer_order: Sequence[str],
+    arms: Sequence[str],
+    *,
+    keep_layer_order: bool = False,
+) -> list[tuple[str, str]]:
+    """Choose an arm for every pen and the order of the work.
+
+    Parameters
+    ----------
+    costs : mapping pen -> (mapping arm -> estimated seconds)
+        The arms that can draw each pen (those with its strokes and, for a gripper cell, its dock) and
+        an estimate of how long it takes there.
+    layer_order : sequence of str
+        Pens in drawing order.
+    arms : sequence of str
+        Arm names, in the cell's order.
+    keep_layer_order : bool
+        Draw the pens strictly in layer order (inks overlap in that order), at the cost of more
+        hand-overs between the arms when their pens alternate; the arm choice is the same.
+
+    Returns
+    -------
+    list of (arm, pen)
+        One block of consecutive pens per arm (every pen picked once: the fewest tool changes and one
+        hand-over per block), arms ordered by their first layer. Among contiguous splits of the layer
+        order the one with the smallest largest block wins (balance); when no contiguous split respects
+        the arms' availability, each pen goes to the least-loaded arm that can draw it.
+    """
+    pens = [p for p in layer_order if p in costs]
+    for p in pens:
+        if not costs[p]:
+            raise ParameterError(f"pen {p!r} cannot be drawn by any arm")
+    if not pens:
+        return []
+    arms = list(arms)
+    best: tuple[float, list[str]] | None = None
+    if len(arms) == 2:
+        for a, b in ((arms[0], arms[1]), (arms[1], arms[0])):
+            for k in range(len(pens) + 1):
+                blocks = [a] * k + [b] * (len(pens) - k)
+                if all(blocks[i] in costs[p] for i, p in enumerate(pens)):
+                    load = {a: 0.0, b: 0.0}
+                    for arm, p in zip(blocks, pens):
+                        load[arm] += costs[p][arm]
+                    score = max(load.values())
+                    if best is None or score < best[0] - 1e-9:
+                        best = (score, blocks)
+    if best is not None:
+        chosen = dict(zip(pens, best[1]))
+    else:
+        load = {a: 0.0 for a in arms}
+        chosen = {}
+        for p in sorted(pens, key=lambda p: -max(costs[p].values())):  # longest first
+            arm = min(costs[p], key=lambda a: (load.get(a, 0.0) + costs[p][a], arms.index(a) if a in arms else 0))
+            chosen[p] = arm
+            load[arm] = load.get(arm, 0.0) + costs[p][arm]
+    if keep_layer_order:
+        return [(chosen[p], p) for p in pens]
+    first = {a: min((i for i, p in enumerate(pens) if chosen[p] == a), default=len(pens)) for a in set(chosen.values())}
+    out = []
+    for a in sorted(first, key=first.get):
+        out += [(a, p) for p in pens if chosen[p] == a]
+    return out
+
+
+def _options(speed_scale, accel_scale, grid_factor, lift_mm, travel_mm, hop_mm, step_mm, gripper_s, pause_s,
+             base_speed_m_s, base_settle_s, dt, heights, path_tol_mm) -> Options:
+    for name, v in (("lift_mm", lift_mm), ("travel_mm", travel_mm), ("step_mm", step_mm), ("dt", dt),
+                    ("base_speed_m_s", base_speed_m_s), ("path_tol_mm", path_tol_mm)):
+        if not (np.isfinite(v) and v > 0):
+            raise ParameterError(f"{name} must be a positive number, got {v!r}")
+    for name, v in (("hop_mm", hop_mm), ("gripper_s", gripper_s), ("pause_s", pause_s),
+                    ("base_settle_s", base_settle_s)):
+        if not (np.isfinite(v) and v >= 0):
+            raise ParameterError(f"{name} must be >= 0, got {v!r}")
+    if travel_mm < lift_mm:
+        raise ParameterError(f"travel_mm ({travel_mm}) must be at least lift_mm ({lift_mm})")
+    if not (0 < speed_scale <= 1):
+        raise ParameterError(f"speed_scale must be in (0, 1], got {speed_scale!r}")
+    return Options(float(speed_scale), float(accel_scale), int(grid_factor), lift_mm * 1e-3, travel_mm * 1e-3,
+                   hop_mm * 1e-3, step_mm * 1e-3, float(gripper_s), float(pause_s), float(base_speed_m_s),
+                   float(base_settle_s), float(dt), tc.check_heights(heights), float(path_tol_mm) * 1e-3)
+
+
+def _park_q(task: ArmTask, opts: Options) -> np.ndarray:
+    if task.park_q is not None:
+        q = np.asarray(task.park_q, float)
+        if q.shape != (int(task.robot.dof),):
+            raise ParameterError(f"arm {task.arm}: park_q must have {task.robot.dof} joint values")
+        return q
+    lo, hi = np.asarray(task.robot.lower, float), np.asarray(task.robot.upper, float)
+    docks = [p.dock for p in task.pens if p.dock is not None]
+    if docks:
+        # on the IK branch the drawing will use, so that no move between dock and canvas has to
+        # reconfigure the arm (a branch change sweeps the pen far and low)
+        seed = None
+        first = next((p.strokes[0] for p in task.pens if p.strokes), None)
+        if first is not None:
+            try:
+                seed = np.asarray(task.robot.follow(first[: min(len(first), 2000)], None, free_yaw=True).q[0])
+                seed = wrap_centre(seed, lo, hi)
+            except IKError:
+                seed = None
+        q = _ik_near(task.robot, tc.stage_pose(docks[0], opts.heights["ready"]), seed,
+                     f"arm {task.arm}: park pose above its first dock")
+        return q if seed is not None else wrap_centre(q, lo, hi)
+    for p in task.pens:
+        if p.strokes:
+            s = p.strokes[0]
+            T = s[len(s) // 2].copy()
+            n_up = task.canvas_in_base[p.regions[0], :3, 2]
+            return wrap_centre(_ik_near(task.robot, _translate(T, (opts.travel_m + 0.12) * n_up), None,
+                                        f"arm {task.arm}: park pose above the canvas"), lo, hi)
+    return np.clip(np.zeros(int(task.robot.dof)), task.robot.lower, task.robot.upper)
+
+
+def _region_order(regions: set[int], current: int) -> list[int]:
+    order = sorted(regions)
+    if order and abs(current - order[-1]) < abs(current - order[0]):
+        order.reverse()
+    return order
+
+
+def plan_tasks(
+    tasks: Sequence[ArmTask],
+    *,
+    layer_order: Sequence[str] | None = None,
+    canvas_size_mm: tuple[float, float] | None = None,
+    speed_scale: float = 0.2,
+    accel_scale: float = 1.0,
+    grid_factor: int = 4,
+    lift_mm: float = 10.0,
+    travel_mm: float = 30.0,
+    hop_mm: float = 50.0,
+    step_mm: float = 1.0,
+    heights: Mapping[str, float] | None = None,
+    gripper_s: float = 1.0,
+    pause_s: float = 30.0,
+    base_speed_m_s: float = 0.3,
+    base_settle_s: float = 2.0,
+    dt: float = 0.01,
+    keep_layer_order: bool = False,
+    path_tol_mm: float = 0.05,
+) -> MotionPlan:
+    """Plan and time the complete job of one or more arms.
+
+    Parameters
+    ----------
+    tasks : sequence of ArmTask
+    layer_order : sequence of str, optional
+        Pens in drawing order (default: by ``PenTask.layer``).
+    canvas_size_mm : (float, float), optional
+        Canvas extent from its origin (mm), used by the validator's contact check.
+    speed_scale, accel_scale : float
+        Fractions of the joint velocity / acceleration limits (0.2 as the paper), for every motion.
+    grid_factor : int
+        TOPP grid points per waypoint interval (see :func:`tspbot.motion.timing.time_path`).
+    lift_mm, travel_mm, hop_mm : float
+        Pen-up height for hops of at most ``hop_mm`` between strokes, travel height otherwise (mm).
+    step_mm : float
+        Waypoint spacing of generated Cartesian moves (approach, lift, travel, tool changes), mm.
+    heights : mapping, optional
+        Tool-change stage heights (m), see :data:`tspbot.motion.toolchange.DEFAULT_HEIGHTS`.
+    gripper_s : float
+        Time each gripper command takes (s).
+    pause_s : float
+        Nominal time of a manual pen change (s), counted in the estimate.
+    base_speed_m_s, base_settle_s : float
+        Mobile base speed (m/s) and settle time after each move (s).
+    dt : float
+        Sample step of joint-space moves (s).
+    keep_layer_order : bool
+        See :func:`assign_pens`.
+    path_tol_mm : float
+        How far (mm) the pen tip may stray from the planned polyline between waypoints while drawing;
+        pieces that stray further are cut at a waypoint (a stop) and timed again. Half the validator's
+        default tolerance.
+
+    Returns
+    -------
+    MotionPlan
+
+    Raises
+    ------
+    IKError
+        Naming the pen, stroke or tool-change stage that has no continuous IK.
+    ParameterError
+        On impossible options.
+    """
+    start = time.process_time()
+    opts = _options(speed_scale, accel_scale, grid_factor, lift_mm, travel_mm, hop_mm, step_mm, gripper_s,
+                    pause_s, base_speed_m_s, base_settle_s, dt, heights, path_tol_mm)
+    tasks = list(tasks)
+    names = [t.arm for t in tasks]
+    if len(set(names)) != len(names):
+        raise ParameterError(f"duplicate arm names: {names}")
+    by_arm = {t.arm: t for t in tasks}
+    pen_of = {(t.arm, p.pen): p for t in tasks for p in t.pens if p.strokes}
+    if layer_order is None:
+        layer_order = [p.pen for _, p in sorted(((p.layer, p.pen), p) for t in tasks for p in t.pens)]
+        layer_order = list(dict.fromkeys(layer_order))
+    # seconds estimate per pen and arm: pen-down length at a nominal 30 mm/s (only the balance uses it)
+    costs: dict[str, dict[str, float]] = {}
+    for (arm, pen), p in pen_of.items():
+        costs.setdefault(pen, {})[arm] = p.length_m / 0.03 + 1.0
+    order = assign_pens(costs, layer_order, names, keep_layer_order=keep_layer_order)
+
+    tls: dict[str, Timeline] = {}
+    planners: dict[str, ArmPlanner] = {}
+    parks: dict[str, np.ndarray] = {}
+    for t in tasks:
+        parks[t.arm] = _park_q(t, opts)
+        tls[t.arm] = Timeline(parks[t.arm], 0)
+        planners[t.arm] = ArmPlanner(t.robot, t.arm, tls[t.arm], opts, t.canvas_in_base, canvas_size_mm)
+    clock = 0.0
+    tool_changes = pauses = base_moves = 0
+    for k, (arm, pen) in enumerate(order):
+        tl, pl, p = tls[arm], planners[arm], pen_of[(arm, pen)]
+        tl.hold(clock - tl.t_end, "park", layer=None, account=False)
+        if p.dock is not None:
+            pl.toolchange(p.dock, tc.pick_ops(opts.heights), pen, first_to_ready=True)
+            tool_changes += 1
+        else:
+            tl.events.append(Event(tl.t_end, tl.t_end + opts.pause_s, "pause", f"change pen to {pen}", tl.region))
+            tl.hold(opts.pause_s, "pause", layer=pen)
+            pauses += 1
+        groups: dict[int, list[np.ndarray]] = {}
+        for s, r in zip(p.strokes, p.regions):
+            groups.setdefault(int(r), []).append(s)
+        far = True
+        for r in _region_order(set(groups), tl.region):
+            if r != tl.region:
+                pl.clear_ptp(parks[arm], tl.region, "park", layer=None)
+                task = by_arm[arm]
+                d = float(np.linalg.norm(task.base_poses[r][:3, 3] - task.base_poses[tl.region][:3, 3]))
+                dur = d / opts.base_speed_m_s + opts.base_settle_s
+                tl.events.append(Event(tl.t_end, tl.t_end + dur, "base_move", f"move base to region {r}", r))
+                tl.hold(dur, "base_move", layer=None)
+                tl.region = r
+                base_moves += 1
+                far = True
+            pl.draw_strokes(groups[r], pen, r, from_far=far)
+            far = False
+        if p.dock is not None:
+            pl.toolchange(p.dock, tc.place_ops(opts.heights), pen, first_to_ready=True)
+        last_of_arm = k + 1 == len(order) or order[k + 1][0] != arm
+        if last_of_arm:
+            pl.clear_ptp(parks[arm], tl.region, "park", layer=None)
+        clock = tl.t_end
+    arms: dict[str, ArmTrajectory] = {}
+    drawing_s: dict[str, float] = {}
+    other_s = 0.0
+    n_samples = 0
+    for t in tasks:
+        tl = tls[t.arm]
+        tl.hold(clock - tl.t_end, "park", layer=None, account=False)
+        tt, q, qd, pen_arr, base = tl.arrays()
+        n_samples += len(tt)
+        for name, s in tl.layer_s.items():
+            drawing_s[name] = drawing_s.get(name, 0.0) + s
+        other_s += tl.other_s
+        arms[t.arm] = ArmTrajectory(
+            arm=t.arm, model=str(getattr(t.robot, "name", "")), joint_names=list(t.robot.joint_names),
+            t=tt, q=q, qd=qd, pen=pen_arr, segments=tl.segments, gripper=tl.gripper, events=tl.events,
+            base_pose_index=base, base_poses=t.base_poses, canvas_in_base=t.canvas_in_base,
+            canvas_size_mm=None if canvas_size_mm is None else (float(canvas_size_mm[0]), float(canvas_size_mm[1])),
+            planned=planners[t.arm].planned, speed_scale=opts.speed_scale,
+            accel_scale=opts.accel_scale)
+    drawing_min = {p: drawing_s.get(p, 0.0) / 60.0 for p in layer_order if p in drawing_s}
+    stats = {"seconds": time.process_time() - start, "tool_changes": tool_changes, "pauses": pauses,
+             "base_moves": base_moves, "samples": n_samples,
+             "strokes": int(sum(pl.n_strokes for pl in planners.values()))}
+    return MotionPlan(arms=arms, order=order, drawing_min=drawing_min, other_min=other_s / 60.0,
+                      total_min=clock / 60.0, speed_scale=opts.speed_scale, stats=stats)
+
+
+def tasks_from_placement(placement, cell) -> tuple[list[ArmTask], list[str], tuple[float, float]]:
+    """The :class:`ArmTask` list of a :class:`tspbot.cell.Placement` (the only coupling to its fields).
+
+    Returns
+    -------
+    tasks : list of ArmTask
+    layer_order : list of str
+        Pen names in layer order.
+    canvas_size_mm : (float, float)
+        Extent of the canvas surface from its origin (mm): the cell's surface or the drawing's rectangle,
+        whichever reaches further.
+    """
+    from tspbot.robot import load
+
+    tasks = []
+    layer_of: dict[str, int] = {}
+    for aw in placement.arms:
+        robot = load(aw.model, tcp=aw.tcp_m)
+        pens = []
+        for pw in aw.pens:
+            layer_of[pw.pen.name] = pw.layer
+            pens.append(PenTask(
+                pen=pw.pen.name, layer=pw.layer, strokes=[s.poses for s in pw.strokes],
+                regions=[int(s.region) for s in pw.strokes],
+                dock=None if pw.dock_pose is None or cell.tool.gripper == "fixed" else np.asarray(pw.dock_pose),
+                canvas_mm=[s.canvas_mm for s in pw.strokes]))
+        tasks.append(ArmTask(arm=aw.name, robot=robot, pens=pens, canvas_in_base=np.stack(aw.canvas_in_base),
+                             base_poses=np.stack(aw.region_bases)))
+    order = sorted(layer_of, key=layer_of.get)
+    r = placement.canvas
+    surface = getattr(cell, "canvas", None)
+    w = max(float(r.x + r.w), float(getattr(surface, "max_w_mm", 0.0)))
+    h = max(float(r.y + r.h), float(getattr(surface, "max_h_mm", 0.0)))
+    return tasks, order, (w, h)
+
+
+def plan_motion(placement, cell, *, speed_scale: float | None = None, **options: Any) -> MotionPlan:
+    """Plan the complete motion of a placed drawing.
+
+    Parameters
+    ----------
+    placement : tspbot.cell.Placement
+    cell : tspbot.cell.Cell
+        Gives the tool (gripper or fixed pen), the dock geometry, lift/travel heights, the base speed.
+    speed_scale : float, optional
+        Fraction of the maximum joint speed; default the cell's (0.2 in the presets, as the paper).
+    **options
+        Passed on to :func:`plan_tasks` (``grid_factor``, ``gripper_s``, ``pause_s``, ...).
+
+    Returns
+    -------
+    MotionPlan
+    """
+    tasks, order, size = tasks_from_placement(placement, cell)
+    g = cell.dock_geometry
+    kw: dict[str, Any] = {
+        "lift_mm": float(placement.lift_mm), "travel_mm": float(placement.travel_mm),
+        "heights": {"ready": g.ready_m, "approach": g.approach_m, "half_grasp": g.half_grasp_m,
+                    "vertical_lift": g.vertical_lift_m, "full_grasp": g.full_grasp_m},
+    }
+    if cell.mobile_base is not None:
+        kw["base_speed_m_s"] = float(cell.mobile_base.vmax_m_s)
+    kw.update(options)
+    s = float(cell.speed_scale) if speed_scale is None else float(speed_scale)
+    return plan_tasks(tasks, layer_order=order, canvas_size_mm=size, speed_scale=s, **kw)
