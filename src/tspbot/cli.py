@@ -113,11 +113,13 @@ def main(ctx: click.Context, verbose: bool) -> None:
 
 
 # --- art half ----------------------------------------------------------------------------------
-def _art_options(palette, points, stippler, canvas, seed, tsp_time, d_eps, kappa_eps, open_path):
+def _art_options(palette, points, stippler, canvas, seed, tsp_time, d_eps, kappa_eps, open_path,
+                 allow_huge):
     from tspbot.pipeline import ArtOptions
 
     return ArtOptions(palette=palette, points=points, stippler=stippler, canvas_mm=canvas, seed=seed,
-                      tsp_time=tsp_time, d_eps=d_eps, kappa_eps=kappa_eps, closed=not open_path)
+                      tsp_time=tsp_time, d_eps=d_eps, kappa_eps=kappa_eps, closed=not open_path,
+                      allow_huge=allow_huge)
 
 
 def _art_common(f):
@@ -138,6 +140,8 @@ def _art_common(f):
         click.option("--kappa-eps", type=float, default=2.0, show_default=True,
                      help="Curvature bound of the Bézier spline, in 1/mm on the canvas."),
         click.option("--open-path", is_flag=True, help="Open tours (the closing edge becomes pen-up travel)."),
+        click.option("--allow-huge", is_flag=True,
+                     help="Accept images above the 50-megapixel guard (they are downscaled before stippling)."),
         click.option("--quiet", "-q", is_flag=True, help="No progress output."),
     ]
     for o in reversed(opts):
@@ -164,10 +168,10 @@ def _run_art(image, out_dir: Path, options, quiet: bool) -> dict[str, Path]:
               help="Output directory.")
 @_art_common
 def art(image, out_dir, palette, points, stippler, canvas, seed, tsp_time, d_eps, kappa_eps,
-        open_path, quiet):
+        open_path, allow_huge, quiet):
     """Turn IMAGE into multi-colour TSP art: art.svg, preview.png, drawing.json, report.json."""
     options = _art_options(palette, points, stippler, canvas, seed, tsp_time, d_eps, kappa_eps,
-                           open_path)
+                           open_path, allow_huge)
     paths = _run_art(image, out_dir, options, quiet)
     for name in ("svg", "preview", "drawing", "report"):
         click.echo(f"{name:8s} {paths[name]}")

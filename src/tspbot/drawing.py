@@ -14,6 +14,7 @@ from __future__ import annotations
 import io
 import json
 import re
+import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -236,8 +237,9 @@ class Drawing:
         try:
             meta = json.loads(jpath.read_text(encoding="utf-8"))
             arrays = dict(np.load(npath)) if npath.is_file() else {}
-        except (OSError, ValueError) as exc:
-            raise InputError(f"cannot read drawing {jpath}: {exc}") from None
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise InputError(f"cannot read drawing {jpath} (and {npath.name}): {exc}; "
+                             "rerun `tspbot art` to write it again") from None
         if meta.get("format") != "tspbot-drawing":
             raise InputError(f"{jpath} is not a tspbot drawing file")
         try:

@@ -32,7 +32,7 @@ _PIL_LOCK = threading.Lock()  # Image.MAX_IMAGE_PIXELS is global state
 
 def _too_big(n: int, limit: int) -> InputError:
     return InputError(f"image is {n / 1e6:.3g} megapixels, above the limit of {limit / 1e6:.3g}; pass "
-                      "a smaller image or allow it explicitly (allow_huge=True)")
+                      "a smaller image or accept it with --allow-huge (allow_huge=True in Python)")
 
 
 def darkness(rgb: np.ndarray) -> np.ndarray:

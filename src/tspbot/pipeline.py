@@ -10,6 +10,8 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+import shutil
+import zipfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -42,7 +44,7 @@ class ArtOptions:
         ``"lbg"`` (weighted Linde-Buzo-Gray, default) or ``"wvs"`` (weighted Voronoi).
     canvas_mm : (float, float) or None
         Canvas (width, height) in mm; the image is fitted inside, centred, keeping its aspect.
-        ``None``: 315 x 250 mm scaled to the image's aspect (the paper's Starry Night canvas width).
+        ``None``: the image's aspect fitted inside 315 x 250 mm (the paper's Starry Night canvas).
     seed : int
         Seed of every random choice.
     tsp_time : float or None
@@ -59,6 +61,8 @@ class ArtOptions:
         Draw each pen's tour as a closed loop (the classic TSP art); otherwise an open path.
     max_work_pixels : int
         Images are stippled at no more than this many pixels (downscaled beforehand).
+    allow_huge : bool
+        Accept images above the reader's size guard (a decompression-bomb check).
     """
 
     palette: str = "cmyk"
@@ -72,6 +76,7 @@ class ArtOptions:
     kappa_eps: float = 2.0
     closed: bool = True
     max_work_pixels: int = 1_500_000
+    allow_huge: bool = False
 
     def check(self) -> None:
         """Raise :class:`ParameterError` for impossible values."""
@@ -118,8 +123,9 @@ def fit_image_to_canvas(
     """Canvas size, mm-per-pixel scale and offset that fit an image of ``(H, W)`` pixels, centred."""
     h, w = image_hw
     if canvas_mm is None:
-        width = 315.0
-        canvas_mm = (width, width * h / w)
+        # The image's aspect, fitted inside the paper's 315 x 250 mm sheet.
+        s = min(315.0 / w, 250.0 / h)
+        canvas_mm = (w * s, h * s)
     cw, ch = canvas_mm
     scale = min(cw / w, ch / h)
     off = ((cw - w * scale) / 2.0, (ch - h * scale) / 2.0)
@@ -157,7 +163,7 @@ class StageCache:
         try:
             with np.load(path, allow_pickle=False) as z:
                 return {k: z[k] for k in z.files}
-        except (OSError, ValueError):
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
             return None  # a damaged cache entry is recomputed
 
     def put(self, stage: str, key: str, **arrays: np.ndarray) -> None:
@@ -216,7 +222,7 @@ def art(
     t_all = time.perf_counter()
 
     t0 = time.perf_counter()
-    rgb = load_image(image)
+    rgb = load_image(image, allow_huge=opts.allow_huge)
     work = _work_image(rgb, opts.max_work_pixels)
     img_key = StageCache.key(work)
     sep = separate(work, opts.palette, rng=opts.seed)
@@ -247,7 +253,7 @@ def art(
         if c <= 0:
             continue
         hit = cache.get("stipple", skeys[k])
-        if hit is not None:
+        if hit is not None and {"points", "seconds"} <= hit.keys():
             stippled[k] = (hit["points"], float(hit["seconds"]), True)
         else:
             todo.append(k)
@@ -295,7 +301,7 @@ def art(
         tkey = StageCache.key(skey, budget, kicks, opts.closed, child_seeds[k])
         t0 = time.perf_counter()
         hit = cache.get("tour", tkey)
-        if hit is not None:
+        if hit is not None and {"order", "seconds"} <= hit.keys() and len(hit["order"]) == len(pts_mm):
             order = hit["order"]
             tsp_s = float(hit["seconds"])
         else:
@@ -369,9 +375,18 @@ def art(
     return ArtResult(drawing, report, work, sep, stipples_px, tours_mm, scale, off)
 
 
+ART_OUTPUTS = ("drawing.json", "drawing.npz", "art.svg", "preview.png", "input.png", "channels.png",
+               "stipples.png", "tours.png", "palette.toml", "report.html", "report.json")
+
+
 def write_art(result: ArtResult, out_dir: str | Path, *, progress: Progress | None = None) -> dict[str, Path]:
-    """Write ``art.svg``, ``preview.png``, ``drawing.json``/``.npz``, ``report.json`` (and
-    ``palette.toml`` for a clustered palette) into ``out_dir``; return the paths by name."""
+    """Write ``art.svg``, ``preview.png``, ``drawing.json``/``.npz``, ``report.json``, ``report.html``
+    and the stage pictures (and ``palette.toml`` for a clustered palette) into ``out_dir``.
+
+    Everything is built in a hidden staging folder first and moved in at the end, ``report.json``
+    last: an interrupted or failed write leaves the previous outputs (or none) and never a mixture.
+    Returns the paths by name.
+    """
     from tspbot.colour import color_fidelity, reconstruct
     from tspbot.export.svg import write_svg
     from tspbot.sim.render import render_drawing, write_png
@@ -379,53 +394,65 @@ def write_art(result: ArtResult, out_dir: str | Path, *, progress: Progress | No
     say = progress or (lambda _msg: None)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, Path] = {}
     t0 = time.perf_counter()
-    paths["drawing"] = result.drawing.save(out)
-    paths["svg"] = write_svg(result.drawing, out / "art.svg")
-    preview = render_drawing(result.drawing)
-    paths["preview"] = write_png(preview, out / "preview.png")
-    try:
-        from tspbot.sim.stages import write_stage_images
-
-        write_stage_images(out, image=result.image, separation=result.separation,
-                           stipples_px=result.stipples_px, tours_mm=result.tours_mm,
-                           drawing=result.drawing)
-    except Exception as exc:  # pictures for the report; never a reason to lose the drawing
-        result.report.setdefault("warnings", []).append(f"stage images: {type(exc).__name__}: {exc}")
-    if getattr(result.separation, "palette_toml", None):
-        paths["palette"] = fsutil.write_text(out / "palette.toml", result.separation.palette_toml)
-
-    # Colour fidelity: of the separation itself (ink model), and of the rendered drawing.
     report = result.report
-    try:
-        n = max(1, report["totals"]["points"])
-        h, w = result.image.shape[:2]
-        spacing_px = float(np.sqrt(h * w / n))
-        recon = reconstruct(result.separation.pens, result.separation.channels)
-        fid: dict[str, Any] = {"separation": color_fidelity(result.image, recon, sigma_px=spacing_px)}
-        fid["spacing_px"] = spacing_px
-        fid["drawing"] = _drawing_fidelity(result, preview, spacing_px)
-        fid["delta_e_mean"] = fid["drawing"]["delta_e_mean"]
-        fid["delta_e_p95"] = fid["drawing"]["delta_e_p95"]
-        report["color_fidelity"] = fid
-    except Exception as exc:  # fidelity is a measurement; it must not lose the drawing
-        report["color_fidelity"] = {"error": f"{type(exc).__name__}: {exc}"}
-    report["totals"]["write_s"] = round(time.perf_counter() - t0, 4)
-    paths["report"] = fsutil.write_json(out / "report.json", report)
-    try:
-        from tspbot.sim import write_report_html
+    names: dict[str, str] = {"drawing": "drawing.json", "svg": "art.svg", "preview": "preview.png",
+                             "report": "report.json"}
+    with fsutil.atomic_dir(out / ".staging") as tmp:
+        result.drawing.save(tmp)
+        write_svg(result.drawing, tmp / "art.svg")
+        preview = render_drawing(result.drawing)
+        write_png(preview, tmp / "preview.png")
+        try:
+            from tspbot.sim.stages import write_stage_images
 
-        paths["report_html"] = write_report_html(out / "report.html", run_dir=out)
-    except Exception as exc:  # the page is a view of files already written
-        say(f"warning   report.html not written: {type(exc).__name__}: {exc}")
+            write_stage_images(tmp, image=result.image, separation=result.separation,
+                               stipples_px=result.stipples_px, tours_mm=result.tours_mm,
+                               drawing=result.drawing)
+        except Exception as exc:  # pictures for the report; never a reason to lose the drawing
+            report.setdefault("warnings", []).append(f"stage images: {type(exc).__name__}: {exc}")
+        if getattr(result.separation, "palette_toml", None):
+            fsutil.write_text(tmp / "palette.toml", result.separation.palette_toml)
+            names["palette"] = "palette.toml"
+
+        # Colour fidelity: of the separation itself (ink model), and of the rendered drawing.
+        try:
+            n = max(1, report["totals"]["points"])
+            h, w = result.image.shape[:2]
+            spacing_px = float(np.sqrt(h * w / n))
+            recon = reconstruct(result.separation.pens, result.separation.channels,
+                                paper=getattr(result.separation, "paper", "#ffffff"))
+            fid: dict[str, Any] = {"separation": color_fidelity(result.image, recon, sigma_px=spacing_px)}
+            fid["spacing_px"] = spacing_px
+            fid["drawing"] = _drawing_fidelity(result, preview, spacing_px)
+            fid["delta_e_mean"] = fid["drawing"]["delta_e_mean"]
+            fid["delta_e_p95"] = fid["drawing"]["delta_e_p95"]
+            report["color_fidelity"] = fid
+        except Exception as exc:  # fidelity is a measurement; it must not lose the drawing
+            report["color_fidelity"] = {"error": f"{type(exc).__name__}: {exc}"}
+        report["totals"]["write_s"] = round(time.perf_counter() - t0, 4)
+        fsutil.write_json(tmp / "report.json", report)
+        try:
+            from tspbot.sim import write_report_html
+
+            write_report_html(tmp / "report.html", run_dir=tmp)
+            names["report_html"] = "report.html"
+        except Exception as exc:  # the page is a view of files already written
+            say(f"warning   report.html not written: {type(exc).__name__}: {exc}")
+        # Commit: stale outputs of an earlier run go first, report.json (the completeness mark) last.
+        (out / "report.json").unlink(missing_ok=True)
+        for name in ART_OUTPUTS:
+            if not (tmp / name).exists():
+                (out / name).unlink(missing_ok=True)
+        for name in sorted(os.listdir(tmp), key=lambda n: n == "report.json"):
+            os.replace(tmp / name, out / name)
     say(f"wrote     {out}")
-    return paths
+    return {k: out / v for k, v in names.items()}
 
 
 def _drawing_fidelity(result: ArtResult, preview: np.ndarray, spacing_px: float) -> dict[str, float]:
     """ΔE of the rendered drawing against the input, on the image's own pixel grid."""
-    from skimage.transform import resize
+    from PIL import Image
 
     from tspbot.colour import color_fidelity
 
@@ -438,9 +465,10 @@ def _drawing_fidelity(result: ArtResult, preview: np.ndarray, spacing_px: float)
     c0, r0 = int(round(x0 * sx)), int(round(y0 * sy))
     c1 = int(round((x0 + w * result.scale_mm_per_px) * sx))
     r1 = int(round((y0 + h * result.scale_mm_per_px) * sy))
-    crop = preview[max(0, r0):max(r0 + 1, r1), max(0, c0):max(c0 + 1, c1)].astype(np.float64) / 255.0
-    crop = resize(crop, (h, w), order=1, anti_aliasing=True)
-    return color_fidelity(result.image, crop, sigma_px=spacing_px)
+    crop = preview[max(0, r0):max(r0 + 1, r1), max(0, c0):max(c0 + 1, c1)]
+    # Box filter: the mean ink over each image pixel (and fast at any size ratio).
+    small = Image.fromarray(np.ascontiguousarray(crop)).resize((w, h), Image.Resampling.BOX)
+    return color_fidelity(result.image, np.asarray(small, dtype=np.float64) / 255.0, sigma_px=spacing_px)
 
 
 # --- robot half ----------------------------------------------------------------------------------
@@ -650,7 +678,9 @@ def plan(
             if la.get("pen") in by_pen:
                 la["drawing_min"] = by_pen[la["pen"]]["drawing_min"]
         merged.setdefault("totals", {})["drawing_min"] = res.report["totals"]["drawing_min"]
-        merged["canvas_mm"] = res.report["canvas_mm"]
+        rect = res.report["canvas_mm"]
+        merged["canvas_mm"] = [float(rect[-2]), float(rect[-1])]  # the physical canvas, w x h
+        merged["canvas_rect_mm"] = [float(v) for v in rect]  # where it lies on the cell's canvas plane
         merged["plan"] = res.report
         for key in ("cell", "regions", "reachable_area_m2"):
             merged[key] = res.report[key]
