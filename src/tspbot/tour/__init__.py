@@ -1,1 +1,22 @@
-"""tour stage."""
+"""Tour stage: a short, crossing-free tour (or open path) through stipple points.
+
+Public API
+----------
+solve_tour(points, *, time_limit=5.0, seed=0, closed=True, backend="auto", ...) -> TourResult
+count_crossings(points, order, *, closed=True) -> int
+tsplib : read/write TSPLIB instances and tours, TSPLIB tour lengths.
+
+The native engine (numba) builds candidate lists (Delaunay + nearest neighbours), a greedy-edge tour,
+improves it with 2-opt, Or-opt, sequential 3-opt and or-3opt moves (neighbour lists, don't-look
+queue) on an array tour, then runs an iterated local search with local double-bridge kicks until the
+time budget is spent (from 20,000 points on two disjoint tour ranges in parallel, deterministically),
+and finally removes every crossing by 2-opt.
+"""
+
+from __future__ import annotations
+
+from tspbot.tour import tsplib
+from tspbot.tour._api import count_crossings, solve_tour
+from tspbot.tour._solver import TourResult
+
+__all__ = ["TourResult", "count_crossings", "solve_tour", "tsplib"]

@@ -1,0 +1,235 @@
+"""Candidate neighbour lists and the greedy-edge starting tour.
+
+Candidates are the union of the Delaunay neighbours (which connect clusters, where plain k-nearest
+lists fail) and the few nearest neighbours (which cover coincident points, that Qhull drops), sorted by
+length and cut to ``k`` per node. Memory is O(n k).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy.spatial import Delaunay, QhullError, cKDTree
+
+
+@njit(cache=True)
+def _merge_candidates(x, y, knn, indptr, indices, k):
+    n = x.shape[0]
+    out = np.full((n, k), -1, np.int32)
+    cand = np.empty(knn.shape[1] + 64, np.int64)
+    dist = np.empty(knn.shape[1] + 64, np.float64)
+    for i in range(n):
+        m = 0
+        for j in range(knn.shape[1]):
+            c = knn[i, j]
+            if c >= 0 and c != i and c < n:
+                cand[m] = c
+                m += 1
+        if indptr.shape[0] > 1:
+            for p in range(indptr[i], min(indptr[i + 1], indptr[i] + 64 - 1)):
+                if m >= cand.shape[0]:
+                    break
+                c = indices[p]
+                dup = False
+                for q in range(m):
+                    if cand[q] == c:
+                        dup = True
+                        break
+                if not dup and c != i:
+                    cand[m] = c
+                    m += 1
+        for q in range(m):
+            dx = x[cand[q]] - x[i]
+            dy = y[cand[q]] - y[i]
+            dist[q] = math.sqrt(dx * dx + dy * dy)
+        order = np.argsort(dist[:m], kind="mergesort")
+        for q in range(min(k, m)):
+            out[i, q] = cand[order[q]]
+    return out
+
+
+def candidate_lists(points: np.ndarray, k: int = 8, *, n_nearest: int = 5) -> np.ndarray:
+    """Candidate neighbours of every point.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 2)
+        Coordinates (any length unit).
+    k : int
+        Candidates kept per point (closest first).
+    n_nearest : int
+        Nearest neighbours merged with the Delaunay neighbours.
+
+    Returns
+    -------
+    ndarray, shape (N, k), int32
+        Candidate ids sorted by distance, padded with -1.
+    """
+    n = points.shape[0]
+    x = np.ascontiguousarray(points[:, 0], dtype=np.float64)
+    y = np.ascontiguousarray(points[:, 1], dtype=np.float64)
+    if n < 2:
+        return np.full((n, k), -1, np.int32)
+    kq = min(max(n_nearest, 1) + 1, n)
+    _, knn = cKDTree(points).query(points, k=kq)
+    knn = np.asarray(knn, dtype=np.int64).reshape(n, kq)
+    indptr = np.zeros(1, np.int64)
+    indices = np.zeros(0, np.int64)
+    if n >= 4:
+        try:
+            tri = Delaunay(points)
+            ip, ix = tri.vertex_neighbor_vertices
+            indptr = ip.astype(np.int64)
+            indices = ix.astype(np.int64)
+        except (QhullError, ValueError):
+            pass  # all points collinear: nearest neighbours alone
+    return _merge_candidates(x, y, knn, indptr, indices, k)
+
+
+@njit(cache=True)
+def _find(parent, a):
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+@njit(cache=True)
+def greedy_fragments(x, y, neigh):
+    """Greedy matching over candidate edges: shortest first, degree <= 2, no cycle.
+
+    Returns ``adj`` (N, 2) with -1 where a fragment ends.
+    """
+    n = x.shape[0]
+    k = neigh.shape[1]
+    m = 0
+    ea = np.empty(n * k, np.int64)
+    eb = np.empty(n * k, np.int64)
+    ed = np.empty(n * k, np.float64)
+    for i in range(n):
+        for j in range(k):
+            c = neigh[i, j]
+            if c > i:
+                ea[m] = i
+                eb[m] = c
+                dx = x[i] - x[c]
+                dy = y[i] - y[c]
+                ed[m] = math.sqrt(dx * dx + dy * dy)
+                m += 1
+            elif c >= 0 and c < i:
+                # keep (c, i) only if i is not in c's list (it was added from c's side)
+                seen = False
+                for jj in range(k):
+                    if neigh[c, jj] == i:
+                        seen = True
+                        break
+                if not seen:
+                    ea[m] = c
+                    eb[m] = i
+                    dx = x[i] - x[c]
+                    dy = y[i] - y[c]
+                    ed[m] = math.sqrt(dx * dx + dy * dy)
+                    m += 1
+    order = np.argsort(ed[:m], kind="mergesort")
+    adj = np.full((n, 2), -1, np.int64)
+    parent = np.arange(n)
+    for t in range(m):
+        e = order[t]
+        a = ea[e]
+        b = eb[e]
+        if adj[a, 1] >= 0 or adj[b, 1] >= 0:
+            continue
+        ra = _find(parent, a)
+        rb = _find(parent, b)
+        if ra == rb:
+            continue
+        parent[ra] = rb
+        adj[a, 0 if adj[a, 0] < 0 else 1] = b
+        adj[b, 0 if adj[b, 0] < 0 else 1] = a
+    return adj
+
+
+@njit(cache=True)
+def _walk(adj, start, out, k0, frag_of, fid):
+    """Append the fragment that starts at ``start`` to ``out`` from index ``k0``; return its end."""
+    prev = -1
+    cur = start
+    k = k0
+    while True:
+        out[k] = cur
+        frag_of[cur] = fid
+        k += 1
+        nxt = adj[cur, 0] if adj[cur, 0] != prev else adj[cur, 1]
+        if adj[cur, 0] == prev and adj[cur, 1] == prev:
+            nxt = -1
+        if nxt < 0 or nxt == prev:
+            break
+        prev = cur
+        cur = nxt
+    return k
+
+
+def greedy_tour(points: np.ndarray, neigh: np.ndarray) -> np.ndarray:
+    """Greedy-edge tour: greedy fragments joined end to end by nearest free endpoint.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 2)
+    neigh : ndarray, shape (N, K)
+        Candidate lists from :func:`candidate_lists`.
+
+    Returns
+    -------
+    ndarray, shape (N,), int64
+        A permutation of ``range(N)``.
+    """
+    n = points.shape[0]
+    if n <= 3:
+        return np.arange(n, dtype=np.int64)
+    x = np.ascontiguousarray(points[:, 0], dtype=np.float64)
+    y = np.ascontiguousarray(points[:, 1], dtype=np.float64)
+    adj = greedy_fragments(x, y, neigh)
+    deg = (adj >= 0).sum(axis=1)
+    ends = np.flatnonzero(deg < 2)
+    if ends.size == 0:  # cannot happen (greedy never closes a cycle), kept for safety
+        ends = np.array([0])
+    out = np.empty(n, np.int64)
+    frag_of = np.full(n, -1, np.int64)
+    tree = cKDTree(points[ends])
+    used = np.zeros(n, bool)
+    k = 0
+    cur_start = int(ends[0])
+    fid = 0
+    free_ends = int(ends.size)
+    while True:
+        k_old = k
+        k_new = _walk(adj, cur_start, out, k, frag_of, fid)
+        used[out[k:k_new]] = True
+        k = k_new
+        fid += 1
+        if k >= n:
+            break
+        tail = out[k - 1]
+        free_ends -= 1 if k_new - k_old == 1 else 2
+        if 4 * free_ends < ends.size:
+            # most endpoints are taken: rebuild the index so queries stay short
+            ends = ends[~used[ends]]
+            tree = cKDTree(points[ends])
+        q = 8
+        nxt = -1
+        while nxt < 0:
+            q = min(q, ends.size)
+            _, idx = tree.query(points[tail], k=q)
+            for j in np.atleast_1d(idx):
+                cand = int(ends[j])
+                if not used[cand]:
+                    nxt = cand
+                    break
+            if nxt < 0:
+                if q == ends.size:
+                    raise AssertionError("greedy join found no free endpoint")
+                q *= 4
+        cur_start = nxt
+    return out

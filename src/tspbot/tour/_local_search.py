@@ -1,0 +1,758 @@
+"""Compiled local search on an array tour: 2-opt, Or-opt, sequential 3-opt and segment kicks.
+
+The tour is an array ``tour`` (position -> node) with its inverse ``pos`` (node -> position). Every
+change is a reversal of a circular range of positions; the shorter side is reversed, which gives the
+same cyclic tour (possibly read the other way round), so every move below is written in terms of node
+identities and re-reads the orientation when it is applied.
+
+Reversals may be recorded in a journal so that an iterated-local-search step (kick + repair) can be
+undone exactly when it made the tour longer.
+
+Moves tried from a node ``t1`` (both tour directions), first improvement:
+
+* 2-opt over the candidate neighbours of ``t2``;
+* sequential 3-opt (a Lin-Kernighan step with three exchanged edges): when the 2-opt closing is not
+  improving but the partial gain stays positive, the second exchange is searched in the virtual tour
+  after the first reversal, without applying it;
+* or-3opt: the other choice of ``t4`` (which alone would split the tour) closes ``t2..t3`` into a
+  cycle, and a third exchange inside that segment reconnects it, either swapping two adjacent
+  segments (pure segment insertion, any length) or reversing both in place;
+* Or-opt: the segment of 1-3 nodes starting at ``t1`` is moved, in either orientation, next to a
+  candidate neighbour of ``t1``;
+* optionally (``state[_DEPTH] > 3``) Lin-Kernighan deepening: the best non-closing 3-opt prefix is
+  applied and extended by greedy 2-opt steps up to ``depth`` exchanged edges, keeping the best
+  closing point.
+
+``k2max`` is the breadth of the second exchange (0: no 3-opt, -1: plain 2-opt only, the benchmark
+baseline); ``maxrev`` skips moves whose reversals would be longer (array reversals cost O(length),
+so the kick phase keeps them short and a final unrestricted pass picks up what was skipped).
+
+Don't-look bits are a FIFO queue of nodes whose surroundings changed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+EPS = 1e-9  # minimum gain (coordinate units) that counts as an improvement
+
+# layout of the small int64 state vector shared by the kernels
+_Q_HEAD, _Q_COUNT, _J_COUNT, _J_OVERFLOW, _J_ON, _REVERSED, _DEPTH, _EVALS = 0, 1, 2, 3, 4, 5, 6, 7
+# range mode (parallel kicks): moves confined to positions lo .. lo + len - 1 (len 0: whole tour)
+_LO, _LEN = 8, 9
+_NO_OR3 = 10  # 1: skip the or-3opt move
+STATE_SIZE = 11
+
+
+@njit(cache=True, inline="always")
+def _dist(x, y, a, b):
+    dx = x[a] - x[b]
+    dy = y[a] - y[b]
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True, inline="always")
+def _succ(tour, pos, a):
+    n = tour.shape[0]
+    p = pos[a] + 1
+    if p == n:
+        p = 0
+    return tour[p]
+
+
+@njit(cache=True, inline="always")
+def _pred(tour, pos, a):
+    p = pos[a] - 1
+    if p < 0:
+        p = tour.shape[0] - 1
+    return tour[p]
+
+
+@njit(cache=True, inline="always")
+def _ok(pos, state, a):
+    """In range mode, whether node ``a`` lies strictly inside the range (its neighbours too)."""
+    ln = state[_LEN]
+    if ln == 0:
+        return True
+    n = pos.shape[0]
+    r = pos[a] - state[_LO]
+    if r < 0:
+        r += n
+    return 1 <= r <= ln - 2
+
+
+@njit(cache=True)
+def rev_range(tour, pos, start, length):
+    """Reverse ``length`` consecutive positions starting at ``start`` (circular), in place."""
+    n = tour.shape[0]
+    a = start
+    b = start + length - 1
+    if b >= n:
+        b -= n
+    for _ in range(length // 2):
+        ta = tour[a]
+        tb = tour[b]
+        tour[a] = tb
+        pos[tb] = a
+        tour[b] = ta
+        pos[ta] = b
+        a += 1
+        if a == n:
+            a = 0
+        b -= 1
+        if b < 0:
+            b = n - 1
+
+
+@njit(cache=True)
+def _journal(journal, state, start, length):
+    if state[_J_ON] == 0:
+        return
+    k = state[_J_COUNT]
+    if k < journal.shape[0]:
+        journal[k, 0] = start
+        journal[k, 1] = length
+        state[_J_COUNT] = k + 1
+    else:
+        state[_J_OVERFLOW] = 1
+
+
+@njit(cache=True)
+def reverse_path(tour, pos, i, j, journal, state):
+    """Reverse the forward range of positions ``i..j`` or its complement, whichever is shorter."""
+    n = tour.shape[0]
+    length = j - i
+    if length < 0:
+        length += n
+    length += 1
+    ln = state[_LEN]
+    if ln > 0:
+        # range mode: reverse the side that lies inside the range, never touch the rest
+        ri = i - state[_LO]
+        if ri < 0:
+            ri += n
+        rj = j - state[_LO]
+        if rj < 0:
+            rj += n
+        if ri > rj:
+            i = j + 1
+            if i == n:
+                i = 0
+            length = n - length
+    elif 2 * length > n:
+        i = j + 1
+        if i == n:
+            i = 0
+        length = n - length
+    if length > 1:
+        rev_range(tour, pos, i, length)
+        state[_REVERSED] += length
+        _journal(journal, state, i, length)
+
+
+@njit(cache=True)
+def undo_journal(tour, pos, journal, state):
+    """Undo every recorded reversal (newest first) and clear the journal."""
+    for k in range(state[_J_COUNT] - 1, -1, -1):
+        rev_range(tour, pos, journal[k, 0], journal[k, 1])
+    state[_J_COUNT] = 0
+
+
+@njit(cache=True)
+def move_2opt(tour, pos, t1, t2, t3, t4, journal, state):
+    """Remove edges (t1, t2), (t3, t4); add (t2, t3), (t1, t4). Needs t4 on t3's side towards t1."""
+    if _succ(tour, pos, t1) == t2:
+        reverse_path(tour, pos, pos[t2], pos[t4], journal, state)
+    else:
+        reverse_path(tour, pos, pos[t4], pos[t2], journal, state)
+
+
+@njit(cache=True)
+def _push(q, inq, state, a):
+    if inq[a] == 0:
+        n = q.shape[0]
+        k = state[_Q_HEAD] + state[_Q_COUNT]
+        if k >= n:
+            k -= n
+        q[k] = a
+        state[_Q_COUNT] += 1
+        inq[a] = 1
+
+
+@njit(cache=True)
+def _pop(q, inq, state):
+    n = q.shape[0]
+    a = q[state[_Q_HEAD]]
+    state[_Q_HEAD] += 1
+    if state[_Q_HEAD] == n:
+        state[_Q_HEAD] = 0
+    state[_Q_COUNT] -= 1
+    inq[a] = 0
+    return a
+
+
+@njit(cache=True)
+def _apply_oropt(tour, pos, a, sf, sl, b, c, e, fwd, journal, state):
+    """Move segment sf..sl (between a and b, read in direction ``fwd``) into edge (c, e).
+
+    Result: edges (a, b), (c, sf), (e, sl), built from two or three valid 2-opt moves.
+    """
+    # orient the insertion edge as (u, v) with v following u in the reading direction
+    nxt_c = _succ(tour, pos, c) if fwd else _pred(tour, pos, c)
+    if nxt_c == e:
+        u, v = c, e
+    else:
+        u, v = e, c
+    mirrored = v == a
+    if mirrored:
+        # read the other way round so that the insertion edge lies after the segment
+        a, b = b, a
+        sf, sl = sl, sf
+        u, v = v, u
+    # a sf..sl b .. u v  ->  a u..b sl..sf v  ->  a b..u sl..sf v
+    move_2opt(tour, pos, a, sf, v, u, journal, state)
+    if u != b:
+        move_2opt(tour, pos, a, u, sl, b, journal, state)
+    # u now touches sl; c must touch the original first node (sl after mirroring)
+    if (u == c) != mirrored:
+        move_2opt(tour, pos, u, sl, v, sf, journal, state)
+
+
+@njit(cache=True)
+def improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, q, inq, journal, state):
+    """Try to improve the tour around ``t1``; apply the first improving move and return its gain."""
+    n = tour.shape[0]
+    kmax = neigh.shape[1]
+    if not _ok(pos, state, t1):
+        return 0.0
+    # best non-closing sequential 3-opt prefix, the start of a deeper LK chain
+    bg = 0.0
+    b2 = b3 = b4 = b5 = b6 = -1
+    for direction in range(2):
+        fwd = direction == 0
+        t2 = _succ(tour, pos, t1) if fwd else _pred(tour, pos, t1)
+        if not _ok(pos, state, t2):
+            continue
+        d12 = _dist(x, y, t1, t2)
+        for k in range(kmax):
+            t3 = neigh[t2, k]
+            if t3 < 0:
+                break
+            g1 = d12 - _dist(x, y, t2, t3)
+            if g1 <= EPS:
+                break
+            if not _ok(pos, state, t3):
+                continue
+            t4 = _pred(tour, pos, t3) if fwd else _succ(tour, pos, t3)
+            if t3 == t1 or t4 == t2 or not _ok(pos, state, t4):
+                continue
+            d34 = _dist(x, y, t3, t4)
+            gain = g1 + d34 - _dist(x, y, t4, t1)
+            p2 = pos[t2]
+            seglen = (pos[t4] - p2) % n if fwd else (p2 - pos[t4]) % n
+            if min(seglen + 1, n - seglen - 1) > maxrev:
+                continue  # too long a reversal for this phase
+            if gain > EPS:
+                move_2opt(tour, pos, t1, t2, t3, t4, journal, state)
+                _push(q, inq, state, t1)
+                _push(q, inq, state, t2)
+                _push(q, inq, state, t3)
+                _push(q, inq, state, t4)
+                return gain
+            if n < 8 or k2max <= 0:
+                continue
+            # second exchange in the virtual tour where t2..t4 is reversed (t4 follows t1)
+            g1p = g1 + d34
+            for kk in range(k2max):
+                t5 = neigh[t4, kk]
+                if t5 < 0:
+                    break
+                g2 = g1p - _dist(x, y, t4, t5)
+                if g2 <= EPS:
+                    break
+                if t5 == t1 or t5 == t3:
+                    continue
+                if t5 == t4 or not _ok(pos, state, t5):
+                    continue
+                # virtual predecessor of t5 (reading direction): reversed inside t2..t4
+                off = (pos[t5] - p2) % n if fwd else (p2 - pos[t5]) % n
+                if off <= seglen:
+                    t6 = _succ(tour, pos, t5) if fwd else _pred(tour, pos, t5)
+                else:
+                    t6 = _pred(tour, pos, t5) if fwd else _succ(tour, pos, t5)
+                if t6 == t4 or not _ok(pos, state, t6):
+                    continue  # t5 already follows t4 in the virtual tour
+                # offset of t6 from t1 in the virtual tour gives the second reversal's length
+                off6 = (pos[t6] - p2) % n if fwd else (p2 - pos[t6]) % n
+                voff = 1 + seglen - off6 if off6 <= seglen else off6 + 1
+                if min(voff, n - voff) > maxrev:
+                    continue
+                if (t5 == t2 and t6 == t3) or (t5 == t3 and t6 == t2):
+                    continue
+                gain = g2 + _dist(x, y, t5, t6) - _dist(x, y, t6, t1)
+                if gain > EPS:
+                    move_2opt(tour, pos, t1, t2, t3, t4, journal, state)
+                    move_2opt(tour, pos, t1, t4, t5, t6, journal, state)
+                    _push(q, inq, state, t1)
+                    _push(q, inq, state, t2)
+                    _push(q, inq, state, t3)
+                    _push(q, inq, state, t4)
+                    _push(q, inq, state, t5)
+                    _push(q, inq, state, t6)
+                    return gain
+                gp = g2 + _dist(x, y, t5, t6)
+                if gp > bg:
+                    bg = gp
+                    b2, b3, b4, b5, b6 = t2, t3, t4, t5, t6
+            # the other choice of t4 (after t3) closes t2..t3 into a cycle; a third exchange
+            # (t5, t6) inside that segment reconnects it: segment swap or double reversal (or-3opt)
+            u4 = _succ(tour, pos, t3) if fwd else _pred(tour, pos, t3)
+            if state[_NO_OR3] != 0 or u4 == t1 or not _ok(pos, state, u4):
+                continue
+            off3 = seglen + 1
+            gu = g1 + _dist(x, y, t3, u4)
+            for kk in range(k2max):
+                t5 = neigh[u4, kk]
+                if t5 < 0:
+                    break
+                g2 = gu - _dist(x, y, u4, t5)
+                if g2 <= EPS:
+                    break
+                off5 = (pos[t5] - p2) % n if fwd else (p2 - pos[t5]) % n
+                if off5 > off3 or not _ok(pos, state, t5):
+                    continue  # t5 must lie in t2..t3
+                for side in range(2):
+                    after = side == 0
+                    if after:
+                        if t5 == t3:
+                            continue
+                        t6 = _succ(tour, pos, t5) if fwd else _pred(tour, pos, t5)
+                    else:
+                        if t5 == t2:
+                            continue
+                        t6 = _pred(tour, pos, t5) if fwd else _succ(tour, pos, t5)
+                    if not _ok(pos, state, t6):
+                        continue
+                    gain = g2 + _dist(x, y, t5, t6) - _dist(x, y, t6, t1)
+                    if gain > EPS:
+                        if after:
+                            # t1 [t2..t5][t6..t3] u4 -> t1 [t6..t3][t2..t5] u4
+                            move_2opt(tour, pos, t1, t2, u4, t3, journal, state)
+                            move_2opt(tour, pos, t1, t3, t5, t6, journal, state)
+                            move_2opt(tour, pos, t3, t5, u4, t2, journal, state)
+                        else:
+                            # t1 [t2..t6][t5..t3] u4 -> t1 [t6..t2][t3..t5] u4
+                            move_2opt(tour, pos, t1, t2, t5, t6, journal, state)
+                            move_2opt(tour, pos, t2, t5, u4, t3, journal, state)
+                        _push(q, inq, state, t1)
+                        _push(q, inq, state, t2)
+                        _push(q, inq, state, t3)
+                        _push(q, inq, state, u4)
+                        _push(q, inq, state, t5)
+                        _push(q, inq, state, t6)
+                        return gain
+    if k2max < 0:
+        return 0.0  # plain 2-opt (the benchmark baseline)
+    # Or-opt: move the segment of 1..3 nodes that starts at t1
+    for direction in range(2):
+        fwd = direction == 0
+        sf = t1
+        sl = t1
+        for seg in range(1, 4):
+            if seg > 1:
+                sl = _succ(tour, pos, sl) if fwd else _pred(tour, pos, sl)
+            if n < seg + 4 or not _ok(pos, state, sl):
+                break
+            a = _pred(tour, pos, sf) if fwd else _succ(tour, pos, sf)
+            b = _succ(tour, pos, sl) if fwd else _pred(tour, pos, sl)
+            if not (_ok(pos, state, a) and _ok(pos, state, b)):
+                break
+            g0 = _dist(x, y, a, sf) + _dist(x, y, sl, b) - _dist(x, y, a, b)
+            if g0 <= EPS:
+                continue
+            ps = pos[sf]
+            for k in range(kmax):
+                c = neigh[sf, k]
+                if c < 0:
+                    break
+                dcs = _dist(x, y, c, sf)
+                if dcs >= g0 - EPS:
+                    break
+                offc = (pos[c] - ps) % n if fwd else (ps - pos[c]) % n
+                if offc < seg or not _ok(pos, state, c):
+                    continue  # inside the segment (or outside the range)
+                if min(offc, n - offc) > maxrev:
+                    continue
+                for side in range(2):
+                    e = _succ(tour, pos, c) if side == 0 else _pred(tour, pos, c)
+                    if not _ok(pos, state, e):
+                        continue
+                    offe = (pos[e] - ps) % n if fwd else (ps - pos[e]) % n
+                    if offe < seg:
+                        continue
+                    if (c == a and e == b) or (c == b and e == a):
+                        continue
+                    delta = g0 + _dist(x, y, c, e) - dcs - _dist(x, y, e, sl)
+                    if delta > EPS:
+                        _apply_oropt(tour, pos, a, sf, sl, b, c, e, fwd, journal, state)
+                        _push(q, inq, state, a)
+                        _push(q, inq, state, b)
+                        _push(q, inq, state, c)
+                        _push(q, inq, state, e)
+                        _push(q, inq, state, sf)
+                        _push(q, inq, state, sl)
+                        return delta
+    if state[_DEPTH] > 3 and b2 >= 0:
+        return _lk_chain(
+            x, y, neigh, maxrev, tour, pos, t1, b2, b3, b4, b5, b6, bg, q, inq, journal, state
+        )
+    return 0.0
+
+
+@njit(cache=True)
+def _lk_chain(x, y, neigh, maxrev, tour, pos, t1, t2, t3, t4, t5, t6, g, q, inq, journal, state):
+    """Lin-Kernighan deepening: apply the 3-opt prefix, then greedy 2-opt steps from (t1, last).
+
+    Each step adds the edge (last, c) with the best partial gain and removes (c, d); the chain stops
+    when the partial gain is used up or the depth limit is reached. The best closing point is kept,
+    everything after it undone (the journal gives exact undo). Returns the gain (0 if none).
+    """
+    n = tour.shape[0]
+    depth = state[_DEPTH]
+    if state[_J_COUNT] + 2 * depth + 4 >= journal.shape[0]:
+        return 0.0
+    saved_on = state[_J_ON]
+    base = state[_J_COUNT]
+    state[_J_ON] = 1
+    touched = np.empty(2 * depth + 2, np.int64)
+    touched[0] = t1
+    touched[1] = t2
+    touched[2] = t3
+    touched[3] = t4
+    touched[4] = t5
+    touched[5] = t6
+    nt = 6
+    move_2opt(tour, pos, t1, t2, t3, t4, journal, state)
+    move_2opt(tour, pos, t1, t4, t5, t6, journal, state)
+    best = 0.0
+    best_j = -1
+    best_nt = 0
+    last = t6
+    for _level in range(3, depth):
+        fwd = _succ(tour, pos, t1) == last
+        dl = -1.0
+        bc = -1
+        bd = -1
+        for k in range(neigh.shape[1]):
+            c = neigh[last, k]
+            if c < 0:
+                break
+            gc = g - _dist(x, y, last, c)
+            if gc <= EPS:
+                break
+            if c == t1 or not _ok(pos, state, c):
+                continue
+            d = _pred(tour, pos, c) if fwd else _succ(tour, pos, c)
+            if d == last or not _ok(pos, state, d):
+                continue
+            # reversal of last..d: its length from the positions
+            off = (pos[d] - pos[last]) % n if fwd else (pos[last] - pos[d]) % n
+            if min(off + 1, n - off - 1) > maxrev:
+                continue
+            val = gc + _dist(x, y, c, d)
+            if val > dl:
+                dl = val
+                bc = c
+                bd = d
+        if bc < 0:
+            break
+        move_2opt(tour, pos, t1, last, bc, bd, journal, state)
+        g = dl
+        last = bd
+        touched[nt] = bc
+        touched[nt + 1] = bd
+        nt += 2
+        close = g - _dist(x, y, last, t1)
+        if close > best + EPS:
+            best = close
+            best_j = state[_J_COUNT]
+            best_nt = nt
+    # undo the steps after the best closing point (all of them when nothing closed with a gain)
+    keep = best_j if best_j >= 0 else base
+    for k in range(state[_J_COUNT] - 1, keep - 1, -1):
+        rev_range(tour, pos, journal[k, 0], journal[k, 1])
+    state[_J_COUNT] = keep
+    if saved_on == 0:
+        state[_J_COUNT] = base
+        state[_J_ON] = 0
+    if best_j < 0:
+        return 0.0
+    for k in range(best_nt):
+        _push(q, inq, state, touched[k])
+    return best
+
+
+@njit(cache=True)
+def local_search(x, y, neigh, k2max, maxrev, tour, pos, q, inq, journal, state):
+    """Process the queue until it is empty; return the total gain (length decrease)."""
+    total = 0.0
+    while state[_Q_COUNT] > 0:
+        t1 = _pop(q, inq, state)
+        state[_EVALS] += 1
+        g = improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, q, inq, journal, state)
+        if g > 0.0:
+            total += g
+            _push(q, inq, state, t1)
+    return total
+
+
+@njit(cache=True)
+def _rand(rng):
+    # xorshift64*: a tiny, fully deterministic generator whose state lives in rng[0]
+    s = rng[0]
+    s ^= s >> np.uint64(12)
+    s ^= s << np.uint64(25)
+    s ^= s >> np.uint64(27)
+    rng[0] = s
+    return s * np.uint64(2685821657736338717)
+
+
+@njit(cache=True)
+def _randint(rng, m):
+    return np.int64((_rand(rng) >> np.uint64(11)) % np.uint64(m))
+
+
+@njit(cache=True)
+def _kick_delta(x, y, tour, base, offs):
+    n = tour.shape[0]
+    p0 = (base + offs[0]) % n
+    a1 = tour[p0]
+    a2 = tour[(p0 + 1) % n]
+    b1 = tour[(base + offs[1]) % n]
+    b2 = tour[(base + offs[1] + 1) % n]
+    c1 = tour[(base + offs[2]) % n]
+    c2 = tour[(base + offs[2] + 1) % n]
+    d1 = tour[(base + offs[3]) % n]
+    d2 = tour[(base + offs[3] + 1) % n]
+    return (
+        _dist(x, y, a1, c2)
+        + _dist(x, y, d1, b2)
+        + _dist(x, y, c1, a2)
+        + _dist(x, y, b1, d2)
+        - _dist(x, y, a1, a2)
+        - _dist(x, y, b1, b2)
+        - _dist(x, y, c1, c2)
+        - _dist(x, y, d1, d2)
+    )
+
+
+@njit(cache=True)
+def segment_kick(
+    x, y, neigh, tour, pos, rng, window, walk, minseg, local, tries, q, inq, journal, state
+):
+    """Apply a local double-bridge kick and queue its 8 endpoints; return the length increase.
+
+    The segments ``S1 S2 S3`` between four cut points become ``S3 S2 S1`` (a double bridge: 4 edges
+    change, no single 2-opt or 3-opt move undoes it). With ``walk > 0`` the cut points come from
+    random walks of ``walk`` steps in the candidate graph from a random node (close in the plane),
+    kept when the segments have at least ``minseg`` nodes and span at most ``window`` positions.
+    Otherwise (the default) the cuts are random positions within ``local`` positions after a random
+    node; ``tries > 1`` samples several such kicks and applies the least lengthening one.
+    """
+    n = tour.shape[0]
+    if state[_LEN] > 0:
+        # range mode: the whole kick (cut edges included) stays inside the range
+        span = min(local, state[_LEN] - 3)
+        base = (state[_LO] + _randint(rng, state[_LEN] - span - 2)) % n
+        v = tour[base]
+        walk = 0
+    else:
+        v = _randint(rng, n)
+        base = pos[v]
+    kw = min(neigh.shape[1], 5)
+    offs = np.empty(4, np.int64)
+    ok = False
+    for _attempt in range(8 if walk > 0 else 0):
+        offs[0] = 0
+        w = v
+        for j in range(1, 4):
+            for _step in range(walk):
+                w2 = neigh[w, _randint(rng, kw)]
+                if w2 >= 0:
+                    w = w2
+            o = pos[w] - base
+            if o > n // 2:
+                o -= n
+            elif o < -(n // 2):
+                o += n
+            offs[j] = o
+        offs.sort()
+        if (
+            offs[0] + minseg <= offs[1]
+            and offs[1] + minseg <= offs[2]
+            and offs[2] + minseg <= offs[3]
+            and offs[3] - offs[0] <= window
+        ):
+            ok = True
+            break
+    if not ok:
+        # window kicks: sample a few, keep the one that lengthens the tour least
+        span = min(local, n - 2) if state[_LEN] == 0 else min(local, state[_LEN] - 3)
+        best = np.inf
+        cand = np.empty(4, np.int64)
+        for _t in range(tries):
+            while True:
+                cand[0] = 0
+                cand[1] = 1 + _randint(rng, span)
+                cand[2] = 1 + _randint(rng, span)
+                cand[3] = 1 + _randint(rng, span)
+                cand.sort()
+                if cand[0] < cand[1] and cand[1] < cand[2] and cand[2] < cand[3]:
+                    break
+            dlt = _kick_delta(x, y, tour, base, cand)
+            if dlt < best:
+                best = dlt
+                offs[:] = cand
+    p0 = (base + offs[0]) % n
+    l1 = offs[1] - offs[0]
+    l2 = offs[2] - offs[1]
+    l3 = offs[3] - offs[2]
+    a1 = tour[p0]
+    a2 = tour[(p0 + 1) % n]
+    b1 = tour[(p0 + l1) % n]
+    b2 = tour[(p0 + l1 + 1) % n]
+    c1 = tour[(p0 + l1 + l2) % n]
+    c2 = tour[(p0 + l1 + l2 + 1) % n]
+    d1 = tour[(p0 + l1 + l2 + l3) % n]
+    d2 = tour[(p0 + l1 + l2 + l3 + 1) % n]
+    delta = (
+        _dist(x, y, a1, c2)
+        + _dist(x, y, d1, b2)
+        + _dist(x, y, c1, a2)
+        + _dist(x, y, b1, d2)
+        - _dist(x, y, a1, a2)
+        - _dist(x, y, b1, b2)
+        - _dist(x, y, c1, c2)
+        - _dist(x, y, d1, d2)
+    )
+    start = (p0 + 1) % n
+    total = l1 + l2 + l3
+    rev_range(tour, pos, start, total)
+    _journal(journal, state, start, total)
+    for s, ln in ((start, l3), ((start + l3) % n, l2), ((start + l3 + l2) % n, l1)):
+        if ln > 1:
+            rev_range(tour, pos, s, ln)
+            _journal(journal, state, s, ln)
+    for node in (a1, a2, b1, b2, c1, c2, d1, d2):
+        _push(q, inq, state, node)
+    return delta
+
+
+@njit(cache=True)
+def ils(
+    x,
+    y,
+    neigh,
+    k2max,
+    maxrev,
+    tour,
+    pos,
+    rng,
+    window,
+    walk,
+    minseg,
+    local,
+    tries,
+    n_kicks,
+    q,
+    inq,
+    journal,
+    state,
+    counters,
+):
+    """Run ``n_kicks`` kick + repair steps, keeping each unless it made the tour longer.
+
+    ``counters`` accumulates [kicks, accepted, improved, undone]. Returns the total length decrease.
+    """
+    total = 0.0
+    for _ in range(n_kicks):
+        state[_J_COUNT] = 0
+        state[_J_OVERFLOW] = 0
+        state[_J_ON] = 1
+        up = segment_kick(
+            x, y, neigh, tour, pos, rng, window, walk, minseg, local, tries, q, inq, journal, state
+        )
+        down = local_search(x, y, neigh, k2max, maxrev, tour, pos, q, inq, journal, state)
+        counters[0] += 1
+        change = up - down
+        if change > 1e-7 and state[_J_OVERFLOW] == 0:
+            undo_journal(tour, pos, journal, state)
+            counters[3] += 1
+        else:
+            total -= change
+            counters[1] += 1
+            if change < -1e-7:
+                counters[2] += 1
+    state[_J_ON] = 0
+    state[_J_COUNT] = 0
+    return total
+
+
+@njit(cache=True, parallel=True, nogil=True)
+def ils_parallel(
+    x,
+    y,
+    neigh,
+    k2max,
+    maxrev,
+    tour,
+    pos,
+    rngs,
+    offset,
+    local,
+    n_kicks,
+    qs,
+    inq,
+    journals,
+    states,
+    counters,
+):
+    """``ils`` on T disjoint position ranges at once (one thread each), starting at ``offset``.
+
+    Every move and kick of a range stays inside it, and a node outside a range never moves into it,
+    so the threads never touch the same entries and the result does not depend on scheduling.
+    """
+    n = tour.shape[0]
+    t_count = states.shape[0]
+    ln = n // t_count
+    total = np.zeros(t_count)
+    for t in prange(t_count):
+        st = states[t]
+        st[_LO] = (offset + t * ln) % n
+        st[_LEN] = ln
+        total[t] = ils(
+            x,
+            y,
+            neigh,
+            k2max,
+            maxrev,
+            tour,
+            pos,
+            rngs[t],
+            n,
+            0,
+            1,
+            local,
+            1,
+            n_kicks,
+            qs[t],
+            inq,
+            journals[t],
+            st,
+            counters[t],
+        )
+        st[_LEN] = 0
+    return total.sum()

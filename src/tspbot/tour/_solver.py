@@ -1,0 +1,426 @@
+"""The native tour engine: candidates, greedy start, local search, iterated local search, untangling."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from tspbot.errors import ParameterError
+from tspbot.tour import _construct, _crossings
+from tspbot.tour import _local_search as ls
+
+__all__ = ["TourResult", "path_length", "solve_native", "tour_length_float", "warm_up"]
+
+_JOURNAL_CAP = 1 << 15
+_SECOND_LEVEL = 5  # breadth of the second exchange of the sequential 3-opt move
+_UNTANGLE_ROUNDS = 200
+_WALK = 0  # random-walk steps between kick cut points (0: window kicks only)
+_MINSEG = 1  # shortest segment a kick moves
+_LOCAL = 100  # tour-order window of a kick
+_OR3_MIN = 5_000  # points from which the or-3opt move is used
+_THREADS = 2  # disjoint tour ranges kicked in parallel (fixed, for determinism)
+_PARALLEL_MIN = 20_000  # points from which the ranges run in parallel
+# edges exchanged per move; > 3 adds Lin-Kernighan deepening (fewer kicks, no better at equal time)
+_LK_DEPTH = 3
+_MAXREV_FACTOR = 30.0  # during kicks, reversals longer than this times sqrt(N) are skipped
+_compile_seconds: float | None = None
+
+
+@dataclass
+class TourResult:
+    """A tour (or open path) through every point.
+
+    Attributes
+    ----------
+    order : ndarray, shape (N,), int64
+        Visiting order, a permutation of ``range(N)``; an open path starts at ``order[0]``.
+    length : float
+        Euclidean length in the points' unit, closing edge included when ``closed``.
+    closed : bool
+        Whether the tour returns to its start.
+    crossings : int
+        Conflicting edge pairs left (proper crossings and collinear overlaps); 0 in practice.
+    seconds : float
+        Wall time of the solve, candidate lists included, first-call compilation excluded.
+    stats : dict
+        Counts and timings: ``candidates_s``, ``construction_s``, ``local_search_s``, ``ils_s``,
+        ``untangle_s``, ``kicks``, ``kicks_accepted``, ``kicks_improved``, ``kicks_undone``,
+        ``greedy_length``, ``local_search_length``, ``crossings_fixed``, ``compile_s``, ``backend``...
+    """
+
+    order: np.ndarray
+    length: float
+    closed: bool
+    crossings: int
+    seconds: float
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+def tour_length_float(
+    x: np.ndarray, y: np.ndarray, order: np.ndarray, closed: bool = True
+) -> float:
+    """Euclidean length of ``order`` (numpy; the reference the kernels are checked against)."""
+    if order.size < 2:
+        return 0.0
+    o = order if not closed else np.concatenate([order, order[:1]])
+    return float(np.hypot(np.diff(x[o]), np.diff(y[o])).sum())
+
+
+def path_length(points: np.ndarray, order: np.ndarray, closed: bool) -> float:
+    """Euclidean length of the tour or path ``order`` through ``points`` (N, 2)."""
+    return tour_length_float(points[:, 0], points[:, 1], np.asarray(order), closed)
+
+
+@njit(cache=True)
+def _improve_path_ends(x, y, neigh, path):
+    """Shorten an open path by re-choosing its ends: prefix/suffix reversals (path 2-opt moves)."""
+    n = path.shape[0]
+    pos = np.empty(n, np.int64)
+    for k in range(n):
+        pos[path[k]] = k
+    gain_total = 0.0
+    improved = True
+    while improved:
+        improved = False
+        for side in range(2):
+            s = path[0] if side == 0 else path[n - 1]
+            for k in range(neigh.shape[1]):
+                c = neigh[s, k]
+                if c < 0:
+                    break
+                p = pos[c]
+                # new edge (s, c); the edge (c, c') towards s is removed and c' becomes the end
+                if side == 0:
+                    if p == 0 or p == 1:
+                        continue
+                    cp = path[p - 1]
+                    gain = math.hypot(x[c] - x[cp], y[c] - y[cp]) - math.hypot(
+                        x[c] - x[s], y[c] - y[s]
+                    )
+                    if gain > 1e-9:
+                        a, b = 0, p - 1
+                    else:
+                        continue
+                else:
+                    if p == n - 1 or p == n - 2:
+                        continue
+                    cp = path[p + 1]
+                    gain = math.hypot(x[c] - x[cp], y[c] - y[cp]) - math.hypot(
+                        x[c] - x[s], y[c] - y[s]
+                    )
+                    if gain > 1e-9:
+                        a, b = p + 1, n - 1
+                    else:
+                        continue
+                while a < b:
+                    ta = path[a]
+                    tb = path[b]
+                    path[a] = tb
+                    pos[tb] = a
+                    path[b] = ta
+                    pos[ta] = b
+                    a += 1
+                    b -= 1
+                gain_total += gain
+                improved = True
+                break
+    return gain_total
+
+
+def _seed_state(seed: int | np.random.Generator) -> np.ndarray:
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    return np.array([int(rng.integers(1, 2**63 - 1))], dtype=np.uint64)
+
+
+def _brute_force(points: np.ndarray) -> np.ndarray:
+    n = points.shape[0]
+    best = None
+    best_len = math.inf
+    for perm in itertools.permutations(range(1, n)):
+        if perm[0] > perm[-1]:
+            continue  # each cycle once per direction
+        order = np.array((0, *perm), np.int64)
+        length = path_length(points, order, True)
+        if length < best_len - 1e-12:
+            best, best_len = order, length
+    assert best is not None
+    return best
+
+
+def warm_up() -> float:
+    """Load (or compile, on the very first run) every kernel; return the seconds it took."""
+    global _compile_seconds, _PARALLEL_MIN
+    if _compile_seconds is None:
+        t = time.perf_counter()
+        pts = np.random.default_rng(0).random((40, 2))
+        _solve(pts, time_limit=None, seed=0, closed=False, max_kicks=20, progress=None, k=8)
+        saved, _PARALLEL_MIN = _PARALLEL_MIN, 0  # the parallel kernel too
+        try:
+            _solve(pts, time_limit=None, seed=0, closed=True, max_kicks=20, progress=None, k=8)
+        finally:
+            _PARALLEL_MIN = saved
+        _compile_seconds = time.perf_counter() - t
+    return _compile_seconds
+
+
+def solve_native(
+    points: np.ndarray,
+    *,
+    time_limit: float | None,
+    seed: int | np.random.Generator,
+    closed: bool,
+    max_kicks: int | None,
+    progress: Callable[[dict[str, Any]], None] | None,
+    candidates: int = 8,
+) -> TourResult:
+    """Native engine (see :func:`tspbot.tour.solve_tour`); ``points`` already validated."""
+    compile_s = warm_up()
+    res = _solve(
+        points,
+        time_limit=time_limit,
+        seed=seed,
+        closed=closed,
+        max_kicks=max_kicks,
+        progress=progress,
+        k=candidates,
+    )
+    res.stats["compile_s"] = compile_s
+    return res
+
+
+def _solve(
+    points, *, time_limit, seed, closed, max_kicks, progress, k, maxrev_override=None, lk_depth=None
+) -> TourResult:
+    t0 = time.perf_counter()
+    n = points.shape[0]
+    stats: dict[str, Any] = {"backend": "native", "n": n}
+    x = np.ascontiguousarray(points[:, 0], dtype=np.float64)
+    y = np.ascontiguousarray(points[:, 1], dtype=np.float64)
+    if n <= 3:
+        order = np.arange(n, dtype=np.int64)
+        return _finish(points, x, y, order, closed, None, t0, stats)
+    if n <= 8:
+        order = _brute_force(points)
+        return _finish(
+            points, x, y, order, closed, _construct.candidate_lists(points, k), t0, stats
+        )
+    deadline = None if time_limit is None else t0 + time_limit
+    neigh = _construct.candidate_lists(points, k)
+    t1 = time.perf_counter()
+    stats["candidates_s"] = t1 - t0
+    order = _construct.greedy_tour(points, neigh)
+    t2 = time.perf_counter()
+    stats["construction_s"] = t2 - t1
+    stats["greedy_length"] = tour_length_float(x, y, order)
+
+    tour = order.astype(np.int64).copy()
+    pos = np.empty(n, np.int64)
+    pos[tour] = np.arange(n)
+    q = np.empty(n, np.int64)
+    inq = np.zeros(n, np.uint8)
+    journal = np.empty((_JOURNAL_CAP, 2), np.int64)
+    state = np.zeros(ls.STATE_SIZE, np.int64)
+    state[ls._DEPTH] = _LK_DEPTH if lk_depth is None else lk_depth
+    # or-3opt helps large instances but trapped the kicks on ml1k (+0.3 % vs +0.007 % measured)
+    state[ls._NO_OR3] = 1 if n < _OR3_MIN else 0
+    for v in tour:  # queue every node, in tour order
+        ls._push(q, inq, state, v)
+    k2 = min(_SECOND_LEVEL, neigh.shape[1])
+    # short reversals first (cheap on an array), then one unrestricted pass
+    ls.local_search(x, y, neigh, k2, min(n, 1000), tour, pos, q, inq, journal, state)
+    if n > 1000:
+        for v in tour:
+            ls._push(q, inq, state, v)
+        ls.local_search(x, y, neigh, k2, n, tour, pos, q, inq, journal, state)
+    t3 = time.perf_counter()
+    stats["local_search_s"] = t3 - t2
+    stats["local_search_length"] = tour_length_float(x, y, tour)
+
+    rng = _seed_state(seed)
+    counters = np.zeros(4, np.int64)
+    window = int(min(1000, n - 2))
+    maxrev = (
+        max(5000, int(_MAXREV_FACTOR * math.sqrt(n)))
+        if maxrev_override is None
+        else maxrev_override
+    )
+    chunk = 64
+    batch = _Batch(
+        x, y, neigh, k2, maxrev, tour, pos, rng, window, q, inq, journal, state, counters
+    )
+    if max_kicks is not None:
+        left = int(max_kicks)
+        while left > 0:
+            left -= batch.run(min(left, 8192))
+            _report(progress, batch.totals(), x, y, tour, t0)
+    elif deadline is not None:
+        # reserve a little for untangling; batches sized to ~50 ms so the deadline is kept
+        reserve = 0.05 + 5e-6 * n
+        while True:
+            if time.perf_counter() + reserve >= deadline:
+                break
+            tc = time.perf_counter()
+            done = batch.run(chunk)
+            dt = time.perf_counter() - tc
+            per = max(dt / max(done, 1), 1e-7)
+            budget = min(0.05, max(deadline - reserve - time.perf_counter(), 0.0))
+            chunk = int(max(1, min(1 << 20, budget / per)))
+            _report(progress, batch.totals(), x, y, tour, t0)
+    counters = batch.totals()
+    batch.merge_stats()
+    stats["parallel_ranges"] = batch.threads
+    if maxrev < n and (counters[0] > 0):
+        # kicks skipped long reversals: one unrestricted pass over every node
+        for v in tour:
+            ls._push(q, inq, state, v)
+        ls.local_search(x, y, neigh, k2, n, tour, pos, q, inq, journal, state)
+    t4 = time.perf_counter()
+    stats["ils_s"] = t4 - t3
+    stats["kicks"] = int(counters[0])
+    stats["kicks_accepted"] = int(counters[1])
+    stats["kicks_improved"] = int(counters[2])
+    stats["kicks_undone"] = int(counters[3])
+    stats["ils_length"] = tour_length_float(x, y, tour)
+    stats["node_evaluations"] = int(state[ls._EVALS])
+    stats["reversed_elements"] = int(state[ls._REVERSED])
+    stats["lk_depth"] = int(state[ls._DEPTH])
+    stats["max_reversal_in_kicks"] = int(maxrev)
+    return _finish(points, x, y, tour, closed, neigh, t0, stats)
+
+
+class _Batch:
+    """Runs kick batches: sequential below ``_PARALLEL_MIN`` points, else on ``_THREADS`` disjoint
+    position ranges at once (their boundaries move every batch). The thread count is fixed, not the
+    machine's, so the result depends only on the seed and the number of kicks."""
+
+    def __init__(
+        self, x, y, neigh, k2, maxrev, tour, pos, rng, window, q, inq, journal, state, counters
+    ):
+        self.args = (x, y, neigh, k2, maxrev, tour, pos)
+        self.rng, self.window, self.q, self.inq = rng, window, q, inq
+        self.journal, self.state, self.counters = journal, state, counters
+        n = tour.shape[0]
+        self.threads = _THREADS if n >= _PARALLEL_MIN else 1
+        self.round = 0
+        if self.threads > 1:
+            t = self.threads
+            seeds = np.random.default_rng(int(rng[0] % np.uint64(2**63))).integers(1, 2**63 - 1, t)
+            self.rngs = seeds.astype(np.uint64).reshape(t, 1)
+            self.qs = np.empty((t, n), np.int64)
+            self.journals = np.empty((t,) + journal.shape, np.int64)
+            self.states = np.tile(state, (t, 1))
+            self.pcounters = np.zeros((t, 4), np.int64)
+
+    def run(self, kicks: int) -> int:
+        """Run about ``kicks`` kicks in all; return how many were made (a multiple of the ranges)."""
+        if self.threads == 1 or kicks < self.threads:
+            ls.ils(
+                *self.args,
+                self.rng,
+                self.window,
+                _WALK,
+                _MINSEG,
+                _LOCAL,
+                1,
+                kicks,
+                self.q,
+                self.inq,
+                self.journal,
+                self.state,
+                self.counters,
+            )
+            return kicks
+        per = kicks // self.threads
+        n = self.args[5].shape[0]
+        # golden-ratio offsets: every part of the tour is away from a range boundary most rounds
+        offset = int((self.round * 0.6180339887498949 % 1.0) * n)
+        self.round += 1
+        ls.ils_parallel(
+            *self.args,
+            self.rngs,
+            offset,
+            _LOCAL,
+            per,
+            self.qs,
+            self.inq,
+            self.journals,
+            self.states,
+            self.pcounters,
+        )
+        return per * self.threads
+
+    def totals(self) -> np.ndarray:
+        """Kick counters [kicks, accepted, improved, undone] over all ranges."""
+        if self.threads == 1:
+            return self.counters
+        return self.counters + self.pcounters.sum(axis=0)
+
+    def merge_stats(self) -> None:
+        """Add the per-range evaluation counts to the main state (call once, at the end)."""
+        if self.threads > 1:
+            self.state[ls._EVALS] += self.states[:, ls._EVALS].sum()
+            self.state[ls._REVERSED] += self.states[:, ls._REVERSED].sum()
+
+
+def _report(progress, counters, x, y, tour, t0) -> None:
+    if progress is not None:
+        progress(
+            {
+                "kicks": int(counters[0]),
+                "length": tour_length_float(x, y, tour),
+                "elapsed_s": time.perf_counter() - t0,
+            }
+        )
+
+
+def _finish(points, x, y, tour, closed, neigh, t0, stats) -> TourResult:
+    """Untangle, cut to a path when asked, and package the result."""
+    n = tour.shape[0]
+    tu = time.perf_counter()
+    order = np.asarray(tour, dtype=np.int64).copy()
+    fixes, remaining = (
+        _crossings.untangle(x, y, order, True, _UNTANGLE_ROUNDS) if n >= 4 else (0, 0)
+    )
+    if not closed and n >= 2:
+        # cut the longest edge, then let the path choose better ends
+        nxt = np.roll(order, -1)
+        cut = int(np.argmax(np.hypot(x[order] - x[nxt], y[order] - y[nxt])))
+        order = np.roll(order, -(cut + 1))
+        if neigh is not None and n >= 4:
+            stats["path_end_gain"] = float(_improve_path_ends(x, y, neigh, order))
+        if n >= 4:
+            f2, remaining = _crossings.untangle(x, y, order, False, _UNTANGLE_ROUNDS)
+            fixes += f2
+    stats["crossings_fixed"] = int(fixes)
+    stats["untangle_s"] = time.perf_counter() - tu
+    length = tour_length_float(x, y, order, closed)
+    return TourResult(
+        order=order,
+        length=length,
+        closed=closed,
+        crossings=int(remaining),
+        seconds=time.perf_counter() - t0,
+        stats=stats,
+    )
+
+
+def check_points(points: Any) -> np.ndarray:
+    """Validate and convert points to a contiguous (N, 2) float64 array."""
+    try:
+        arr = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"points must be an (N, 2) array of numbers: {exc}") from exc
+    if arr.ndim == 1 and arr.size == 0:
+        arr = arr.reshape(0, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ParameterError(f"points must have shape (N, 2), got {arr.shape}; pass x, y columns")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError("points contain NaN or infinite coordinates; remove them first")
+    return np.ascontiguousarray(arr)

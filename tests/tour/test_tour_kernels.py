@@ -1,0 +1,172 @@
+"""Compiled kernels against plain numpy references: candidates, greedy, move bookkeeping, kicks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import distance_matrix
+from tour_fixtures import clustered_points, duplicate_points, random_points
+
+from tspbot.tour import _construct
+from tspbot.tour import _local_search as ls
+from tspbot.tour._solver import tour_length_float
+
+
+def _state(n):
+    return (
+        np.empty(n, np.int64),
+        np.zeros(n, np.uint8),
+        np.empty((1 << 12, 2), np.int64),
+        np.zeros(ls.STATE_SIZE, np.int64),
+    )
+
+
+@pytest.mark.parametrize(
+    "pts", [random_points(300, 1), clustered_points(300, 2), duplicate_points(300, 3)]
+)
+def test_candidates_contain_nearest(pts):
+    neigh = _construct.candidate_lists(pts, 8, n_nearest=5)
+    d = distance_matrix(pts, pts)
+    np.fill_diagonal(d, np.inf)
+    for i in range(pts.shape[0]):
+        row = neigh[i][neigh[i] >= 0]
+        assert i not in row and len(set(row)) == len(row)
+        # sorted by distance and at least as close as the 5th nearest neighbour for the first five
+        dr = d[i, row]
+        assert np.all(np.diff(dr) >= -1e-12)
+        assert dr[min(4, len(dr) - 1)] <= np.sort(d[i])[4] + 1e-9
+
+
+def test_candidate_graph_connects_clusters():
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    pts = clustered_points(500, 4)
+    neigh = _construct.candidate_lists(pts, 8)
+    r, c = np.nonzero(neigh >= 0)
+    g = coo_matrix((np.ones(r.size), (r, neigh[r, c])), shape=(500, 500))
+    assert connected_components(g, directed=False)[0] == 1
+
+
+@pytest.mark.parametrize(
+    "pts", [random_points(500, 1), clustered_points(400, 2), duplicate_points(300, 3)]
+)
+def test_greedy_is_a_permutation_and_beats_random(pts):
+    neigh = _construct.candidate_lists(pts, 8)
+    order = _construct.greedy_tour(pts, neigh)
+    n = pts.shape[0]
+    assert np.array_equal(np.sort(order), np.arange(n))
+    rnd = np.random.default_rng(0).permutation(n)
+    assert tour_length_float(pts[:, 0], pts[:, 1], order) < 0.5 * tour_length_float(
+        pts[:, 0], pts[:, 1], rnd
+    )
+
+
+def test_local_search_gain_is_exact():
+    # the reported gain equals the numpy length decrease, pos stays the inverse of tour
+    pts = random_points(700, 6)
+    x, y = pts[:, 0].copy(), pts[:, 1].copy()
+    neigh = _construct.candidate_lists(pts, 8)
+    tour = np.random.default_rng(1).permutation(700).astype(np.int64)
+    pos = np.empty(700, np.int64)
+    pos[tour] = np.arange(700)
+    q, inq, journal, state = _state(700)
+    for v in tour:
+        ls._push(q, inq, state, v)
+    before = tour_length_float(x, y, tour)
+    gain = ls.local_search(x, y, neigh, 5, 700, tour, pos, q, inq, journal, state)
+    after = tour_length_float(x, y, tour)
+    assert gain == pytest.approx(before - after, rel=1e-9)
+    assert np.array_equal(pos[tour], np.arange(700))
+    assert np.array_equal(np.sort(tour), np.arange(700))
+    # don't-look bits may stop a little early; repeated passes converge to a true local optimum
+    for _ in range(20):
+        for v in tour:
+            ls._push(q, inq, state, v)
+        if ls.local_search(x, y, neigh, 5, 700, tour, pos, q, inq, journal, state) == 0.0:
+            break
+    else:
+        raise AssertionError("local search did not converge")
+    # no improving 2-opt move with a positive first gain on a candidate edge is left (brute force)
+    succ = tour[(pos + 1) % 700]
+    for a in range(700):
+        b = succ[a]
+        for c in neigh[a][neigh[a] >= 0]:
+            d = succ[c]
+            if len({a, b, c, d}) < 4 or np.hypot(*(pts[a] - pts[b])) <= np.hypot(
+                *(pts[a] - pts[c])
+            ):
+                continue
+            old = np.hypot(*(pts[a] - pts[b])) + np.hypot(*(pts[c] - pts[d]))
+            new = np.hypot(*(pts[a] - pts[c])) + np.hypot(*(pts[b] - pts[d]))
+            assert new >= old - 1e-7
+
+
+def test_kick_and_undo_restore_the_tour():
+    pts = random_points(400, 8)
+    x, y = pts[:, 0].copy(), pts[:, 1].copy()
+    neigh = _construct.candidate_lists(pts, 8)
+    tour = _construct.greedy_tour(pts, neigh).astype(np.int64)
+    pos = np.empty(400, np.int64)
+    pos[tour] = np.arange(400)
+    q, inq, journal, state = _state(400)
+    rng = np.array([99], np.uint64)
+    for _ in range(50):
+        ref = tour.copy()
+        state[ls._J_ON] = 1
+        state[ls._J_COUNT] = 0
+        before = tour_length_float(x, y, tour)
+        up = ls.segment_kick(x, y, neigh, tour, pos, rng, 300, 0, 1, 60, 1, q, inq, journal, state)
+        assert up == pytest.approx(tour_length_float(x, y, tour) - before, abs=1e-9)
+        assert np.array_equal(np.sort(tour), np.arange(400))
+        down = ls.local_search(x, y, neigh, 5, 400, tour, pos, q, inq, journal, state)
+        assert down == pytest.approx(before + up - tour_length_float(x, y, tour), abs=1e-9)
+        ls.undo_journal(tour, pos, journal, state)
+        assert np.array_equal(tour, ref) and np.array_equal(pos[tour], np.arange(400))
+
+
+@pytest.mark.parametrize("depth", [3, 6])
+def test_ils_bookkeeping_with_and_without_lk_deepening(depth):
+    # kicks + repairs: the returned total equals the numpy length change; tour stays a permutation
+    pts = clustered_points(600, 9)
+    x, y = pts[:, 0].copy(), pts[:, 1].copy()
+    neigh = _construct.candidate_lists(pts, 8)
+    tour = _construct.greedy_tour(pts, neigh).astype(np.int64)
+    pos = np.empty(600, np.int64)
+    pos[tour] = np.arange(600)
+    q, inq, journal, state = _state(600)
+    state[ls._DEPTH] = depth
+    for v in tour:
+        ls._push(q, inq, state, v)
+    ls.local_search(x, y, neigh, 5, 600, tour, pos, q, inq, journal, state)
+    before = tour_length_float(x, y, tour)
+    rng = np.array([7], np.uint64)
+    counters = np.zeros(4, np.int64)
+    total = ls.ils(
+        x,
+        y,
+        neigh,
+        5,
+        600,
+        tour,
+        pos,
+        rng,
+        500,
+        0,
+        1,
+        50,
+        1,
+        3000,
+        q,
+        inq,
+        journal,
+        state,
+        counters,
+    )
+    after = tour_length_float(x, y, tour)
+    assert total == pytest.approx(before - after, rel=1e-9, abs=1e-9)
+    assert after <= before + 1e-9
+    assert counters[0] == 3000 and counters[1] + counters[3] == 3000
+    assert np.array_equal(np.sort(tour), np.arange(600)) and np.array_equal(
+        pos[tour], np.arange(600)
+    )

@@ -1,0 +1,179 @@
+"""solve_tour: permutations, crossing-free on hard point sets, determinism, open paths, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from tour_fixtures import POINT_SETS, grid_points, random_points
+
+from tspbot.errors import ParameterError
+from tspbot.tour import count_crossings, solve_tour
+from tspbot.tour._solver import path_length
+
+
+def _is_perm(order: np.ndarray, n: int) -> bool:
+    return (
+        order.dtype == np.int64
+        and order.shape == (n,)
+        and np.array_equal(np.sort(order), np.arange(n))
+    )
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    arrays(
+        np.float64,
+        st.tuples(st.integers(0, 60), st.just(2)),
+        elements=st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False),
+    ),
+    st.booleans(),
+)
+def test_order_is_a_permutation(points, closed):
+    res = solve_tour(points, max_kicks=50, seed=1, closed=closed)
+    n = points.shape[0]
+    assert _is_perm(res.order, n)
+    assert res.crossings == 0
+    assert res.length == pytest.approx(path_length(points, res.order, closed), rel=1e-12, abs=1e-9)
+    assert count_crossings(points, res.order, closed=closed) == 0
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 3])
+def test_tiny_instances(n):
+    pts = random_points(n, 5)
+    for closed in (True, False):
+        res = solve_tour(pts, time_limit=0.1, closed=closed)
+        assert _is_perm(res.order, n)
+        assert res.crossings == 0
+        assert res.length == pytest.approx(path_length(pts, res.order, closed))
+
+
+def test_small_instances_are_optimal():
+    # up to 8 points the engine enumerates; compare with a square's perimeter
+    sq = np.array([[0, 0], [2, 2], [2, 0], [0, 2], [1, 0], [2, 1], [1, 2], [0, 1]], float)
+    res = solve_tour(sq, max_kicks=0)
+    assert res.length == pytest.approx(8.0)
+
+
+@pytest.mark.parametrize("kind", sorted(POINT_SETS))
+def test_crossing_free(kind):
+    pts = POINT_SETS[kind]()
+    res = solve_tour(pts, max_kicks=3000, seed=2)
+    assert _is_perm(res.order, pts.shape[0])
+    assert res.crossings == 0
+    assert count_crossings(pts, res.order) == 0
+    # the search never ends above its own first local optimum
+    assert res.length <= res.stats["local_search_length"] + 1e-9
+
+
+def test_grid_reaches_optimum():
+    # an even 10 x 10 unit grid has an optimal tour of length 100 (boustrophedon)
+    pts = grid_points(10, 10)
+    res = solve_tour(pts, max_kicks=20000, seed=0)
+    assert res.length == pytest.approx(100.0, abs=1e-9)
+
+
+def test_quality_on_random_points():
+    # random uniform points: kicks must improve on the first local optimum
+    pts = random_points(1500, 7)
+    res = solve_tour(pts, max_kicks=20000, seed=0)
+    assert res.length < res.stats["local_search_length"] * 0.99
+    assert res.stats["greedy_length"] > res.stats["local_search_length"]
+
+
+def test_same_seed_same_tour():
+    pts = random_points(800, 11)
+    a = solve_tour(pts, max_kicks=4000, seed=42)
+    b = solve_tour(pts, max_kicks=4000, seed=42)
+    c = solve_tour(pts, max_kicks=4000, seed=43)
+    assert np.array_equal(a.order, b.order)
+    assert a.length == b.length
+    assert not np.array_equal(a.order, c.order)
+    g = solve_tour(pts, max_kicks=4000, seed=np.random.default_rng(5))
+    h = solve_tour(pts, max_kicks=4000, seed=np.random.default_rng(5))
+    assert np.array_equal(g.order, h.order)
+
+
+def test_open_path_not_longer_than_cut_tour():
+    for seed, pts in enumerate([random_points(700, 3), POINT_SETS["clustered"]()]):
+        closed = solve_tour(pts, max_kicks=2000, seed=seed)
+        path = solve_tour(pts, max_kicks=2000, seed=seed, closed=False)
+        assert _is_perm(path.order, pts.shape[0])
+        assert not path.closed and path.crossings == 0
+        edges = np.hypot(*(pts[closed.order] - pts[np.roll(closed.order, -1)]).T)
+        assert path.length <= closed.length - edges.max() + 1e-9
+        assert path.length == pytest.approx(path_length(pts, path.order, False))
+        assert count_crossings(pts, path.order, closed=False) == 0
+
+
+def test_time_limit_is_kept():
+    pts = random_points(3000, 9)
+    res = solve_tour(pts, time_limit=0.5)
+    assert _is_perm(res.order, 3000)
+    assert res.stats["kicks"] > 0
+    assert res.seconds < 5.0  # generous: the budget is 0.5 s, the point is that it stops
+
+
+def test_progress_callback():
+    seen = []
+    solve_tour(random_points(300, 1), max_kicks=5000, progress=seen.append)
+    assert seen and {"kicks", "length", "elapsed_s"} <= set(seen[-1])
+    assert seen[-1]["kicks"] == 5000
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"time_limit": -1.0},
+        {"time_limit": float("nan")},
+        {"max_kicks": -3},
+        {"backend": "concorde"},
+        {"candidates": 2},
+        {"seed": "x"},
+    ],
+)
+def test_bad_parameters(kwargs):
+    with pytest.raises(ParameterError):
+        solve_tour(random_points(10), **kwargs)
+
+
+@pytest.mark.parametrize("bad", [np.zeros((5, 3)), np.array([[0.0, np.nan]] * 4), "abc"])
+def test_bad_points(bad):
+    with pytest.raises(ParameterError):
+        solve_tour(bad)
+
+
+def test_elkai_backend_when_installed():
+    pytest.importorskip("elkai")
+    pts = random_points(200, 4)
+    res = solve_tour(pts, backend="elkai")
+    assert _is_perm(res.order, 200) and res.crossings == 0
+
+
+def test_elkai_backend_missing_is_a_clear_error():
+    try:
+        import elkai  # noqa: F401
+    except ImportError:
+        with pytest.raises(ParameterError, match="elkai"):
+            solve_tour(random_points(20), backend="elkai")
+    else:
+        pytest.skip("elkai is installed")
+
+
+def test_parallel_ranges_are_deterministic(monkeypatch):
+    # from _PARALLEL_MIN points, kicks run on two disjoint tour ranges in parallel threads; the
+    # result must still depend only on the seed and the number of kicks
+    from tspbot.tour import _solver
+
+    monkeypatch.setattr(_solver, "_PARALLEL_MIN", 0)
+    pts = random_points(3000, 12)
+    a = solve_tour(pts, max_kicks=6000, seed=8)
+    b = solve_tour(pts, max_kicks=6000, seed=8)
+    assert a.stats["parallel_ranges"] == 2
+    assert a.stats["kicks"] == 6000
+    assert np.array_equal(a.order, b.order)
+    assert _is_perm(a.order, 3000) and a.crossings == 0
+    assert a.length < a.stats["local_search_length"]
+    assert a.length == pytest.approx(path_length(pts, a.order, True))
