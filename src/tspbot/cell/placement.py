@@ -177,14 +177,39 @@ def _densify(p: np.ndarray, step: float) -> np.ndarray:
     return np.vstack([p[seg] + t[:, None] * (p[seg + 1] - p[seg]), p[-1:]])
 
 
-def sample_stroke(stroke: Stroke, step_mm: float) -> np.ndarray:
-    """Points (K, 2) in drawing mm along what the pen draws, spaced about ``step_mm`` or less.
+#: Largest turn of the pen direction between two poses on a curve (rad).
+MAX_TURN_RAD = 0.5
 
-    Bézier chains are sampled by arc length (:meth:`Stroke.polyline`, i.e. ``tspbot.path``); straight
+
+def _adaptive(fine: np.ndarray, step: float, max_turn: float) -> np.ndarray:
+    """Keep samples of a finely sampled curve so that, between kept ones, the arc length stays under
+    about ``step`` and the direction turns by at most about ``max_turn``: tight curves get closer poses."""
+    if len(fine) < 3:
+        return fine
+    d = np.diff(fine, axis=0)
+    ds = np.hypot(d[:, 0], d[:, 1])
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.abs(np.angle(np.exp(1j * np.diff(ang))))
+    turn[(ds[1:] < 1e-12) | (ds[:-1] < 1e-12)] = 0.0
+    # one measure that grows by 1 per `step` of length or per `max_turn` of turning
+    m = np.concatenate([[0.0], np.cumsum(ds / step + np.concatenate([[0.0], turn]) / max_turn)])
+    k = np.floor(m).astype(np.int64)
+    keep = np.flatnonzero(np.diff(k) > 0) + 1
+    idx = np.unique(np.concatenate([[0], keep, [len(fine) - 1]]))
+    return fine[idx]
+
+
+def sample_stroke(stroke: Stroke, step_mm: float, *, max_turn_rad: float = MAX_TURN_RAD) -> np.ndarray:
+    """Points (K, 2) in drawing mm along what the pen draws, spaced ``step_mm`` or less.
+
+    Bézier chains are sampled by arc length (``tspbot.path.sample_chain``) finely, then thinned so that
+    consecutive points are at most ``step_mm`` apart and the pen direction turns at most about
+    ``max_turn_rad`` between them (so the robot's joint path is smooth through tight curves); straight
     polylines are subdivided (same path, closing edge included for a closed stroke).
     """
     if stroke.beziers is not None and len(stroke.beziers):
-        return np.asarray(stroke.polyline(step_mm), dtype=np.float64)
+        fine = np.asarray(stroke.polyline(step_mm / 8.0), dtype=np.float64)
+        return _adaptive(fine, step_mm, max_turn_rad)
     return _densify(np.asarray(stroke.polyline(), dtype=np.float64), step_mm)
 
 

@@ -14,6 +14,51 @@ from .timing import TimedPath, ptp, time_path
 from .trajectory import Event, GripperEvent, Segment
 from .validate import polyline_distance
 
+import numba
+
+
+@numba.njit(cache=True, nogil=True)
+def ordered_distance(points: np.ndarray, curve: np.ndarray, window: int = 16) -> np.ndarray:
+    """Distance of each of ``points`` (M, D), taken in order along ``curve`` (N, D), to the curve.
+
+    Both run along the same path, so each point is searched among the ``window`` segments on either
+    side of the previous point's nearest one: O(M) instead of a tree query. A point that strays from its
+    expected place finds a farther segment, never a nearer one than exists, so the figure is an upper
+    bound of the true distance (safe for a tolerance check).
+    """
+    m, dim = points.shape
+    nseg = curve.shape[0] - 1
+    out = np.empty(m)
+    if nseg < 1:
+        for i in range(m):
+            acc = 0.0
+            for c in range(dim):
+                acc += (points[i, c] - curve[0, c]) ** 2
+            out[i] = np.sqrt(acc)
+        return out
+    j = 0
+    for i in range(m):
+        best = np.inf
+        bj = j
+        for s in range(max(0, j - window), min(nseg, j + window + 1)):
+            l2 = 0.0
+            dot = 0.0
+            for c in range(dim):
+                ab = curve[s + 1, c] - curve[s, c]
+                l2 += ab * ab
+                dot += (points[i, c] - curve[s, c]) * ab
+            f = 0.0 if l2 <= 0.0 else min(1.0, max(0.0, dot / l2))
+            d2 = 0.0
+            for c in range(dim):
+                dc = points[i, c] - (curve[s, c] + f * (curve[s + 1, c] - curve[s, c]))
+                d2 += dc * dc
+            if d2 < best:
+                best = d2
+                bj = s
+        out[i] = np.sqrt(best)
+        j = bj
+    return out
+
 
 @dataclass(frozen=True)
 class Options:
@@ -284,13 +329,22 @@ class ArmPlanner:
             tp = self.time(q[a : b + 1])
             if b - a >= 2 and len(tp.t) > 2:
                 tip = self.fk(tp.q)[:, :3, 3]
-                d = polyline_distance(tip, p[a : b + 1])
-                k = int(np.argmax(d))
-                if d[k] > self.o.path_tol_m:
-                    c = a + int(np.argmin(np.linalg.norm(p[a : b + 1] - tip[k], axis=1)))
-                    c = min(max(c, a + 1), b - 1)
-                    todo.append((c, b))
-                    todo.append((a, c))
+                seg = np.ascontiguousarray(p[a : b + 1])
+                d = ordered_distance(np.ascontiguousarray(tip), seg, 4)
+                bad = np.flatnonzero(d > self.o.path_tol_m)
+                if len(bad):
+                    # Cut once per stretch of straying samples (at the waypoint nearest its worst
+                    # sample), so a long stroke is re-timed a few times, not once per violation.
+                    breaks = np.flatnonzero(np.diff(bad) > 1)
+                    cuts = set()
+                    for run in np.split(bad, breaks + 1):
+                        k = int(run[np.argmax(d[run])])
+                        c = a + int(np.argmin(np.linalg.norm(seg - tip[k], axis=1)))
+                        cuts.add(min(max(c, a + 1), b - 1))
+                    bounds = [a, *sorted(cuts), b]
+                    for lo, hi in reversed(list(itertools.pairwise(bounds))):
+                        if hi > lo:
+                            todo.append((lo, hi))
                     continue
             out.append(tp)
         return out

@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["count_crossings_ref", "crossing_pairs", "points_to_segments", "polyline_segments"]
+__all__ = ["boxes_overlapping", "count_crossings_ref", "crossing_pairs", "points_to_segments",
+           "polyline_segments"]
 
 
 def polyline_segments(p: np.ndarray, closed: bool = False) -> np.ndarray:
@@ -186,4 +187,33 @@ def points_to_segments(pts, segs, cell):
                 break
             r += 1
         out[p] = best
+    return out
+
+
+@njit(cache=True, nogil=True)
+def boxes_overlapping(a, b, cell):
+    """Mask (B,) of the boxes ``b`` (B, 4) ``(xmin, ymin, xmax, ymax)`` that overlap any box of ``a``."""
+    nb = b.shape[0]
+    out = np.zeros(nb, dtype=np.bool_)
+    if a.shape[0] == 0:
+        return out
+    x0, y0, cell, nx, ny, cnt, items = _build_grid(a, cell)
+    for i in range(nb):
+        cx0 = max(int(np.floor((b[i, 0] - x0) / cell)), 0)
+        cx1 = min(int(np.floor((b[i, 2] - x0) / cell)), nx - 1)
+        cy0 = max(int(np.floor((b[i, 1] - y0) / cell)), 0)
+        cy1 = min(int(np.floor((b[i, 3] - y0) / cell)), ny - 1)
+        for cy in range(cy0, cy1 + 1):
+            for cx in range(cx0, cx1 + 1):
+                c = cy * nx + cx
+                for u in range(cnt[c], cnt[c + 1]):
+                    j = items[u]
+                    if (a[j, 0] <= b[i, 2] and b[i, 0] <= a[j, 2] and a[j, 1] <= b[i, 3]
+                            and b[i, 1] <= a[j, 3]):
+                        out[i] = True
+                        break
+                if out[i]:
+                    break
+            if out[i]:
+                break
     return out

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tspbot.path import _bezier, _geom
+from tspbot.path import _bezier, _dubins, _geom
 
 __all__ = ["smooth_polyline"]
 
@@ -112,6 +112,19 @@ def _sub_segments(bz: np.ndarray, n: int) -> np.ndarray:
     pts = np.matmul(basis[None], bz)  # (M, n+1, 2)
     return np.ascontiguousarray(np.concatenate([pts[:, :-1], pts[:, 1:]], axis=2).reshape(-1, 4))
 
+
+
+def _cell_for(segs: np.ndarray) -> float:
+    """Grid cell (mm) for crossing searches: ten median segment lengths (few segments per cell)."""
+    if not len(segs):
+        return 1.0
+    return max(10.0 * float(np.median(np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]))), 1e-6)
+
+
+def _chain_pairs(bz: np.ndarray, nsub: int = 6) -> np.ndarray:
+    """Crossing pairs among the ``nsub`` straight pieces per cubic of a chain (pair index // nsub)."""
+    sub = _sub_segments(bz, nsub)
+    return _geom.crossing_pairs(sub, _cell_for(sub), True)
 
 
 # Corner kinds of a vertex.
@@ -484,7 +497,7 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
         sp.no_loop[failed] = True
         bz, owner_seg, owner_vtx = sp.fit(sp.touching(_ring(failed, sp.k)), full=True)
     # Phase 3: crossings the polyline does not have: straighten what is involved and refit.
-    pairs = _geom.crossing_pairs(_sub_segments(bz, 6), cell, True)
+    pairs = _chain_pairs(bz)
     for _ in range(cross_rounds):
         if len(pairs) <= poly_cross:
             break
@@ -503,7 +516,7 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
         sp.q[verts] = sp.p0[verts] + 0.5 * (sp.q[verts] - sp.p0[verts])  # back towards the tour
         sp.no_loop[vtx[sp.kind[vtx] == _LOOP]] = True
         bz, owner_seg, owner_vtx = sp.fit(sp.touching(_ring(verts, sp.k)), full=True)
-        pairs = _geom.crossing_pairs(_sub_segments(bz, 6), cell, True)
+        pairs = _chain_pairs(bz)
     # Last resort where crossings remain: those corners become small fillets on the tour polyline itself.
     for _ in range(4):
         if len(pairs) <= poly_cross:
@@ -518,7 +531,18 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
         sp.want[verts] = True
         sp.force[verts] = np.minimum(sp.force[verts], 0.5) * 0.25
         bz, owner_seg, owner_vtx = sp.fit(sp.touching(_ring(verts, sp.k)), full=True)
-        pairs = _geom.crossing_pairs(_sub_segments(bz, 6), cell, True)
+        pairs = _chain_pairs(bz)
+    # Phase 4: whatever still exceeds the curvature bound becomes a Dubins connection (a hard bound).
+    dub: dict = {}
+    km = None
+    for _ in range(3):  # a second pass only for rounding-size leftovers
+        bz, km, more = enforce_curvature(bz, kappa, closed, cell, poly, dmax, km=km)
+        for key, val in more.items():
+            dub[key] = dub.get(key, 0) + val
+        if not (km > kappa).any():
+            break
+    if dub.get("dubins_connections", 0):
+        pairs = _chain_pairs(bz)
     crossings = len(pairs)
     interior = ~sp.pinned
     moved = np.hypot(*(sp.q - sp.p0).T) > 0
@@ -537,10 +561,259 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
         "corners_rounded": int(np.count_nonzero(kind != _INTERP)),
         "corners_filleted": int(np.count_nonzero(kind == _FILLET)),
         "corners_looped": int(np.count_nonzero(kind == _LOOP)),
-        "corners_over_curvature": int(np.count_nonzero(kind == _TIGHT)),
+        "corners_tight": int(np.count_nonzero(kind == _TIGHT)),
+        "corners_over_curvature": int(np.count_nonzero(km > kappa)),
+        **dub,
         "segments_failing": int(np.count_nonzero(~sp.ok)),
         "segments_straightened": int(np.count_nonzero(sp.shrink < 1.0)),
         "crossings_polyline": poly_cross,
         "crossings_curve": crossings,
+        "_segment_curvature": km,
     }
     return bz, stats
+
+
+def _tangent_out(b: np.ndarray) -> np.ndarray | None:
+    """Unit start direction of a cubic (4, 2) (the first non-zero handle), None for a point."""
+    for c in (1, 2, 3):
+        d = b[c] - b[0]
+        n = float(np.hypot(*d))
+        if n > 1e-12:
+            return d / n
+    return None
+
+
+def _tangent_in(b: np.ndarray) -> np.ndarray | None:
+    for c in (2, 1, 0):
+        d = b[3] - b[c]
+        n = float(np.hypot(*d))
+        if n > 1e-12:
+            return d / n
+    return None
+
+
+def _runs(bad: np.ndarray) -> np.ndarray:
+    """(R, 2) first and one-past-last index of each run of consecutive True entries."""
+    x = np.concatenate([[False], bad, [False]]).astype(np.int8)
+    d = np.diff(x)
+    return np.column_stack([np.flatnonzero(d == 1), np.flatnonzero(d == -1)])
+
+
+def _poses(bz: np.ndarray, runs: np.ndarray, closed: bool):
+    """End poses of each run: positions (R, 2) and headings (R,) taken from the cubics that stay."""
+    m = len(bz)
+    nr = len(runs)
+    p0, p1 = np.empty((nr, 2)), np.empty((nr, 2))
+    th0, th1 = np.empty(nr), np.empty(nr)
+    for i, (s, e) in enumerate(runs):
+        whole = closed and s == 0 and e == m
+        t0 = _tangent_in(bz[s - 1]) if (s > 0 or closed) and not whole else None
+        if t0 is None:
+            t0 = _tangent_out(bz[s])
+        t1 = _tangent_out(bz[e % m]) if (e < m or closed) and not whole else None
+        if t1 is None:
+            t1 = _tangent_in(bz[e - 1])
+        if t0 is None:
+            t0 = t1 if t1 is not None else np.array([1.0, 0.0])
+        if t1 is None:
+            t1 = t0
+        p0[i], p1[i] = bz[s, 0], bz[e - 1, 3]
+        th0[i], th1[i] = np.arctan2(t0[1], t0[0]), np.arctan2(t1[1], t1[0])
+    return p0, th0, p1, th1
+
+
+def _merge(runs: np.ndarray) -> np.ndarray:
+    """Union of overlapping or touching runs (R, 2), sorted."""
+    runs = runs[np.argsort(runs[:, 0], kind="stable")]
+    out = [list(runs[0])]
+    for s, e in runs[1:]:
+        if s <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], e)
+        else:
+            out.append([s, e])
+    return np.asarray(out, dtype=np.int64)
+
+
+def _boxes(bz: np.ndarray, pad: float = 0.0) -> np.ndarray:
+    """Bounding boxes (M, 4) of cubics (M, 4, 2) from their control points (convex hull property)."""
+    lo, hi = bz.min(axis=1) - pad, bz.max(axis=1) + pad
+    return np.ascontiguousarray(np.concatenate([lo, hi], axis=1))
+
+
+def _local_crossings(out: np.ndarray, own: np.ndarray, boxes: np.ndarray, cell: float,
+                     nsub: int = 6):
+    """Crossing pairs that involve a replaced piece (``own >= 0``), among the cubics near them.
+
+    ``boxes`` (M, 4) are the cubics' bounding boxes. Returns the number of such pairs and the runs
+    (``own`` values) taking part in them.
+    """
+    mine = own >= 0
+    if not mine.any():
+        return 0, np.zeros(0, dtype=np.int64)
+    near = np.flatnonzero(_geom.boxes_overlapping(boxes[mine], boxes, max(cell, 1e-6)))
+    sub = _sub_segments(out[near], nsub).reshape(len(near), nsub, 4)
+    # Between cubics that are not neighbours in the chain: a zero-length separator, so that the chain
+    # rule (neighbouring pieces never cross) does not hide a pair.
+    gap = np.concatenate([[False], np.diff(near) > 1])
+    sep = np.tile(sub[:, :1, :2], (1, 1, 2))
+    rows = np.concatenate([sep, sub], axis=1)
+    keep = np.ones((len(near), nsub + 1), dtype=bool)
+    keep[:, 0] = gap
+    segs = np.ascontiguousarray(rows[keep])
+    cubic = np.repeat(near, nsub + 1).reshape(len(near), nsub + 1)[keep]
+    pairs = _geom.crossing_pairs(segs, _cell_for(segs), True)
+    if not len(pairs):
+        return 0, np.zeros(0, dtype=np.int64)
+    o = own[cubic[pairs]]
+    hit = (o >= 0).any(axis=1)
+    runs = np.unique(o[hit].ravel())
+    return int(hit.sum()), runs[runs >= 0]
+
+
+def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 4) -> np.ndarray:
+    """Max distance (R, 6) in mm of each Dubins word's samples from the polyline segments ``poly``."""
+    nr = len(p0)
+    dev = np.full((nr, 6), np.inf)
+    if not len(poly) or not nr:
+        return np.zeros((nr, 6))
+    # Only the polyline near the connections matters (a Dubins word stays within ~4 r of its ends).
+    lo = np.minimum(p0, p1).min(axis=0) - 6.0 * r
+    hi = np.maximum(p0, p1).max(axis=0) + 6.0 * r
+    ends = np.ascontiguousarray(np.concatenate([np.minimum(p0, p1) - 6.0 * r,
+                                                np.maximum(p0, p1) + 6.0 * r], axis=1))
+    pb = np.ascontiguousarray(np.concatenate([np.minimum(poly[:, :2], poly[:, 2:]),
+                                              np.maximum(poly[:, :2], poly[:, 2:])], axis=1))
+    inside = (pb[:, 2] >= lo[0]) & (pb[:, 0] <= hi[0]) & (pb[:, 3] >= lo[1]) & (pb[:, 1] <= hi[1])
+    sel = np.flatnonzero(inside)
+    sel = sel[_geom.boxes_overlapping(ends, pb[sel], cell)]
+    if not len(sel):
+        return np.zeros((nr, 6))
+    poly = np.ascontiguousarray(poly[sel])
+    t = (np.arange(nper) + 1.0) / nper
+    s_ = 1.0 - t
+    basis = np.stack([s_**3, 3 * s_ * s_ * t, 3 * s_ * t * t, t**3], axis=1)  # (nper, 4)
+    for w in range(6):
+        pieces, cnt = _dubins.build_words(p0, th0, p1, th1, r, np.full(nr, w, dtype=np.int64))
+        valid = np.arange(pieces.shape[1])[None, :] < cnt[:, None]
+        run_of = np.broadcast_to(np.arange(nr)[:, None], valid.shape)[valid]
+        pts = np.einsum("tc,pcd->ptd", basis, pieces[valid])  # only the pieces that exist
+        d = _geom.points_to_segments(np.ascontiguousarray(pts.reshape(-1, 2)), poly, cell)
+        worst = np.full(nr, -np.inf)
+        np.maximum.at(worst, run_of, d.reshape(-1, nper).max(axis=1))
+        dev[:, w] = np.where(cnt > 0, worst, np.inf)
+    return dev
+
+
+def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, poly: np.ndarray,
+                      dmax: float, *, km: np.ndarray | None = None, rounds: int = 5,
+                      extensions: int = 8) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Replace every run of cubics whose sampled curvature exceeds ``kappa`` by a Dubins connection.
+
+    The connection joins the end poses of the run (position and the tangent of the neighbouring cubics,
+    so the chain stays G1) with arcs of radius ``1.01 / kappa`` and straights, which meets the bound
+    everywhere (60-degree cubic arcs stay within 0.2 % of the circle's curvature). Words are ranked by
+    their deviation from the polyline segments ``poly`` (all within ``dmax`` count alike), then by
+    length. Where a connection crosses the chain (a pair that involves it), the runs involved first move
+    on to their next word (``rounds`` times), then grow by one cubic at each end (new end poses, more
+    room to turn; ``extensions`` times, growing faster each time). Crossings that the replaced cubics
+    already had count as the chain's own. The configuration with the fewest such crossings is kept: the
+    curvature bound always holds, a crossing may remain (counted by the caller). ``km`` (M,) is the
+    chain's sampled curvature when known. Returns the chain, its sampled curvature (257 samples per
+    cubic) and counters.
+    """
+    m = len(bz)
+    bz = np.ascontiguousarray(bz)
+    km = _bezier.chain_max_curvature(bz, 256) if km is None else km
+    over = km > kappa
+    info = {"dubins_connections": 0, "dubins_segments_replaced": int(over.sum()),
+            "dubins_crossing_retries": 0, "dubins_extensions": 0}
+    runs = _runs(over)
+    if not len(runs):
+        return bz, km, info
+    r = 1.01 / kappa
+    pcell = max(4.0 * r, 1e-3)
+    bz_boxes = _boxes(bz, 1e-9)
+
+    def assemble(runs, words, p0, th0, p1, th1):
+        inside = np.zeros(m + 1, dtype=np.int64)
+        np.add.at(inside, runs[:, 0], 1)
+        np.add.at(inside, runs[:, 1], -1)
+        outside = np.cumsum(inside[:m]) == 0
+        n_out = int(outside.sum())
+        pieces, cnt = _dubins.build_words(p0, th0, p1, th1, r, words)
+        valid = np.arange(pieces.shape[1])[None, :] < cnt[:, None]
+        flat = np.ascontiguousarray(pieces[valid])
+        kp = _bezier.chain_max_curvature(flat, 256)
+        pbox = _boxes(flat, 1e-9)
+        # Output order: kept cubics by index, each run's pieces at its first index (stable sort).
+        run_id = np.repeat(np.arange(len(runs)), cnt)
+        key = np.concatenate([np.flatnonzero(outside), runs[run_id, 0]])
+        order = np.argsort(key, kind="stable")
+        src_own = np.concatenate([np.full(n_out, -1, dtype=np.int64), run_id])[order]
+        out = np.ascontiguousarray(np.concatenate([bz[outside], flat])[order])
+        kms = np.concatenate([km[outside], kp])[order]
+        boxes = np.concatenate([bz_boxes[outside], pbox])[order]
+        own = src_own
+        out[1:, 0] = out[:-1, 3]
+        if closed:
+            out[-1, 3] = out[0, 0]
+        # Rounding-size pieces could still bend too sharply: those runs need another word.
+        unfit = np.unique(own[(own >= 0) & (kms > kappa)])
+        return out, own, kms, boxes, unfit
+
+    cache: dict[tuple[int, int], tuple] = {}  # run -> pose, word lengths and deviations
+    best_key, best = (np.inf, np.inf), (bz, km, runs)
+    for level in range(extensions + 1):
+        new = [i for i, (s, e) in enumerate(runs) if (int(s), int(e)) not in cache]
+        if new:
+            sub = runs[new]
+            p0, th0, p1, th1 = _poses(bz, sub, closed)
+            lengths = _dubins.word_lengths(p0, th0, p1, th1, r)
+            dev = _candidate_deviation(p0, th0, p1, th1, r, poly, pcell)
+            for j, (s, e) in enumerate(sub):
+                cache[(int(s), int(e))] = (p0[j], th0[j], p1[j], th1[j], lengths[j], dev[j])
+        rows = [cache[(int(s), int(e))] for s, e in runs]
+        p0 = np.array([x[0] for x in rows])
+        th0 = np.array([x[1] for x in rows])
+        p1 = np.array([x[2] for x in rows])
+        th1 = np.array([x[3] for x in rows])
+        lengths = np.array([x[4] for x in rows])
+        dev = np.array([x[5] for x in rows])
+        score = np.where(np.isfinite(lengths), np.maximum(dev, dmax) * 1e3 + lengths, np.inf)
+        order = np.argsort(score, axis=1, kind="stable")
+        n_valid = np.isfinite(lengths).sum(axis=1)
+        nr = len(runs)
+        choice = np.zeros(nr, dtype=np.int64)
+        lvl_key, lvl_bad = (np.inf, np.inf), None
+        orig_own = np.full(m, -1, dtype=np.int64)
+        for i, (s_, e_) in enumerate(runs):
+            orig_own[s_:e_] = i
+        own_cross, _ = _local_crossings(bz, orig_own, bz_boxes, cell)
+        for it in range(rounds + 1):
+            out, own, kout, boxes, unfit = assemble(runs, order[np.arange(nr), choice], p0, th0, p1,
+                                                    th1)
+            n_cross, involved = _local_crossings(out, own, boxes, cell)
+            key = (len(unfit), max(n_cross - own_cross, 0))
+            if key < best_key:
+                best_key, best = key, (out, kout, runs)
+            if key < lvl_key:
+                lvl_key, lvl_bad = key, np.union1d(involved, unfit)
+            if key == (0, 0) or it == rounds:
+                break
+            step = np.union1d(involved, unfit)
+            step = step[choice[step] + 1 < n_valid[step]]
+            if not len(step):
+                break
+            choice[step] += 1
+            info["dubins_crossing_retries"] += int(len(step))
+        if best_key == (0, 0) or lvl_bad is None or not len(lvl_bad) or level == extensions:
+            break
+        grown = runs.copy()
+        grow = 1 + level // 2
+        grown[lvl_bad, 0] = np.maximum(grown[lvl_bad, 0] - grow, 0)
+        grown[lvl_bad, 1] = np.minimum(grown[lvl_bad, 1] + grow, m)
+        runs = _merge(grown)
+        info["dubins_extensions"] += int(len(lvl_bad))
+    best_out, best_km, best_runs = best
+    info["dubins_connections"] = int(len(best_runs))
+    return best_out, best_km, info

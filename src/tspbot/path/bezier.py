@@ -105,22 +105,30 @@ def dedupe(points: np.ndarray, *, closed: bool = False, tol: float = 1e-9) -> np
     return idx.astype(np.int64)
 
 
-def _chain_stats(beziers: np.ndarray, polyline: np.ndarray, closed: bool, step: float = 0.1):
+def _chain_stats(beziers: np.ndarray, polyline: np.ndarray, closed: bool, step: float = 0.1,
+                 km: np.ndarray | None = None, limit: float = DEFAULT_MAX_DEVIATION_MM):
     """Max curvature (257 samples/segment) and two-sided deviation between chain and polyline.
 
+    ``km`` (M,): the per-segment curvature when already known (it is not sampled again). Returns
+    ``kmax, deviation, samples, beyond`` with ``beyond`` the shares of the curve samples (so of its length)
+    and of the polyline's vertices farther than ``limit`` mm from the other.
     The deviation is measured on arc-length samples ``step`` mm apart (exact distances to the polyline),
     so the continuous figure is at most ``step / 2`` larger.
     """
     from tspbot.path.sample import sample_chain
 
-    kmax = float(max_curvature(beziers).max()) if len(beziers) else 0.0
+    if km is None:
+        km = max_curvature(beziers) if len(beziers) else np.zeros(0)
+    kmax = float(km.max(initial=0.0))
     samples = sample_chain(beziers, step)
     poly = _geom.polyline_segments(polyline, closed)
     curve = _geom.polyline_segments(samples, False)
     cell = max(step * 4, 1e-3)
     d1 = _geom.points_to_segments(samples, poly, cell) if len(poly) else np.zeros(1)
     d2 = _geom.points_to_segments(np.ascontiguousarray(polyline), curve, cell)
-    return kmax, float(max(d1.max(), d2.max())), samples
+    beyond = {"deviation_beyond_share": float(np.mean(d1 > limit)),
+              "points_beyond_share": float(np.mean(d2 > limit))}
+    return kmax, float(max(d1.max(), d2.max())), samples, beyond
 
 
 def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
@@ -178,12 +186,15 @@ def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
     stats: dict[str, Any] = {"points": len(p), "duplicates_removed": len(p) - len(q)}
     if len(q) < 2:
         stats.update(max_curvature_per_mm=0.0, max_deviation_mm=0.0, joints_adjusted_share=0.0,
-                     corners_rounded=0, crossings_polyline=0, crossings_curve=0,
+                     corners_rounded=0, corners_over_curvature=0, crossings_polyline=0,
+                     crossings_curve=0, deviation_beyond_share=0.0, points_beyond_share=0.0,
                      seconds=time.perf_counter() - t0)
         return SmoothResult(np.zeros((0, 4, 2)), stats)
     bz, fit_stats = smooth_polyline(q, float(kappa_eps), float(max_deviation), bool(closed))
+    km = fit_stats.pop("_segment_curvature")  # 257 samples per segment, from the curvature pass
     stats.update(fit_stats)
-    kmax, dev, _ = _chain_stats(bz, q, closed, step=0.2)
+    kmax, dev, _, beyond = _chain_stats(bz, q, closed, step=0.2, km=km, limit=max_deviation)
+    stats.update(beyond)
     stats.update(max_curvature_per_mm=kmax, max_deviation_mm=dev, segments=len(bz),
                  seconds=time.perf_counter() - t0)
     return SmoothResult(bz, stats)

@@ -10,7 +10,7 @@ import numpy as np
 
 from tspbot.errors import ParameterError
 from tspbot.path import _geom
-from tspbot.path.bezier import _chain_stats, dedupe, smooth
+from tspbot.path.bezier import DEFAULT_MAX_DEVIATION_MM, _chain_stats, dedupe, smooth
 from tspbot.path.simplify import check_points, simplify
 
 __all__ = ["PathResult", "count_crossings", "optimize_path"]
@@ -31,9 +31,14 @@ class PathResult:
         The cubic Bézier chain the pen follows, in mm.
     stats : dict
         ``points_before``, ``points_after``, ``max_deviation_mm`` (two-sided, between the input tour
-        polyline and the curve sampled every 0.1 mm), ``max_curvature_per_mm`` (257 samples per segment),
-        ``joints_adjusted_share``, ``corners_rounded``, ``crossings_before`` (input tour),
-        ``crossings_simplified``, ``crossings_after`` (the curve), ``seconds`` and per-step times.
+        polyline and the curve sampled every 0.1 mm), ``deviation_beyond_share`` (share of the curve's
+        length farther than ``max_deviation`` from the tour) and ``points_beyond_share`` (share of tour
+        vertices farther than that from the curve), ``max_curvature_per_mm`` (257 samples per segment;
+        at most ``kappa_eps``), ``joints_adjusted_share``, ``corners_rounded``,
+        ``corners_over_curvature`` (segments still over the bound: 0), ``dubins_connections`` (pieces
+        replaced by curvature-bounded Dubins connections) and ``dubins_segments_replaced``,
+        ``crossings_before`` (input tour), ``crossings_simplified``, ``crossings_after`` (the curve),
+        ``seconds`` and per-step times.
     """
 
     kept_indices: np.ndarray
@@ -56,7 +61,7 @@ def count_crossings(segments: np.ndarray, *, chain: bool = False) -> int:
 
 def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 2.0,
                   closed: bool = False, max_deviation: float | None = None,
-                  measure: bool = True) -> PathResult:
+                  measure: bool = True, preserve_topology: bool = True) -> PathResult:
     """Simplify a tour with RDP within ``d_eps`` and fit the curvature-bounded Bézier spline.
 
     Parameters
@@ -74,6 +79,8 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
         :func:`tspbot.path.smooth`.
     measure : bool
         Compute the tour-to-curve figures (deviation, crossings before/after); about a third of the time.
+    preserve_topology : bool
+        Simplify without creating crossings the tour does not have (see :func:`simplify`).
 
     Returns
     -------
@@ -91,7 +98,7 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
     base = dedupe(p, closed=closed)
     q = p[base]
     t0 = time.perf_counter()
-    kept = base[simplify(q, d_eps, closed=closed)] if len(q) else base
+    kept = base[simplify(q, d_eps, closed=closed, preserve_topology=preserve_topology)] if len(q) else base
     t1 = time.perf_counter()
     sm = smooth(p[kept], kappa_eps, closed=closed and len(kept) > 2, max_deviation=max_deviation)
     t2 = time.perf_counter()
@@ -107,6 +114,9 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
         "corners_rounded": st["corners_rounded"],
         "corners_looped": st.get("corners_looped", 0),
         "corners_over_curvature": st.get("corners_over_curvature", 0),
+        "corners_tight": st.get("corners_tight", 0),
+        "dubins_connections": st.get("dubins_connections", 0),
+        "dubins_segments_replaced": st.get("dubins_segments_replaced", 0),
         "segments": len(sm.beziers),
         "crossings_simplified": st["crossings_polyline"],
         "crossings_after": st["crossings_curve"],
@@ -114,11 +124,15 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
         "seconds_smooth": t2 - t1,
     }
     if measure and len(sm.beziers):
-        _, dev, _ = _chain_stats(sm.beziers, q, closed)
+        lim = DEFAULT_MAX_DEVIATION_MM if max_deviation is None else float(max_deviation)
+        _, dev, _, beyond = _chain_stats(sm.beziers, q, closed, km=np.zeros(0), limit=lim)
         stats["max_deviation_mm"] = dev
+        stats.update(beyond)
         stats["crossings_before"] = count_crossings(_geom.polyline_segments(q, closed), chain=True)
     else:
         stats["max_deviation_mm"] = st["max_deviation_mm"]
+        stats["deviation_beyond_share"] = st.get("deviation_beyond_share", 0.0)
+        stats["points_beyond_share"] = st.get("points_beyond_share", 0.0)
         stats["crossings_before"] = None
     stats["seconds"] = time.perf_counter() - t_start
     return PathResult(kept.astype(np.int64), p[kept], sm.beziers, stats)
