@@ -240,7 +240,7 @@ def test_truncated_16bit_colour_png(tmp_path):
 
 def test_pixel_limit_and_override(tmp_path, monkeypatch):
     Image.fromarray(np.zeros((100, 100, 3), np.uint8)).save(tmp_path / "big.png")
-    with pytest.raises(InputError, match=r"image is 0\.01 megapixels, above the limit of 0\.005; .*allow it explicitly"):
+    with pytest.raises(InputError, match=r"image is 0\.01 megapixels, above the limit of 0\.005; .*--allow-huge"):
         load_image(tmp_path / "big.png", max_pixels=5000)
     assert load_image(tmp_path / "big.png", max_pixels=5000, allow_huge=True).shape == (100, 100, 3)
     with pytest.raises(InputError, match="megapixels"):

@@ -622,8 +622,12 @@ def _poses(bz: np.ndarray, runs: np.ndarray, closed: bool):
     return p0, th0, p1, th1
 
 
-def _merge(runs: np.ndarray) -> np.ndarray:
-    """Union of overlapping or touching runs (R, 2), sorted."""
+def _merge(runs: np.ndarray, m: int, closed: bool) -> np.ndarray:
+    """Union of overlapping or touching runs (R, 2), sorted.
+
+    On a closed chain of ``m`` cubics a run may not go all the way round (its two end poses would be
+    one): such a run is split in two halves, which meet at an original joint and its tangent.
+    """
     runs = runs[np.argsort(runs[:, 0], kind="stable")]
     out = [list(runs[0])]
     for s, e in runs[1:]:
@@ -631,6 +635,10 @@ def _merge(runs: np.ndarray) -> np.ndarray:
             out[-1][1] = max(out[-1][1], e)
         else:
             out.append([s, e])
+    if closed and m >= 2 and out[0][1] - out[0][0] >= m - 1:
+        s, e = out[0]
+        h = (s + e) // 2
+        out = [[s, h], [h, e]]
     return np.asarray(out, dtype=np.int64)
 
 
@@ -730,6 +738,7 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
     runs = _runs(over)
     if not len(runs):
         return bz, km, info
+    runs = _merge(runs, m, closed)
     r = 1.01 / kappa
     pcell = max(4.0 * r, 1e-3)
     bz_boxes = _boxes(bz, 1e-9)
@@ -763,7 +772,9 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
 
     cache: dict[tuple[int, int], tuple] = {}  # run -> pose, word lengths and deviations
     best_key, best = (np.inf, np.inf), (bz, km, runs)
+    stalled = 0
     for level in range(extensions + 1):
+        level_start_key = best_key
         new = [i for i, (s, e) in enumerate(runs) if (int(s), int(e)) not in cache]
         if new:
             sub = runs[new]
@@ -785,6 +796,7 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
         nr = len(runs)
         choice = np.zeros(nr, dtype=np.int64)
         lvl_key, lvl_bad = (np.inf, np.inf), None
+        lvl_key_prev = (np.inf, np.inf)
         orig_own = np.full(m, -1, dtype=np.int64)
         for i, (s_, e_) in enumerate(runs):
             orig_own[s_:e_] = i
@@ -798,21 +810,24 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
                 best_key, best = key, (out, kout, runs)
             if key < lvl_key:
                 lvl_key, lvl_bad = key, np.union1d(involved, unfit)
-            if key == (0, 0) or it == rounds:
+            if key == (0, 0) or it == rounds or (it >= 2 and key >= lvl_key_prev):
                 break
+            lvl_key_prev = lvl_key
             step = np.union1d(involved, unfit)
             step = step[choice[step] + 1 < n_valid[step]]
             if not len(step):
                 break
             choice[step] += 1
             info["dubins_crossing_retries"] += int(len(step))
-        if best_key == (0, 0) or lvl_bad is None or not len(lvl_bad) or level == extensions:
+        stalled = stalled + 1 if best_key >= level_start_key else 0
+        if (best_key == (0, 0) or lvl_bad is None or not len(lvl_bad) or level == extensions
+                or stalled >= 2):
             break
         grown = runs.copy()
         grow = 1 + level // 2
         grown[lvl_bad, 0] = np.maximum(grown[lvl_bad, 0] - grow, 0)
         grown[lvl_bad, 1] = np.minimum(grown[lvl_bad, 1] + grow, m)
-        runs = _merge(grown)
+        runs = _merge(grown, m, closed)
         info["dubins_extensions"] += int(len(lvl_bad))
     best_out, best_km, best_runs = best
     info["dubins_connections"] = int(len(best_runs))

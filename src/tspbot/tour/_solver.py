@@ -30,6 +30,7 @@ _PARALLEL_MIN = 20_000  # points from which the ranges run in parallel
 # edges exchanged per move; > 3 adds Lin-Kernighan deepening (fewer kicks, no better at equal time)
 _LK_DEPTH = 3
 _MAXREV_FACTOR = 30.0  # during kicks, reversals longer than this times sqrt(N) are skipped
+_RENUMBER = True  # solve on Hilbert-curve renumbered points (cache locality; off: A/B benchmarks)
 _compile_seconds: float | None = None
 
 
@@ -195,8 +196,48 @@ def solve_native(
     return res
 
 
+def hilbert_order(points: np.ndarray, bits: int = 16) -> np.ndarray:
+    """Order of ``points`` (N, 2) along a Hilbert curve over their bounding box.
+
+    Returns an (N,) int64 permutation; ties (coincident cells) keep their input order.
+    """
+    n = points.shape[0]
+    if n == 0:
+        return np.zeros(0, np.int64)
+    lo = points.min(axis=0)
+    ext = float((points.max(axis=0) - lo).max())
+    side = 1 << bits
+    scale = (side - 1) / ext if ext > 0 else 0.0
+    xi = np.minimum(((points[:, 0] - lo[0]) * scale).astype(np.int64), side - 1)
+    yi = np.minimum(((points[:, 1] - lo[1]) * scale).astype(np.int64), side - 1)
+    d = np.zeros(n, np.int64)
+    s = side >> 1
+    while s > 0:
+        rx = (xi & s) > 0
+        ry = (yi & s) > 0
+        d += s * s * ((3 * rx.astype(np.int64)) ^ ry.astype(np.int64))
+        # rotate the quadrant so the curve stays continuous
+        flip = (~ry) & rx
+        xi = np.where(flip, side - 1 - xi, xi)
+        yi = np.where(flip, side - 1 - yi, yi)
+        swap = ~ry
+        xi, yi = np.where(swap, yi, xi), np.where(swap, xi, yi)
+        s >>= 1
+    return np.argsort(d, kind="stable").astype(np.int64)
+
+
 def _solve(
-    points, *, time_limit, seed, closed, max_kicks, progress, k, maxrev_override=None, lk_depth=None
+    points,
+    *,
+    time_limit,
+    seed,
+    closed,
+    max_kicks,
+    progress,
+    k,
+    maxrev_override=None,
+    lk_depth=None,
+    renumbered=False,
 ) -> TourResult:
     t0 = time.perf_counter()
     n = points.shape[0]
@@ -211,6 +252,25 @@ def _solve(
         return _finish(
             points, x, y, order, closed, _construct.candidate_lists(points, k), t0, stats
         )
+    if not renumbered and _RENUMBER:
+        # renumber the points along a Hilbert curve: neighbours in the plane get nearby ids, so the
+        # kernels' random accesses to coordinates, positions and candidates stay in cache
+        perm = hilbert_order(points)
+        res = _solve(
+            points[perm],
+            time_limit=None if time_limit is None else time_limit - (time.perf_counter() - t0),
+            seed=seed,
+            closed=closed,
+            max_kicks=max_kicks,
+            progress=progress,
+            k=k,
+            maxrev_override=maxrev_override,
+            lk_depth=lk_depth,
+            renumbered=True,
+        )
+        res.order = perm[res.order]
+        res.seconds = time.perf_counter() - t0
+        return res
     deadline = None if time_limit is None else t0 + time_limit
     neigh = _construct.candidate_lists(points, k)
     t1 = time.perf_counter()
@@ -244,6 +304,8 @@ def _solve(
     stats["local_search_length"] = tour_length_float(x, y, tour)
 
     rng = _seed_state(seed)
+    rev0 = int(state[ls._REVERSED])
+    c3 = time.process_time()
     counters = np.zeros(4, np.int64)
     window = int(min(1000, n - 2))
     maxrev = (
@@ -274,7 +336,10 @@ def _solve(
             chunk = int(max(1, min(1 << 20, budget / per)))
             _report(progress, batch.totals(), x, y, tour, t0)
     counters = batch.totals()
+    stats["kick_s"] = time.perf_counter() - t3
+    stats["kick_cpu_s"] = time.process_time() - c3
     batch.merge_stats()
+    stats["kick_reversed"] = int(state[ls._REVERSED]) - rev0
     stats["parallel_ranges"] = batch.threads
     if maxrev < n and (counters[0] > 0):
         # kicks skipped long reversals: one unrestricted pass over every node
