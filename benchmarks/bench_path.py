@@ -1,12 +1,16 @@
 """Benchmark of the path stage: RDP simplification and the curvature-bounded Bézier spline.
 
-Usage: ``python benchmarks/bench_path.py [--quick] [--repeats N] [--points N]``
+Usage: ``python benchmarks/bench_path.py [--quick] [--repeats N] [--points N] [--tour-source S]``
+(``S``: ``auto``, ``synthetic`` or a saved ``.npy`` tour)
 
 A synthetic stipple tour (jittered grid thinned by a smooth density, ~1 mm spacing, ordered by a Hilbert
 curve plus windowed 2-opt; ``tspbot.tour`` is used instead when it is importable and works) goes through
 ``simplify`` and ``smooth`` with the paper's parameters (d_eps = 0.5 mm, kappa_eps = 2 /mm). Baseline in
 the same run: shapely's Douglas-Peucker (``shapely.simplify(preserve_topology=False)``) and, when
 installed, the ``simplification`` package. Medians over the repeats; CPU is ``time.process_time``.
+Quality: curvature over the sampled curve (257 samples per segment), the share of segments over
+``kappa_eps``, the deviation from the tour and the share of the curve beyond 0.5 mm, crossings (tour,
+simplified, curve) and the crossings RDP creates with and without topology preservation.
 Figures go to ``benchmarks/results/path.json``.
 """
 
@@ -28,10 +32,23 @@ sys.path.insert(0, str(ROOT / "tests" / "path"))
 from _tourgen import stipple_points, stipple_tour
 
 from tspbot.path import max_curvature, optimize_path, simplify, smooth
-from tspbot.path._geom import points_to_segments, polyline_segments
+from tspbot.path._geom import crossing_pairs, points_to_segments, polyline_segments
 
 
-def _tour(n: int, width: float, height: float, seed: int) -> tuple[np.ndarray, str]:
+def _new_crossings(p: np.ndarray, kept: np.ndarray) -> int:
+    """Crossings of the simplified open polyline that no crossing of the tour within those spans explains."""
+    tp = crossing_pairs(polyline_segments(p), 1.0, True)
+    sp = crossing_pairs(polyline_segments(p[kept]), 1.0, True)
+    span = np.sort(np.searchsorted(kept, tp, side="right") - 1, axis=1)
+    own = set(map(tuple, span.tolist()))
+    return sum(tuple(x) not in own for x in sp.tolist())
+
+
+def _tour(n: int, width: float, height: float, seed: int, source: str = "auto") -> tuple[np.ndarray, str]:
+    if source not in ("auto", "synthetic"):  # a saved (N, 2) tour in mm (.npy)
+        return np.ascontiguousarray(np.load(source), dtype=np.float64), f"file {source}"
+    if source == "synthetic":
+        return stipple_tour(n, width, height, seed=seed), "Hilbert curve + windowed 2-opt (tests/path/_tourgen.py)"
     try:
         from tspbot.tour import solve_tour  # type: ignore[attr-defined]
 
@@ -63,12 +80,15 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--d-eps", type=float, default=0.5, help="RDP tolerance in mm (paper: 0.5)")
     ap.add_argument("--kappa-eps", type=float, default=2.0, help="curvature bound in 1/mm (paper: 2.0)")
+    ap.add_argument("--tour-source", default="auto",
+                    help="auto: tspbot.tour when it works, else the synthetic generator; synthetic; or the "
+                         "path of a saved (N, 2) tour in mm (.npy), to compare implementations on one tour")
     args = ap.parse_args(argv)
     n = args.points or (20_000 if args.quick else 100_000)
     # 315 x 250 mm canvas at 100k points; smaller tours keep the same ~1 mm spacing.
     scale = np.sqrt(n / 100_000)
     width, height = 315.0 * scale, 250.0 * scale
-    tour, source = _tour(n, width, height, seed=0)
+    tour, source = _tour(n, width, height, seed=0, source=args.tour_source)
     steps = np.hypot(*np.diff(tour, axis=0).T)
     d_eps, kappa = args.d_eps, args.kappa_eps
 
@@ -82,6 +102,11 @@ def main(argv: list[str] | None = None) -> dict:
                                  args.repeats)
     full = optimize_path(tour, d_eps=d_eps, kappa_eps=kappa)
     km = max_curvature(full.beziers)
+    try:
+        topo = simplify(tour, d_eps, preserve_topology=True)
+        rdp_new_topo: int | None = _new_crossings(tour, topo)
+    except TypeError:  # an implementation without the option
+        rdp_new_topo = None
 
     import shapely
 
@@ -117,12 +142,17 @@ def main(argv: list[str] | None = None) -> dict:
             "points_before": st["points_before"], "points_after": st["points_after"],
             "max_deviation_mm": st["max_deviation_mm"],
             "max_deviation_simplified_mm": st["max_deviation_simplified_mm"],
+            "deviation_beyond_share": st.get("deviation_beyond_share"),
+            "points_beyond_share": st.get("points_beyond_share"),
             "max_curvature_per_mm": st["max_curvature_per_mm"],
             "p99_segment_curvature_per_mm": float(np.percentile(km, 99)),
             "segments_over_kappa_share": float(np.mean(km > kappa)),
             "joints_adjusted_share": st["joints_adjusted_share"],
             "corners_rounded": st["corners_rounded"], "corners_looped": st["corners_looped"],
             "corners_over_curvature": st["corners_over_curvature"],
+            "dubins_connections": st.get("dubins_connections"),
+            "rdp_new_crossings_plain": _new_crossings(tour, kept),
+            "rdp_new_crossings_topology": rdp_new_topo,
             "crossings_before": st["crossings_before"], "crossings_simplified": st["crossings_simplified"],
             "crossings_after": st["crossings_after"],
         },
@@ -139,8 +169,9 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"{'smooth':<28}{w_sm:>9.4f}{c_sm:>9.4f}{len(sm.beziers):>9}")
     print(f"{'both steps (optimize_path)':<28}{w_both:>9.4f}{c_both:>9.4f}")
     q = out["quality"]
-    print("quality: " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
-                                  for k, v in q.items()))
+    print(f"{'quality':<34}{'value':>12}")
+    for k, v in q.items():
+        print(f"{k:<34}{v:>12.4g}" if isinstance(v, float) else f"{k:<34}{v!s:>12}")
     dest = ROOT / "benchmarks" / "results" / "path.json"
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = dest.with_suffix(".json.tmp")

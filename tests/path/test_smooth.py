@@ -120,18 +120,19 @@ def test_tour_reported_figures_match_independent_checks(closed):
     assert r.stats["crossings_curve"] <= count_crossings_ref(polyline_segments(tour, closed))
 
 
-def test_dense_tour_keeps_no_new_crossings_and_counts_what_it_cannot_meet():
+def test_dense_tour_keeps_no_new_crossings_and_meets_the_bound():
     tour = stipple_tour(300, 18, 15, seed=2)  # ~1 mm spacing: many corners too tight for 2/mm
     r = smooth(tour, KAPPA)
     check_chain(r.beziers, tour, False)
     assert r.stats["crossings_curve"] <= r.stats["crossings_polyline"]
-    over = max_curvature(r.beziers) > KAPPA
-    # whatever exceeds the bound is accounted for as a tight corner or a failing segment
-    assert (not over.any()) or r.stats["corners_over_curvature"] + r.stats["segments_failing"] > 0
+    assert r.stats["dubins_connections"] > 0  # the hard cases are there
+    assert not (max_curvature(r.beziers) > KAPPA).any()
+    assert r.stats["corners_over_curvature"] == 0
+    assert dense_curvature(r.beziers) <= KAPPA * 1.01
 
 
-@settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 10_000), n=st.integers(2, 12), spread=st.floats(0.5, 6.0),
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(2, 24), spread=st.floats(0.05, 6.0),
        closed=st.booleans())
 def test_random_polylines_give_valid_chains(seed, n, spread, closed):
     p = np.cumsum(np.random.default_rng(seed).normal(scale=spread, size=(n, 2)), axis=0)
@@ -140,8 +141,9 @@ def test_random_polylines_give_valid_chains(seed, n, spread, closed):
     if not closed or n <= 2:
         np.testing.assert_allclose(r.beziers[0, 0], p[0])
         np.testing.assert_allclose(r.beziers[-1, 3], p[-1])
-    if r.stats["corners_over_curvature"] == 0 and r.stats["segments_failing"] == 0:
-        assert dense_curvature(r.beziers, 501) <= KAPPA
+    # the hard bound, whatever the geometry (0.05 mm random steps included)
+    assert r.stats["corners_over_curvature"] == 0
+    assert dense_curvature(r.beziers, 501) <= KAPPA * 1.01
 
 
 def test_bad_parameters():

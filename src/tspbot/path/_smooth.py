@@ -24,7 +24,11 @@ Outline (all lengths mm, curvature 1/mm, ``r = 1.02 / kappa``):
 4. Crossings that the polyline does not have are removed: the corners involved are rounded (fillets stay
    inside their corner triangle), loops replaced by fillets, handles shortened, moved vertices put back;
    as a last resort those corners become small fillets on the polyline itself.
-5. The caller (:func:`tspbot.path.smooth`) checks every segment at 257 samples and measures the
+5. The hard bound (:func:`enforce_curvature`): every run of cubics still over ``kappa`` (257 samples per
+   cubic) is replaced by a Dubins connection between its end poses (arcs of radius ``1.01 / kappa`` as
+   60-degree cubics, straights), ranked by deviation from the polyline, then length; connections that
+   cross the chain try the next word, then grow by a cubic at each end. G1 is kept at every joint.
+6. The caller (:func:`tspbot.path.smooth`) checks every segment at 257 samples and measures the
    deviation; the reported figures come from that pass.
 """
 
@@ -368,6 +372,9 @@ class _Spline:
         keep = size > 1e-12
         if not keep.all() and keep.any():
             out, owner_seg, owner_vtx = out[keep], owner_seg[keep], owner_vtx[keep]
+            out[1:, 0] = out[:-1, 3]  # the dropped points were within 1e-12: join exactly again
+            if self.closed:
+                out[-1, 3] = out[0, 0]
         return out, owner_seg, owner_vtx
 
     def touching(self, verts: np.ndarray) -> np.ndarray:
@@ -541,9 +548,7 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
             dub[key] = dub.get(key, 0) + val
         if not (km > kappa).any():
             break
-    if dub.get("dubins_connections", 0):
-        pairs = _chain_pairs(bz)
-    crossings = len(pairs)
+    crossings = len(pairs) + dub.pop("crossings_delta", 0)
     interior = ~sp.pinned
     moved = np.hypot(*(sp.q - sp.p0).T) > 0
     adj = moved | (sp.kind != _INTERP)
@@ -648,42 +653,49 @@ def _boxes(bz: np.ndarray, pad: float = 0.0) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([lo, hi], axis=1))
 
 
-def _local_crossings(out: np.ndarray, own: np.ndarray, boxes: np.ndarray, cell: float,
-                     nsub: int = 6):
-    """Crossing pairs that involve a replaced piece (``own >= 0``), among the cubics near them.
+def _local_crossings(cub: np.ndarray, own: np.ndarray, nsub: int = 6):
+    """Crossing pairs that involve a replaced piece (``own >= 0``) among cubics ``cub`` (L, 4, 2).
 
-    ``boxes`` (M, 4) are the cubics' bounding boxes. Returns the number of such pairs and the runs
-    (``own`` values) taking part in them.
+    The cubics are a part of the chain in drawing order; where two consecutive ones do not join (a gap in
+    the selection) a zero-length separator goes between them, so that the chain rule (neighbouring pieces
+    never cross) hides no pair. Returns the number of such pairs and the runs (``own`` values) in them.
     """
-    mine = own >= 0
-    if not mine.any():
-        return 0, np.zeros(0, dtype=np.int64)
-    near = np.flatnonzero(_geom.boxes_overlapping(boxes[mine], boxes, max(cell, 1e-6)))
-    sub = _sub_segments(out[near], nsub).reshape(len(near), nsub, 4)
-    # Between cubics that are not neighbours in the chain: a zero-length separator, so that the chain
-    # rule (neighbouring pieces never cross) does not hide a pair.
-    gap = np.concatenate([[False], np.diff(near) > 1])
+    n = len(cub)
+    sub = _sub_segments(cub, nsub).reshape(n, nsub, 4)
+    gap = np.concatenate([[False], np.abs(cub[1:, 0] - cub[:-1, 3]).max(axis=1) > 1e-9])
     sep = np.tile(sub[:, :1, :2], (1, 1, 2))
     rows = np.concatenate([sep, sub], axis=1)
-    keep = np.ones((len(near), nsub + 1), dtype=bool)
+    keep = np.ones((n, nsub + 1), dtype=bool)
     keep[:, 0] = gap
+    keep[0, 0] = True  # a separator first: the chain rule's (first, last) pair is never a real one
     segs = np.ascontiguousarray(rows[keep])
-    cubic = np.repeat(near, nsub + 1).reshape(len(near), nsub + 1)[keep]
+    item = np.repeat(np.arange(n), nsub + 1).reshape(n, nsub + 1)[keep]
     pairs = _geom.crossing_pairs(segs, _cell_for(segs), True)
     if not len(pairs):
         return 0, np.zeros(0, dtype=np.int64)
-    o = own[cubic[pairs]]
+    o = own[item[pairs]]
     hit = (o >= 0).any(axis=1)
     runs = np.unique(o[hit].ravel())
     return int(hit.sum()), runs[runs >= 0]
 
 
-def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 4) -> np.ndarray:
-    """Max distance (R, 6) in mm of each Dubins word's samples from the polyline segments ``poly``."""
+def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 2):
+    """Max distance (R, 6) in mm of each Dubins word's samples from the polyline segments ``poly``.
+
+    Also returns the box (R, 4) holding every word's cubics of each pose pair.
+    """
     nr = len(p0)
     dev = np.full((nr, 6), np.inf)
+    region = np.concatenate([np.minimum(p0, p1), np.maximum(p0, p1)], axis=1)
+    for w in range(6):
+        pieces, cnt = _dubins.build_words(p0, th0, p1, th1, r, np.full(nr, w, dtype=np.int64))
+        valid = (np.arange(pieces.shape[1])[None, :] < cnt[:, None])[..., None]
+        lo = np.where(valid, pieces.min(axis=2), np.inf).min(axis=1)
+        hi = np.where(valid, pieces.max(axis=2), -np.inf).max(axis=1)
+        region[:, :2] = np.minimum(region[:, :2], lo)
+        region[:, 2:] = np.maximum(region[:, 2:], hi)
     if not len(poly) or not nr:
-        return np.zeros((nr, 6))
+        return np.zeros((nr, 6)), region
     # Only the polyline near the connections matters (a Dubins word stays within ~4 r of its ends).
     lo = np.minimum(p0, p1).min(axis=0) - 6.0 * r
     hi = np.maximum(p0, p1).max(axis=0) + 6.0 * r
@@ -695,7 +707,7 @@ def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 4) -> np.n
     sel = np.flatnonzero(inside)
     sel = sel[_geom.boxes_overlapping(ends, pb[sel], cell)]
     if not len(sel):
-        return np.zeros((nr, 6))
+        return np.zeros((nr, 6)), region
     poly = np.ascontiguousarray(poly[sel])
     t = (np.arange(nper) + 1.0) / nper
     s_ = 1.0 - t
@@ -709,12 +721,12 @@ def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 4) -> np.n
         worst = np.full(nr, -np.inf)
         np.maximum.at(worst, run_of, d.reshape(-1, nper).max(axis=1))
         dev[:, w] = np.where(cnt > 0, worst, np.inf)
-    return dev
+    return dev, region
 
 
 def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, poly: np.ndarray,
-                      dmax: float, *, km: np.ndarray | None = None, rounds: int = 5,
-                      extensions: int = 8) -> tuple[np.ndarray, np.ndarray, dict]:
+                      dmax: float, *, km: np.ndarray | None = None, rounds: int = 3,
+                      extensions: int = 4) -> tuple[np.ndarray, np.ndarray, dict]:
     """Replace every run of cubics whose sampled curvature exceeds ``kappa`` by a Dubins connection.
 
     The connection joins the end poses of the run (position and the tangent of the neighbouring cubics,
@@ -731,7 +743,12 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
     """
     m = len(bz)
     bz = np.ascontiguousarray(bz)
-    km = _bezier.chain_max_curvature(bz, 256) if km is None else km
+    if km is None:
+        # 64 samples first; the cubics that come within 2 % of the bound get the full 256 (the fillet
+        # arcs, at 0.99 of the bound, and every corner that could fail).
+        km = _bezier.chain_max_curvature(bz, 64)
+        close = np.flatnonzero(km > 0.98 * kappa)
+        km[close] = _bezier.chain_max_curvature(np.ascontiguousarray(bz[close]), 256)
     over = km > kappa
     info = {"dubins_connections": 0, "dubins_segments_replaced": int(over.sum()),
             "dubins_crossing_retries": 0, "dubins_extensions": 0}
@@ -743,35 +760,56 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
     pcell = max(4.0 * r, 1e-3)
     bz_boxes = _boxes(bz, 1e-9)
 
-    def assemble(runs, words, p0, th0, p1, th1):
-        inside = np.zeros(m + 1, dtype=np.int64)
-        np.add.at(inside, runs[:, 0], 1)
-        np.add.at(inside, runs[:, 1], -1)
-        outside = np.cumsum(inside[:m]) == 0
-        n_out = int(outside.sum())
+    def inside_mask(runs):
+        d = np.zeros(m + 1, dtype=np.int64)
+        np.add.at(d, runs[:, 0], 1)
+        np.add.at(d, runs[:, 1], -1)
+        return np.cumsum(d[:m]) > 0
+
+    def build(runs, words, p0, th0, p1, th1):
         pieces, cnt = _dubins.build_words(p0, th0, p1, th1, r, words)
         valid = np.arange(pieces.shape[1])[None, :] < cnt[:, None]
         flat = np.ascontiguousarray(pieces[valid])
-        kp = _bezier.chain_max_curvature(flat, 256)
-        pbox = _boxes(flat, 1e-9)
-        # Output order: kept cubics by index, each run's pieces at its first index (stable sort).
         run_id = np.repeat(np.arange(len(runs)), cnt)
+        # chain position of each piece: just before its run's first cubic, in drawing order
+        j = np.arange(len(flat)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        key = runs[run_id, 0] - 0.5 + j / (2.0 * np.maximum(np.repeat(cnt, cnt), 1))
+        return flat, run_id, key
+
+    def local(flat, run_id, key, inside, query=None):
+        """Crossing pairs involving the pieces of the ``query`` runs (default: all ``flat``).
+
+        They are counted among themselves, the original cubics near them and the other runs' pieces near
+        them (context). Returns the number of pairs and the query runs taking part.
+        """
+        q = np.ones(len(flat), dtype=bool) if query is None else np.isin(run_id, query)
+        if not q.any():
+            return 0, np.zeros(0, dtype=np.int64)
+        qb = _boxes(flat[q], 1e-9)
+        near = near_lvl[_geom.boxes_overlapping(qb, near_boxes, max(cell, 1e-6))]
+        near = near[~inside[near]]
+        ctx = np.flatnonzero(~q)
+        if len(ctx):
+            ctx = ctx[_geom.boxes_overlapping(qb, _boxes(flat[ctx], 1e-9), max(cell, 1e-6))]
+        qi = np.flatnonzero(q)
+        cub = np.concatenate([bz[near], flat[ctx], flat[qi]])
+        own = np.concatenate([np.full(len(near) + len(ctx), -1, dtype=np.int64), run_id[qi]])
+        order = np.argsort(np.concatenate([near.astype(np.float64), key[ctx], key[qi]]), kind="stable")
+        return _local_crossings(np.ascontiguousarray(cub[order]), own[order])
+
+    def assemble(runs, flat, run_id, kp):
+        outside = ~inside_mask(runs)
         key = np.concatenate([np.flatnonzero(outside), runs[run_id, 0]])
         order = np.argsort(key, kind="stable")
-        src_own = np.concatenate([np.full(n_out, -1, dtype=np.int64), run_id])[order]
         out = np.ascontiguousarray(np.concatenate([bz[outside], flat])[order])
         kms = np.concatenate([km[outside], kp])[order]
-        boxes = np.concatenate([bz_boxes[outside], pbox])[order]
-        own = src_own
         out[1:, 0] = out[:-1, 3]
         if closed:
             out[-1, 3] = out[0, 0]
-        # Rounding-size pieces could still bend too sharply: those runs need another word.
-        unfit = np.unique(own[(own >= 0) & (kms > kappa)])
-        return out, own, kms, boxes, unfit
+        return out, kms
 
     cache: dict[tuple[int, int], tuple] = {}  # run -> pose, word lengths and deviations
-    best_key, best = (np.inf, np.inf), (bz, km, runs)
+    best_key, best = (np.inf, np.inf), None
     stalled = 0
     for level in range(extensions + 1):
         level_start_key = best_key
@@ -780,9 +818,10 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
             sub = runs[new]
             p0, th0, p1, th1 = _poses(bz, sub, closed)
             lengths = _dubins.word_lengths(p0, th0, p1, th1, r)
-            dev = _candidate_deviation(p0, th0, p1, th1, r, poly, pcell)
+            dev, region = _candidate_deviation(p0, th0, p1, th1, r, poly, pcell)
             for j, (s, e) in enumerate(sub):
-                cache[(int(s), int(e))] = (p0[j], th0[j], p1[j], th1[j], lengths[j], dev[j])
+                cache[(int(s), int(e))] = (p0[j], th0[j], p1[j], th1[j], lengths[j], dev[j],
+                                           region[j])
         rows = [cache[(int(s), int(e))] for s, e in runs]
         p0 = np.array([x[0] for x in rows])
         th0 = np.array([x[1] for x in rows])
@@ -790,6 +829,8 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
         th1 = np.array([x[3] for x in rows])
         lengths = np.array([x[4] for x in rows])
         dev = np.array([x[5] for x in rows])
+        # the original cubics any word of any run could meet (the local searches look only there)
+        region = np.ascontiguousarray(np.array([x[6] for x in rows]) + np.array([-1, -1, 1, 1]) * 1e-9)
         score = np.where(np.isfinite(lengths), np.maximum(dev, dmax) * 1e3 + lengths, np.inf)
         order = np.argsort(score, axis=1, kind="stable")
         n_valid = np.isfinite(lengths).sum(axis=1)
@@ -797,20 +838,47 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
         choice = np.zeros(nr, dtype=np.int64)
         lvl_key, lvl_bad = (np.inf, np.inf), None
         lvl_key_prev = (np.inf, np.inf)
-        orig_own = np.full(m, -1, dtype=np.int64)
-        for i, (s_, e_) in enumerate(runs):
-            orig_own[s_:e_] = i
-        own_cross, _ = _local_crossings(bz, orig_own, bz_boxes, cell)
+        inside = inside_mask(runs)
+        reach = np.ascontiguousarray(np.concatenate([region, bz_boxes[inside]]))
+        near_lvl = np.flatnonzero(_geom.boxes_overlapping(reach, bz_boxes, max(cell, 1e-6)))
+        near_boxes = np.ascontiguousarray(bz_boxes[near_lvl])
+        # the crossings the replaced cubics had already are the chain's own
+        rid = np.flatnonzero(inside)
+        run_of = np.searchsorted(runs[:, 0], rid, side="right") - 1
+        own_cross, _ = local(bz[rid], run_of, rid.astype(np.float64), inside)
+        prev = None  # the previous round's pieces; ``step``: the runs that changed since
+        step = np.zeros(0, dtype=np.int64)
+        n_cross, involved = 0, np.zeros(0, dtype=np.int64)
+        unfit_of = np.zeros(nr, dtype=bool)
         for it in range(rounds + 1):
-            out, own, kout, boxes, unfit = assemble(runs, order[np.arange(nr), choice], p0, th0, p1,
-                                                    th1)
-            n_cross, involved = _local_crossings(out, own, boxes, cell)
-            key = (len(unfit), max(n_cross - own_cross, 0))
-            if key < best_key:
-                best_key, best = key, (out, kout, runs)
-            if key < lvl_key:
-                lvl_key, lvl_bad = key, np.union1d(involved, unfit)
-            if key == (0, 0) or it == rounds or (it >= 2 and key >= lvl_key_prev):
+            words = order[np.arange(nr), choice]
+            flat, run_id, key = build(runs, words, p0, th0, p1, th1)
+            # Rounding-size pieces could still bend too sharply: those runs need another word (only
+            # the runs that changed are sampled again).
+            sel = np.arange(len(flat)) if prev is None else np.flatnonzero(np.isin(run_id, step))
+            kp = _bezier.chain_max_curvature(np.ascontiguousarray(flat[sel]), 256)
+            if prev is None:
+                run_k = np.zeros(nr)
+            else:
+                run_k[step] = 0.0
+            np.maximum.at(run_k, run_id[sel], kp)
+            unfit_of[:] = run_k > kappa
+            unfit = np.flatnonzero(unfit_of)
+            if prev is None:
+                n_cross, involved = local(flat, run_id, key, inside)
+            else:
+                # only the runs that changed: their pairs before and after (the rest is as it was)
+                was, _ = local(*prev, inside, query=step)
+                now, inv_now = local(flat, run_id, key, inside, query=step)
+                n_cross += now - was
+                involved = np.union1d(np.setdiff1d(involved, step), inv_now)
+            prev = (flat, run_id, key)
+            k = (len(unfit), max(n_cross - own_cross, 0))
+            if k < best_key:
+                best_key, best = k, (runs, flat, run_id, n_cross - own_cross)
+            if k < lvl_key:
+                lvl_key, lvl_bad = k, np.union1d(involved, unfit)
+            if k == (0, 0) or it == rounds or (it >= 2 and k >= lvl_key_prev):
                 break
             lvl_key_prev = lvl_key
             step = np.union1d(involved, unfit)
@@ -818,7 +886,7 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
             if not len(step):
                 break
             choice[step] += 1
-            info["dubins_crossing_retries"] += int(len(step))
+            info["dubins_crossing_retries"] += len(step)
         stalled = stalled + 1 if best_key >= level_start_key else 0
         if (best_key == (0, 0) or lvl_bad is None or not len(lvl_bad) or level == extensions
                 or stalled >= 2):
@@ -828,7 +896,10 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
         grown[lvl_bad, 0] = np.maximum(grown[lvl_bad, 0] - grow, 0)
         grown[lvl_bad, 1] = np.minimum(grown[lvl_bad, 1] + grow, m)
         runs = _merge(grown, m, closed)
-        info["dubins_extensions"] += int(len(lvl_bad))
-    best_out, best_km, best_runs = best
-    info["dubins_connections"] = int(len(best_runs))
+        info["dubins_extensions"] += len(lvl_bad)
+    best_runs, flat, run_id, delta = best
+    best_out, best_km = assemble(best_runs, flat, run_id, _bezier.chain_max_curvature(flat, 256))
+    # every pair that changed involves a replaced cubic or a new piece, all counted locally
+    info["crossings_delta"] = int(delta)
+    info["dubins_connections"] = len(best_runs)
     return best_out, best_km, info

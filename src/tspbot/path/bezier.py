@@ -29,9 +29,12 @@ class SmoothResult:
         path, the last ends where the first starts).
     stats : dict
         ``max_curvature_per_mm`` (257 samples per segment), ``max_deviation_mm`` (curve sampled every
-        0.2 mm to the input polyline, both directions), ``joints_adjusted_share``, ``corners_rounded`` (with
-        ``corners_filleted``, ``corners_looped``, ``corners_over_curvature``), ``crossings_polyline``,
-        ``crossings_curve``, ``duplicates_removed``, ``seconds``.
+        0.2 mm to the input polyline, both directions), ``deviation_beyond_share`` / ``points_beyond_share``
+        (shares of curve samples / polyline vertices farther than ``max_deviation``),
+        ``joints_adjusted_share``, ``corners_rounded`` (with ``corners_filleted``, ``corners_looped``,
+        ``corners_tight``), ``corners_over_curvature`` (segments over the bound after the Dubins pass: 0),
+        ``dubins_connections``, ``dubins_segments_replaced``, ``crossings_polyline``, ``crossings_curve``,
+        ``duplicates_removed``, ``seconds``.
     """
 
     beziers: np.ndarray
@@ -133,20 +136,22 @@ def _chain_stats(beziers: np.ndarray, polyline: np.ndarray, closed: bool, step: 
 
 def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
            max_deviation: float | None = None) -> SmoothResult:
-    """Fit a G1 cubic Bézier spline with curvature <= ``kappa_eps``, checked along the whole curve.
+    """Fit a G1 cubic Bézier spline with curvature <= ``kappa_eps`` everywhere along the curve.
 
     The spline interpolates the vertices with centripetal Catmull-Rom tangents; handle lengths are
     adjusted per side of each joint (longer handles lower the joint curvature κ = 2c / (3d²), d the handle
     length, c the distance of the next control point from the tangent line) while every segment is checked
     along its whole length, not only at the joints. Where a corner cannot be passed within both bounds it
-    is rounded: a circular fillet of radius ``1.02 / kappa_eps`` cutting the corner, or, for sharp turns,
-    an outward loop of that radius through the vertex; clusters of corners too tight for either are pulled
-    towards their neighbours, first within 0.8 ``max_deviation``, then (curvature first) up to 4
-    ``max_deviation``. What still exceeds the bound is counted in ``corners_over_curvature`` /
-    ``segments_failing``; ``max_curvature_per_mm`` and ``max_deviation_mm`` are measured on the result
-    (257 samples per segment; 0.1 mm arc-length samples, both directions). Smoothing does not add crossings
-    that the polyline does not have: where it would, the corners there are rounded inside their corner
-    triangle, loops replaced, handles shortened, and finally the corner kept on the polyline.
+    is rounded (a circular fillet of radius ``1.02 / kappa_eps``, or an outward loop for sharp turns);
+    vertices of clusters too tight for either are pulled towards their neighbours (up to 4
+    ``max_deviation``). Whatever still exceeds the bound is then replaced by a Dubins connection between
+    the fixed end poses (position and tangent) of the offending pieces: circular arcs of radius
+    ``1.01 / kappa_eps`` (60-degree cubics, within 0.2 % of the circle's curvature) and straights, the word
+    with the smallest deviation from the polyline (then the shortest) that creates no crossing, so the
+    bound holds on every segment (``corners_over_curvature`` = 0), at the price of a deviation that is
+    measured and reported (``max_deviation_mm``, ``deviation_beyond_share``, ``points_beyond_share``).
+    Smoothing avoids crossings that the polyline does not have; where no connection avoids one it is
+    counted in ``crossings_curve``.
 
     Parameters
     ----------
@@ -159,7 +164,8 @@ def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
         The path returns to its first vertex.
     max_deviation : float, optional
         How far (mm) the curve may stray from the polyline; default 0.5 mm. Corners where the curvature
-        bound forces it may exceed it (the measured figure is ``stats["max_deviation_mm"]``).
+        bound forces it may exceed it (the measured figure is ``stats["max_deviation_mm"]``, the share of
+        the curve's length beyond it ``stats["deviation_beyond_share"]``).
 
     Returns
     -------
