@@ -22,12 +22,15 @@ import numpy as np
 
 from tspbot import __version__, fsutil
 from tspbot.drawing import Drawing, Layer, Stroke
-from tspbot.errors import ParameterError
+from tspbot.errors import ParameterError, ValidationError
 
 __all__ = ["ArtOptions", "ArtResult", "art", "write_art", "fit_image_to_canvas", "StageCache",
            "PlanResult", "plan_drawing", "plan"]
 
 Progress = Callable[[str], None]
+
+#: Share of the planned drawing that the simulated pens must ink for a plan to be exported.
+MIN_COVERAGE = 0.995
 
 
 @dataclass
@@ -578,8 +581,15 @@ def plan_drawing(
         t0 = time.perf_counter()
         sim = run_sim(motion, c, drawing, placement=placement, reference_rgb=_canvas_reference(drawing))
         t_sim = time.perf_counter() - t0
-        say(f"simulate  max deviation {sim.stats.get('max_deviation_mm', float('nan')):.3f} mm "
-            f"({t_sim:.2f} s)")
+        dev = sim.stats.get("deviation", {})
+        say(f"simulate  max deviation {dev.get('max_deviation_mm', float('nan')):.3f} mm, "
+            f"coverage {100 * dev.get('coverage', float('nan')):.2f} % ({t_sim:.2f} s)")
+        # The replay is the last gate: a plan whose pens would not draw the whole drawing is refused.
+        if dev.get("coverage", 1.0) < MIN_COVERAGE:
+            raise ValidationError(
+                f"the simulated robots draw only {100 * dev['coverage']:.1f} % of the drawing "
+                f"(a planned point is up to {dev.get('max_missing_mm', float('nan')):.1f} mm from any ink); "
+                "nothing was exported — try --mode shared or a smaller canvas")
     layers = []
     for layer in drawing.layers:
         layers.append({"pen": layer.pen.name, "color": layer.pen.color,

@@ -376,7 +376,7 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
             for k, (reg, pts) in enumerate(plist):
                 if mode == "split" and len(names) > 1 and not mobile:
                     assigned = _split_between_arms(pts, home, names, works, robots, stats,
-                                                   cell.reach_options)
+                                                   cell.reach_options, lift_m=cell.travel_mm * 1e-3)
                 else:
                     assigned = [(home, pts)]
                 for arm, q in assigned:
@@ -430,15 +430,18 @@ def _lookup_union(rm: ReachMap, pts: np.ndarray) -> np.ndarray:
 
 
 def _split_between_arms(pts: np.ndarray, home: str, names: list[str], works: dict[str, ArmWork],
-                        robots: dict[str, Any], stats: dict[str, Any], options: dict[str, float]
-                        ) -> list[tuple[str, np.ndarray]]:
+                        robots: dict[str, Any], stats: dict[str, Any], options: dict[str, float],
+                        *, lift_m: float = 0.0) -> list[tuple[str, np.ndarray]]:
     """Cut a canvas polyline into runs, each drawn by one arm that reaches all of it.
 
     The home arm (the pen's dock arm) draws as far as it reaches; where it cannot go on, the stroke is
     handed to an arm that reaches the next point, cut at the last point both reach (shared exactly) or,
     when they have none in common there, between two samples (the gap is recorded in ``max_gap_mm``).
     """
+    # An arm covers a point when it reaches it at contact and lifted to travel height (to leave it).
     cover = {a: reachable_poses(robots[a], canvas_poses(works[a].canvas_in_base[0], pts), options=options)
+             & reachable_poses(robots[a], canvas_poses(works[a].canvas_in_base[0], pts, height_m=lift_m),
+                               options=options)
              for a in names}
     n = len(pts)
     order = [home] + [a for a in names if a != home]

@@ -309,8 +309,13 @@ def _plane_masks(cell: Cell, arms: list[str], centres: np.ndarray, height_m: flo
 def reachability_map(cell: Cell, robot: str | Sequence[str] | None = None, *, resolution_m: float = 0.01,
                      plane: bool = True, bounds_mm: Rect | None = None,
                      bases: Mapping[str, np.ndarray] | None = None,
-                     robot_options: Mapping[str, Any] | None = None) -> ReachMap | ReachMap3D:
+                     robot_options: Mapping[str, Any] | None = None,
+                     clearance_m: float | None = None) -> ReachMap | ReachMap3D:
     """Reachability map of the canvas plane for one arm, several, or all (``robot=None``).
+
+    A cell counts as reachable when the pen, perpendicular to the canvas, reaches it both at contact
+    and lifted to ``clearance_m`` above it, so that every pen-down point can also be approached and
+    left at travel height.
 
     Parameters
     ----------
@@ -329,6 +334,9 @@ def reachability_map(cell: Cell, robot: str | Sequence[str] | None = None, *, re
     robot_options : dict, optional
         Passed to the robot model's ``reachable`` (joint-limit and singularity margins), over the
         cell's own ``reach_options``.
+    clearance_m : float, optional
+        Height above the plane that must be reachable too (default the cell's travel height;
+        0 checks contact only).
 
     Returns
     -------
@@ -349,6 +357,11 @@ def reachability_map(cell: Cell, robot: str | Sequence[str] | None = None, *, re
     rm = ReachMap({}, origin, r_mm)
     centres = _centres(origin, r_mm, rows, cols).reshape(-1, 2)
     flat, checked = _plane_masks(cell, arms, centres, 0.0, bases, robot_options)
+    lift = float(cell.travel_mm) * 1e-3 if clearance_m is None else float(clearance_m)
+    if lift > 0:
+        up, checked_up = _plane_masks(cell, arms, centres, lift, bases, robot_options)
+        flat = {k: v & up[k] for k, v in flat.items()}
+        checked = {k: checked[k] + checked_up[k] for k in checked}
     rm.masks = {k: v.reshape(rows, cols) for k, v in flat.items()}
     rm.seconds = time.perf_counter() - t0
     rm.stats = {"cells": rows * cols, "ik_checked": checked,

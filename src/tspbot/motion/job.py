@@ -322,6 +322,12 @@ def plan_tasks(
     for (arm, pen), p in pen_of.items():
         costs.setdefault(pen, {})[arm] = p.length_m / 0.03 + 1.0
     order = assign_pens(costs, layer_order, names, keep_layer_order=keep_layer_order)
+    # A pen whose strokes are split between arms (placement mode "split") is drawn by every arm that
+    # holds some of them: the other arms follow right after the chosen one, with their own pen.
+    for arm_pen in pen_of:
+        if arm_pen not in order:
+            last = max(i for i, (_a, p) in enumerate(order) if p == arm_pen[1])
+            order.insert(last + 1, arm_pen)
 
     tls: dict[str, Timeline] = {}
     planners: dict[str, ArmPlanner] = {}
