@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from tspbot import fsutil
-from tspbot.tour import _construct, count_crossings, solve_tour, tsplib
+from tspbot.tour import _construct, _solver, count_crossings, solve_tour, tsplib
 from tspbot.tour import _local_search as ls
 from tspbot.tour._solver import warm_up
 
@@ -65,13 +65,22 @@ def baseline(points: np.ndarray) -> tuple[np.ndarray, float, float]:
 
 
 def run_case(
-    name: str, inst: tsplib.TsplibInstance, budget: float, seeds: list[int]
+    name: str,
+    inst: tsplib.TsplibInstance,
+    budget: float,
+    seeds: list[int],
+    *,
+    renumber: bool = True,
 ) -> dict[str, Any]:
     rows = []
     for seed in seeds:
-        w0, c0 = time.perf_counter(), time.process_time()
-        res = solve_tour(inst.coords, time_limit=budget, seed=seed)
-        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+        saved, _solver._RENUMBER = _solver._RENUMBER, renumber
+        try:
+            w0, c0 = time.perf_counter(), time.process_time()
+            res = solve_tour(inst.coords, time_limit=budget, seed=seed)
+            wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+        finally:
+            _solver._RENUMBER = saved
         length = tsplib.tour_length(inst.coords, res.order, inst.edge_weight_type)
         rows.append(
             {
@@ -82,6 +91,8 @@ def run_case(
                 "wall_s": wall,
                 "cpu_s": cpu,
                 "kicks": res.stats.get("kicks", 0),
+                "kicks_per_s": res.stats.get("kicks", 0) / max(res.stats.get("kick_s", 0.0), 1e-9),
+                "load_avg_1min": os.getloadavg()[0],
                 "candidates_s": res.stats.get("candidates_s"),
                 "local_search_gap_pct": 100.0
                 * (res.stats.get("local_search_length", length) / BEST[name] - 1.0),
@@ -89,7 +100,7 @@ def run_case(
         )
     med = {
         k: statistics.median(r[k] for r in rows)
-        for k in ("length", "gap_pct", "wall_s", "cpu_s", "kicks")
+        for k in ("length", "gap_pct", "wall_s", "cpu_s", "kicks", "kicks_per_s", "load_avg_1min")
     }
     return {
         "instance": name,
@@ -106,6 +117,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--quick", action="store_true", help="ml1k and ml10k at 5 s (about a minute)")
     ap.add_argument("--instances", nargs="*", help="override the instance list")
     ap.add_argument("--budgets", nargs="*", type=float, help="override the budgets (s)")
+    ap.add_argument(
+        "--compare-plain",
+        action="store_true",
+        help="also run each case without the Hilbert renumbering (the previous engine) for ratios",
+    )
+    ap.add_argument("--seeds", nargs="*", type=int, help="override the seeds")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "tour.json"))
     args = ap.parse_args(argv)
     data = _shared()
@@ -122,6 +139,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         )
     names = args.instances or names
     budgets = args.budgets or budgets
+    seeds = args.seeds or seeds
     t = time.perf_counter()
     compile_s = warm_up()
     results: dict[str, Any] = {
@@ -134,7 +152,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(f"first-call kernel load/compile: {compile_s:.2f} s (excluded from budgets)")
     hdr = (
         f"{'instance':14s} {'n':>7s} {'budget':>6s} {'gap%':>7s} {'cross':>5s} {'wall s':>7s} {'cpu s':>7s} "
-        f"{'kicks':>9s} | {'base gap%':>9s} {'base wall':>9s} {'base cpu':>8s} | {'len ratio':>9s}"
+        f"{'kicks':>9s} {'kicks/s':>7s} {'load':>4s} | {'base gap%':>9s} {'base wall':>9s} "
+        f"{'base cpu':>8s} | {'len ratio':>9s}"
     )
     print(hdr)
     print("-" * len(hdr))
@@ -151,16 +170,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         }
         results["baseline"][name] = base
         for budget in budgets:
-            case = run_case(name, inst, budget, seeds)
-            case["length_ratio_vs_baseline"] = case["median"]["length"] / bl
-            results["cases"].append(case)
-            m = case["median"]
-            print(
-                f"{name:14s} {case['n']:7d} {budget:6.0f} {m['gap_pct']:7.3f} {case['max_crossings']:5d} "
-                f"{m['wall_s']:7.2f} {m['cpu_s']:7.2f} {int(m['kicks']):9d} | {base['gap_pct']:9.3f} "
-                f"{bw:9.2f} {bc:8.2f} | {case['length_ratio_vs_baseline']:9.4f}",
-                flush=True,
-            )
+            variants = [("", True)] + ([(" plain", False)] if args.compare_plain else [])
+            for tag, renumber in variants:
+                case = run_case(name, inst, budget, seeds, renumber=renumber)
+                case["renumbered"] = renumber
+                case["length_ratio_vs_baseline"] = case["median"]["length"] / bl
+                results["cases"].append(case)
+                m = case["median"]
+                label = f"{name}{tag}"
+                print(
+                    f"{label:14s} {case['n']:7d} {budget:6.0f} {m['gap_pct']:7.3f} "
+                    f"{case['max_crossings']:5d} {m['wall_s']:7.2f} {m['cpu_s']:7.2f} "
+                    f"{int(m['kicks']):9d} {m['kicks_per_s']:7.0f} {m['load_avg_1min']:4.1f} | "
+                    f"{base['gap_pct']:9.3f} {bw:9.2f} {bc:8.2f} | "
+                    f"{case['length_ratio_vs_baseline']:9.4f}",
+                    flush=True,
+                )
     results["total_s"] = time.perf_counter() - t
     fsutil.write_json(args.out, results)
     print(f"wrote {args.out} ({results['total_s']:.0f} s)")

@@ -170,3 +170,29 @@ def test_ils_bookkeeping_with_and_without_lk_deepening(depth):
     assert np.array_equal(np.sort(tour), np.arange(600)) and np.array_equal(
         pos[tour], np.arange(600)
     )
+
+
+@pytest.mark.parametrize("bits", [1, 2, 3, 5])
+def test_hilbert_order_visits_grid_cells_adjacently(bits):
+    # on a full 2^b x 2^b grid the Hilbert order is a Hamiltonian path of unit steps
+    from tspbot.tour._solver import hilbert_order
+
+    side = 1 << bits
+    g = np.array([[i, j] for i in range(side) for j in range(side)], float)
+    rng = np.random.default_rng(bits)
+    g = g[rng.permutation(g.shape[0])]
+    o = hilbert_order(g * 3.5 + 7.0, bits=bits)
+    assert np.array_equal(np.sort(o), np.arange(g.shape[0]))
+    steps = np.abs(np.diff(g[o], axis=0)).sum(axis=1)
+    assert np.all(steps == 1.0)
+
+
+def test_hilbert_order_degenerate_inputs():
+    from tspbot.tour._solver import hilbert_order
+
+    assert hilbert_order(np.zeros((0, 2))).shape == (0,)
+    # coincident points keep their input order (stable), collinear points are sorted along the line
+    assert np.array_equal(hilbert_order(np.zeros((5, 2))), np.arange(5))
+    line = np.c_[np.linspace(0, 1, 50), np.zeros(50)][::-1].copy()
+    o = hilbert_order(line)
+    assert np.all(np.diff(line[o, 0]) > 0) or np.all(np.diff(line[o, 0]) < 0)

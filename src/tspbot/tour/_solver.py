@@ -1,4 +1,10 @@
-"""The native tour engine: candidates, greedy start, local search, iterated local search, untangling."""
+"""The native tour engine: candidates, greedy start, local search, iterated local search, untangling.
+
+The points are first renumbered along a Hilbert curve (and the order mapped back at the end): the
+kernels read coordinates, positions and candidate lists at random node ids, and with ids that follow
+the plane those reads stay in cache (measured on mona-lisa100K: kicks 1.3 times faster on one thread,
+1.7 times on two; no change at 10k points, whose arrays fit in cache anyway).
+"""
 
 from __future__ import annotations
 
@@ -24,6 +30,7 @@ _UNTANGLE_ROUNDS = 200
 _WALK = 0  # random-walk steps between kick cut points (0: window kicks only)
 _MINSEG = 1  # shortest segment a kick moves
 _LOCAL = 100  # tour-order window of a kick
+_TRIES = 1  # random kicks sampled per kick; the least lengthening one is applied
 _OR3_MIN = 5_000  # points from which the or-3opt move is used
 _THREADS = 2  # disjoint tour ranges kicked in parallel (fixed, for determinism)
 _PARALLEL_MIN = 20_000  # points from which the ranges run in parallel
@@ -53,6 +60,8 @@ class TourResult:
     stats : dict
         Counts and timings: ``candidates_s``, ``construction_s``, ``local_search_s``, ``ils_s``,
         ``untangle_s``, ``kicks``, ``kicks_accepted``, ``kicks_improved``, ``kicks_undone``,
+        ``kick_s`` / ``kick_cpu_s`` (wall / CPU seconds of the kick phase, for kicks per second),
+        ``kick_reversed`` (array entries moved by reversals during the kicks),
         ``greedy_length``, ``local_search_length``, ``crossings_fixed``, ``compile_s``, ``backend``...
     """
 
@@ -258,7 +267,9 @@ def _solve(
         perm = hilbert_order(points)
         res = _solve(
             points[perm],
-            time_limit=None if time_limit is None else time_limit - (time.perf_counter() - t0),
+            time_limit=None
+            if time_limit is None
+            else max(0.0, time_limit - (time.perf_counter() - t0)),
             seed=seed,
             closed=closed,
             max_kicks=max_kicks,
@@ -393,7 +404,7 @@ class _Batch:
                 _WALK,
                 _MINSEG,
                 _LOCAL,
-                1,
+                _TRIES,
                 kicks,
                 self.q,
                 self.inq,
@@ -412,6 +423,7 @@ class _Batch:
             self.rngs,
             offset,
             _LOCAL,
+            _TRIES,
             per,
             self.qs,
             self.inq,
