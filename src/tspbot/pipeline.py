@@ -74,7 +74,7 @@ class ArtOptions:
     canvas_mm: tuple[float, float] | None = None
     seed: int = 0
     tsp_time: float | None = None
-    tsp_kicks_per_point: float = 20.0
+    tsp_kicks_per_point: float = 10.0
     d_eps: float = 0.5
     kappa_eps: float = 2.0
     closed: bool = True
