@@ -94,7 +94,7 @@ def run_row(row: Row, *, tsp_time: float | None, plan: bool) -> dict[str, Any]:
     if plan:
         c0, t0 = time.process_time(), time.perf_counter()
         try:
-            pr = plan_drawing(res.drawing, row.cell, speed_scale=0.2)
+            pr = plan_drawing(res.drawing, row.cell, speed_scale=0.2, canvas=row.canvas_mm)
             out["plan_wall_s"] = time.perf_counter() - t0
             out["plan_cpu_s"] = time.process_time() - c0
             out["drawing_min"] = pr.report["totals"]["drawing_min"]

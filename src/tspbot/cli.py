@@ -250,11 +250,13 @@ def tsp(instance, time_limit, seed, out, quiet):
 
 # --- robot half --------------------------------------------------------------------------------
 def _plan_cmd_impl(drawing_dir: Path, cell: str, out_dir: Path, *, speed: float, quiet: bool,
-                   animate: bool, mode: str = "shared", json_too: bool = False) -> None:
+                   animate: bool, mode: str = "shared", json_too: bool = False,
+                   canvas: Any = "drawing") -> None:
     from tspbot.pipeline import plan as run_plan
 
     say = _progress(quiet)
     paths = run_plan(drawing_dir, cell, out_dir, speed_scale=speed, animate=animate, mode=mode,
+                     canvas=canvas,
                      formats=("csv", "json") if json_too else ("csv",), progress=say)
     for name, p in paths.items():
         click.echo(f"{name:12s} {p}")
@@ -269,10 +271,13 @@ def _plan_cmd_impl(drawing_dir: Path, cell: str, out_dir: Path, *, speed: float,
               help="Share of the maximum joint speed (the paper drew at 0.2).")
 @click.option("--mode", type=click.Choice(["shared", "split"]), default="shared", show_default=True,
               help="Two arms: a canvas inside both reaches (the paper), or split between their reaches.")
+@click.option("--canvas", "canvas", default="drawing", show_default=True,
+              help="Physical canvas: 'drawing' (the drawing's own size), 'max' (the largest the cell "
+                   "reaches, same aspect) or a size such as 400x300mm.")
 @click.option("--json", "json_too", is_flag=True, help="Also write the trajectories as JSON.")
 @click.option("--no-animation", is_flag=True, help="Skip the 3D HTML animation.")
 @click.option("--quiet", "-q", is_flag=True)
-def plan(drawing_dir, cell, out_dir, speed, mode, json_too, no_animation, quiet):
+def plan(drawing_dir, cell, out_dir, speed, mode, canvas, json_too, no_animation, quiet):
     """Plan the robot motion that draws DRAWING_DIR (the output of `tspbot art`) in a work cell.
 
     Writes trajectories/<arm>.csv (t, joints..., pen), programs/<arm>.script (URScript),
@@ -281,8 +286,10 @@ def plan(drawing_dir, cell, out_dir, speed, mode, json_too, no_animation, quiet)
     """
     if not (0 < speed <= 1):
         raise ParameterError(f"--speed must be in (0, 1], got {speed}")
+    if canvas not in ("drawing", "max"):
+        canvas = parse_size(canvas)
     _plan_cmd_impl(drawing_dir, cell, out_dir, speed=speed, quiet=quiet, animate=not no_animation,
-                   mode=mode, json_too=json_too)
+                   mode=mode, json_too=json_too, canvas=canvas)
 
 
 @main.group(cls=_Group)

@@ -518,7 +518,7 @@ def plan_drawing(
     *,
     speed_scale: float = 0.2,
     mode: str = "shared",
-    canvas: tuple[float, float] | None = None,
+    canvas: tuple[float, float] | str | None = "drawing",
     step_mm: float = 1.0,
     simulate: bool = True,
     progress: Progress | None = None,
@@ -535,9 +535,9 @@ def plan_drawing(
         Share of each joint's maximum speed (the paper drew at 0.2).
     mode : {"shared", "split"}
         Dual-arm canvas: inside both arms' reach (the paper) or split between them.
-    canvas : (w, h) mm, optional
-        Physical canvas size; default the largest reachable canvas of the drawing's aspect (static
-        cells) or the drawing's own size (mobile cells).
+    canvas : "drawing", "max" or (w, h) mm
+        Physical canvas size: the drawing's own size (default), the largest canvas of the drawing's
+        aspect that the cell reaches (``"max"``; mobile cells: the drawing's size), or a given size.
     step_mm : float
         Pose spacing along the strokes on the canvas (mm).
     simulate : bool
@@ -557,7 +557,15 @@ def plan_drawing(
         raise ParameterError(f"speed scale must be in (0, 1], got {speed_scale}")
     c = cell if isinstance(cell, Cell) else load_cell(cell)
     t0 = time.perf_counter()
-    placement = place(drawing, c, canvas=canvas, mode=mode, step_mm=step_mm)
+    if canvas == "drawing":
+        size: tuple[float, float] | None = drawing.size_mm
+    elif canvas == "max" or canvas is None:
+        size = None
+    elif isinstance(canvas, str):
+        raise ParameterError(f"canvas must be 'drawing', 'max' or a size in mm, got {canvas!r}")
+    else:
+        size = (float(canvas[0]), float(canvas[1]))
+    placement = place(drawing, c, canvas=size, mode=mode, step_mm=step_mm)
     t_place = time.perf_counter() - t0
     rep_p = placement.report
     cw_mm, ch_mm = rep_p["canvas_mm"][-2:]
@@ -628,6 +636,7 @@ def plan(
     *,
     speed_scale: float = 0.2,
     mode: str = "shared",
+    canvas: tuple[float, float] | str | None = "drawing",
     animate: bool = True,
     formats: tuple[str, ...] = ("csv",),
     progress: Progress | None = None,
@@ -656,7 +665,8 @@ def plan(
             art_report = json.loads(rp.read_text(encoding="utf-8"))
         except ValueError:
             art_report = {}
-    res = plan_drawing(drawing, cell, speed_scale=speed_scale, mode=mode, progress=progress)
+    res = plan_drawing(drawing, cell, speed_scale=speed_scale, mode=mode, canvas=canvas,
+                       progress=progress)
     out = Path(out_dir)
     paths: dict[str, Path] = {}
     with fsutil.atomic_dir(out) as tmp:

@@ -224,11 +224,22 @@ def _park_q(task: ArmTask, opts: Options) -> np.ndarray:
         return q if seed is not None else wrap_centre(q, lo, hi)
     for p in task.pens:
         if p.strokes:
+            # Above the first stroke, as high as the arm reaches there (a region at the edge of the
+            # reach, e.g. on a wall, may not allow the full clearance).
             s = p.strokes[0]
-            T = s[len(s) // 2].copy()
             n_up = task.canvas_in_base[p.regions[0], :3, 2]
-            return wrap_centre(_ik_near(task.robot, _translate(T, (opts.travel_m + 0.12) * n_up), None,
-                                        f"arm {task.arm}: park pose above the canvas"), lo, hi)
+            last: IKError | None = None
+            for extra in (0.12, 0.08, 0.04, 0.0):
+                for T in (s[len(s) // 2], s[0], s[-1]):
+                    try:
+                        q = _ik_near(task.robot, _translate(T.copy(), (opts.travel_m + extra) * n_up), None,
+                                     f"arm {task.arm}: park pose above the canvas")
+                    except IKError as exc:
+                        last = exc
+                        continue
+                    return wrap_centre(q, lo, hi)
+            assert last is not None
+            raise last
     return np.clip(np.zeros(int(task.robot.dof)), task.robot.lower, task.robot.upper)
 
 
