@@ -373,21 +373,28 @@ class ArmPlanner:
                 self.move_path(qb[::-1].copy(), kind, layer=layer)
                 return
         # a branch change: through a hub high above the middle of the canvas, on either end's branch
+        # Hubs high above the canvas centre, then (for a canvas larger than the reach, e.g. a mobile
+        # base's region) above the middle of the move, lower where the arm cannot reach as high.
         size = [v if np.isfinite(v) else 0.2 for v in self.size_m]
-        hub = b.copy()
-        hub[:3, 3] = C[:3, 3] + 0.5 * size[0] * C[:3, 0] + 0.5 * size[1] * C[:3, 1] + 0.3 * C[:3, 2]
-        for seed in (q1, self.tl.q_end):
-            sols = np.asarray(self.robot.ik(hub, seed), float).reshape(-1, int(self.robot.dof))
-            if not len(sols):
-                continue
-            legs = [ptp(self.tl.q_end, sols[0], self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale,
-                        dt=self.o.dt)]
-            legs.append(ptp(sols[0], q1, self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale,
-                            dt=self.o.dt))
-            if all(self.min_height(leg.q, region) >= 0.5 * self.o.lift_m for leg in legs):
-                for leg in legs:
-                    self.tl.add(leg, kind, layer=layer)
-                return
+        mid = 0.5 * (a[:3, 3] + b[:3, 3])
+        mid = mid - np.dot(mid - C[:3, 3], C[:3, 2]) * C[:3, 2]  # onto the canvas plane
+        centres = [(C[:3, 3] + 0.5 * size[0] * C[:3, 0] + 0.5 * size[1] * C[:3, 1], 0.3)]
+        centres += [(mid, h) for h in (0.3, 0.2, 0.12, 0.08)]
+        for centre, up in centres:
+            hub = b.copy()
+            hub[:3, 3] = centre + up * C[:3, 2]
+            for seed in (q1, self.tl.q_end):
+                sols = np.asarray(self.robot.ik(hub, seed), float).reshape(-1, int(self.robot.dof))
+                if not len(sols):
+                    continue
+                legs = [ptp(self.tl.q_end, sols[0], self.robot, self.o.speed_scale,
+                            accel_scale=self.o.accel_scale, dt=self.o.dt)]
+                legs.append(ptp(sols[0], q1, self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale,
+                                dt=self.o.dt))
+                if all(self.min_height(leg.q, region) >= 0.5 * self.o.lift_m for leg in legs):
+                    for leg in legs:
+                        self.tl.add(leg, kind, layer=layer)
+                    return
         raise IKError(f"arm {self.name}: no joint move between {np.round(a[:3, 3], 3).tolist()} and "
                       f"{np.round(b[:3, 3], 3).tolist()} m keeps the pen off the canvas")
 
