@@ -9,7 +9,8 @@ from tspbot.drawing import Drawing, Layer, Pen, Stroke
 from tspbot.errors import InputError, ParameterError
 
 
-def _drawing(rng=np.random.default_rng(3)) -> Drawing:
+def _drawing(seed: int = 3) -> Drawing:
+    rng = np.random.default_rng(seed)
     pts = rng.uniform(0, 100, size=(50, 2))
     bz = rng.uniform(0, 100, size=(7, 4, 2))
     bz[1:, 0] = bz[:-1, 3]
@@ -25,9 +26,9 @@ def test_save_load_is_lossless(tmp_path):
     back = Drawing.load(tmp_path)
     assert back.size_mm == d.size_mm and back.metadata == d.metadata
     assert [l.pen for l in back.layers] == [l.pen for l in d.layers]
-    for la, lb in zip(d.layers, back.layers):
+    for la, lb in zip(d.layers, back.layers, strict=True):
         assert len(la.strokes) == len(lb.strokes)
-        for sa, sb in zip(la.strokes, lb.strokes):
+        for sa, sb in zip(la.strokes, lb.strokes, strict=True):
             assert np.array_equal(sa.points, sb.points)  # bit-exact
             assert sa.closed == sb.closed
             assert (sa.beziers is None) == (sb.beziers is None)

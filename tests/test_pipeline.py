@@ -63,7 +63,7 @@ def test_svg_parses_with_one_layer_per_pen(art_dir):
 def test_every_tour_visits_each_stipple_once():
     res = art(SAMPLE, ArtOptions(points=800, tsp_time=0.5, seed=3))
     assert len(res.tours_mm) == len(res.stipples_px)
-    for pts_px, tour in zip(res.stipples_px, res.tours_mm):
+    for pts_px, tour in zip(res.stipples_px, res.tours_mm, strict=True):
         pts_mm = pts_px * res.scale_mm_per_px + np.asarray(res.offset_mm)
         assert len(tour) == len(pts_mm)
         a = np.lexsort(pts_mm.T)
@@ -74,5 +74,5 @@ def test_every_tour_visits_each_stipple_once():
 def test_same_seed_same_output():
     a = art(SAMPLE, ArtOptions(points=600, seed=11, tsp_kicks_per_point=5))
     b = art(SAMPLE, ArtOptions(points=600, seed=11, tsp_kicks_per_point=5))
-    for la, lb in zip(a.drawing.layers, b.drawing.layers):
+    for la, lb in zip(a.drawing.layers, b.drawing.layers, strict=True):
         assert np.array_equal(la.strokes[0].points, lb.strokes[0].points)

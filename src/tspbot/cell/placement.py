@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 
 from tspbot.cell._geom import inv_pose
@@ -181,9 +182,26 @@ def _densify(p: np.ndarray, step: float) -> np.ndarray:
 MAX_TURN_RAD = 0.5
 
 
+@numba.njit(cache=True, nogil=True)
+def _thin(inc: np.ndarray) -> np.ndarray:
+    """Indices to keep so that the summed increments ``inc`` (one per fine step) between kept samples
+    never exceed 1: greedy, keeping a sample just before the budget would run over."""
+    n = len(inc) + 1
+    keep = np.zeros(n, np.bool_)
+    keep[0] = True
+    keep[n - 1] = True
+    acc = 0.0
+    for i in range(len(inc)):
+        if acc + inc[i] > 1.0 and acc > 0.0:
+            keep[i] = True
+            acc = 0.0
+        acc += inc[i]
+    return np.flatnonzero(keep)
+
+
 def _adaptive(fine: np.ndarray, step: float, max_turn: float) -> np.ndarray:
     """Keep samples of a finely sampled curve so that, between kept ones, the arc length stays under
-    about ``step`` and the direction turns by at most about ``max_turn``: tight curves get closer poses."""
+    ``step`` and the direction turns by at most about ``max_turn``: tight curves get closer poses."""
     if len(fine) < 3:
         return fine
     d = np.diff(fine, axis=0)
@@ -192,11 +210,8 @@ def _adaptive(fine: np.ndarray, step: float, max_turn: float) -> np.ndarray:
     turn = np.abs(np.angle(np.exp(1j * np.diff(ang))))
     turn[(ds[1:] < 1e-12) | (ds[:-1] < 1e-12)] = 0.0
     # one measure that grows by 1 per `step` of length or per `max_turn` of turning
-    m = np.concatenate([[0.0], np.cumsum(ds / step + np.concatenate([[0.0], turn]) / max_turn)])
-    k = np.floor(m).astype(np.int64)
-    keep = np.flatnonzero(np.diff(k) > 0) + 1
-    idx = np.unique(np.concatenate([[0], keep, [len(fine) - 1]]))
-    return fine[idx]
+    inc = ds / step + np.concatenate([[0.0], turn]) / max_turn
+    return fine[_thin(inc)]
 
 
 def sample_stroke(stroke: Stroke, step_mm: float, *, max_turn_rad: float = MAX_TURN_RAD) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from tspbot.errors import IKError
@@ -12,9 +13,6 @@ from tspbot.errors import IKError
 from . import toolchange as tc
 from .timing import TimedPath, ptp, time_path
 from .trajectory import Event, GripperEvent, Segment
-from .validate import polyline_distance
-
-import numba
 
 
 @numba.njit(cache=True, nogil=True)
