@@ -7,6 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# CI must not fail on a draw that the previous run did not make: by default the property tests run a
+# fixed (derandomized) sequence of examples. `HYPOTHESIS_PROFILE=explore` draws fresh examples each
+# run (with more of them) to hunt for new failures; pin what it finds with `@example`.
+settings.register_profile("ci", derandomize=True, database=None)
+settings.register_profile("explore", max_examples=400, database=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 REPO = Path(__file__).resolve().parents[1]
 

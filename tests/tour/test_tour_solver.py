@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from tour_fixtures import POINT_SETS, grid_points, random_points
@@ -12,6 +12,9 @@ from tour_fixtures import POINT_SETS, grid_points, random_points
 from tspbot.errors import ParameterError
 from tspbot.tour import count_crossings, solve_tour
 from tspbot.tour._solver import path_length
+
+
+_TINY = 4.84036688e-82
 
 
 def _is_perm(order: np.ndarray, n: int) -> bool:
@@ -30,6 +33,19 @@ def _is_perm(order: np.ndarray, n: int) -> bool:
         elements=st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False),
     ),
     st.booleans(),
+)
+# found by CI: a crossing 1e-82 across, whose 2-opt gain is below float resolution
+@example(
+    np.array(
+        [[-1, 512], [_TINY, 3], [256, _TINY]]
+        + [[_TINY, _TINY]] * 14
+        + [[1.71915054e-91, _TINY], [2, _TINY], [_TINY, -0.5], [1, _TINY]]
+        + [[_TINY, _TINY]] * 15
+        + [[0, 0]]
+        + [[_TINY, _TINY]] * 7,
+        float,
+    ),
+    False,
 )
 def test_order_is_a_permutation(points, closed):
     res = solve_tour(points, max_kicks=50, seed=1, closed=closed)

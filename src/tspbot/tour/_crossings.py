@@ -191,7 +191,7 @@ def _reverse_positions(order, pos, i, length):
 def untangle(x, y, order, closed, max_rounds):
     """Remove crossings (and shortening collinear overlaps) by 2-opt; modifies ``order`` in place.
 
-    Every move shortens the tour, so the pass ends. Returns ``(fixes, remaining)``: moves applied and
+    Every move shortens the tour (in exact arithmetic), so the pass ends. Returns ``(fixes, remaining)``: moves applied and
     proper crossings left (0 unless ``max_rounds`` ran out).
     """
     n = order.shape[0]
@@ -254,7 +254,13 @@ def untangle(x, y, order, closed, max_rounds):
             new = math.hypot(x[u1] - x[v1], y[u1] - y[v1]) + math.hypot(
                 x[u2] - x[v2], y[u2] - y[v2]
             )
-            if new >= old * (1.0 - 1e-15) or old - new <= 0.0:
+            # Uncrossing a proper crossing shortens the tour in exact arithmetic (strict triangle
+            # inequality), even where the gain is below float resolution (points 1e-80 apart next
+            # to edges of length 1), so it needs no length test and the pass still terminates.
+            proper = (
+                segment_conflict(x[u1], y[u1], x[u2], y[u2], x[v1], y[v1], x[v2], y[v2]) == 1
+            )
+            if not proper and (new >= old * (1.0 - 1e-15) or old - new <= 0.0):
                 continue
             length = j - i
             if closed and 2 * length > n:
