@@ -16,6 +16,9 @@ settings.register_profile("ci", derandomize=True, database=None)
 settings.register_profile("explore", max_examples=400, database=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
+# CLI tests must not spawn compile-ahead children (tspbot._jit); tests/test_jit.py tests that part.
+os.environ.setdefault("TSPBOT_NO_PREWARM", "1")
+
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -6,8 +6,10 @@ non-zero exit code; ``-v`` shows the traceback.
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -149,6 +151,18 @@ def _art_common(f):
     return f
 
 
+@contextlib.contextmanager
+def _prewarm(stages: tuple[str, ...], cell: str | None = None) -> Iterator[None]:
+    """On a first run, compile later stages' kernels on the second core meanwhile (see tspbot._jit)."""
+    from tspbot import _jit
+
+    _jit.start(stages, cell=cell)
+    try:
+        yield
+    finally:
+        _jit.stop()
+
+
 def _run_art(image, out_dir: Path, options, quiet: bool) -> dict[str, Path]:
     from tspbot.pipeline import art, write_art
 
@@ -172,7 +186,8 @@ def art(image, out_dir, palette, points, stippler, canvas, seed, tsp_time, d_eps
     """Turn IMAGE into multi-colour TSP art: art.svg, preview.png, drawing.json, report.json."""
     options = _art_options(palette, points, stippler, canvas, seed, tsp_time, d_eps, kappa_eps,
                            open_path, allow_huge)
-    paths = _run_art(image, out_dir, options, quiet)
+    with _prewarm(("tour",)):
+        paths = _run_art(image, out_dir, options, quiet)
     for name in ("svg", "preview", "drawing", "report"):
         click.echo(f"{name:8s} {paths[name]}")
 
@@ -188,12 +203,14 @@ def demo(out_dir, points, cell, quiet):
     """The whole job on the bundled Starry Night with default settings."""
     from tspbot.pipeline import ArtOptions
 
-    with resources.as_file(resources.files("tspbot") / "data" / SAMPLE_IMAGE) as img:
+    stages = ("tour",) if cell == "none" else ("tour", "plan")
+    with _prewarm(stages, cell=None if cell == "none" else cell), \
+            resources.as_file(resources.files("tspbot") / "data" / SAMPLE_IMAGE) as img:
         paths = _run_art(img, out_dir, ArtOptions(points=points), quiet)
-    for name in ("svg", "preview", "drawing", "report"):
-        click.echo(f"{name:8s} {paths[name]}")
-    if cell != "none":
-        _plan_cmd_impl(out_dir, cell, out_dir / "plan", speed=0.2, quiet=quiet, animate=True)
+        for name in ("svg", "preview", "drawing", "report"):
+            click.echo(f"{name:8s} {paths[name]}")
+        if cell != "none":
+            _plan_cmd_impl(out_dir, cell, out_dir / "plan", speed=0.2, quiet=quiet, animate=True)
 
 
 @main.command()

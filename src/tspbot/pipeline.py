@@ -187,6 +187,16 @@ def _work_image(rgb: np.ndarray, max_pixels: int) -> np.ndarray:
     return np.clip(resize(rgb, shape, order=1, anti_aliasing=True), 0.0, 1.0)
 
 
+def _await_tour_kernels() -> None:
+    """If a prewarm child is still compiling the tour kernels, compile the path's meanwhile, then wait."""
+    from tspbot import _jit
+
+    pw = _jit.active()
+    if pw is not None and pw.pending("tour"):
+        _jit.warm_path()
+        pw.wait("tour")
+
+
 def art(
     image: str | Path | np.ndarray,
     options: ArtOptions | None = None,
@@ -307,6 +317,7 @@ def art(
             order = hit["order"]
             tsp_s = float(hit["seconds"])
         else:
+            _await_tour_kernels()
             tour = solve_tour(pts_mm, time_limit=budget, max_kicks=kicks, seed=child_seeds[k],
                               closed=opts.closed)
             order = tour.order
@@ -555,6 +566,9 @@ def plan_drawing(
     if not (0 < speed_scale <= 1):
         raise ParameterError(f"speed scale must be in (0, 1], got {speed_scale}")
     c = cell if isinstance(cell, Cell) else load_cell(cell)
+    from tspbot import _jit
+
+    _jit.wait("plan")  # a prewarm child compiling the robot half's kernels: load them, not twice
     t0 = time.perf_counter()
     if canvas == "drawing":
         size: tuple[float, float] | None = drawing.size_mm
