@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from tspbot.colour import (
@@ -146,13 +146,15 @@ def _sep(masses, overrides=None):
 
 @settings(max_examples=40, deadline=None)
 @given(masses=st.lists(st.floats(1.0, 100.0), min_size=1, max_size=6), n=st.integers(0, 100000))
+@example(masses=[99.0, 100.0], n=102)  # 51 each: the tie broke towards the lighter pen
 def test_allocation_sums_and_is_proportional(masses, n):
     sep = _sep(masses)
     counts = allocate_points(sep, n)
     kept = [i for i, c in enumerate(counts) if c > 0]
     dropped = {d["pen"] for d in sep.dropped}
     assert sum(counts) == n
-    assert n == 0 or masses[int(np.argmax(counts))] == max(masses)
+    # the heaviest pen gets the most points (a tie with a nearly as heavy pen is allowed)
+    assert n == 0 or counts[int(np.argmax(masses))] == max(counts)
     if kept:
         w = np.array(masses)[kept]
         np.testing.assert_allclose(np.array(counts)[kept], w / w.sum() * n, atol=1.0)
