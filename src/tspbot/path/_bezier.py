@@ -9,35 +9,51 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["chain_max_curvature", "curv_at", "sample_chain_kernel", "search_handles", "seg_eval"]
+__all__ = ["chain_max_curvature", "sample_chain_kernel", "search_handles", "seg_eval"]
 
 
 @njit(cache=True, nogil=True)
-def curv_at(x0, y0, x1, y1, x2, y2, x3, y3, t):
-    """Unsigned curvature |B' x B''| / |B'|^3 of one cubic at parameter t (inf at a cusp)."""
-    s = 1.0 - t
-    dx = 3.0 * (s * s * (x1 - x0) + 2.0 * s * t * (x2 - x1) + t * t * (x3 - x2))
-    dy = 3.0 * (s * s * (y1 - y0) + 2.0 * s * t * (y2 - y1) + t * t * (y3 - y2))
-    ddx = 6.0 * (s * (x2 - 2.0 * x1 + x0) + t * (x3 - 2.0 * x2 + x1))
-    ddy = 6.0 * (s * (y2 - 2.0 * y1 + y0) + t * (y3 - 2.0 * y2 + y1))
+def _deriv_coeffs(x0, y0, x1, y1, x2, y2, x3, y3):
+    """B'(t) = A t^2 + B t + C and B' x B'' = p2 t^2 + p1 t + p0 (a quadratic) of one cubic."""
+    d0x, d0y = x1 - x0, y1 - y0
+    d1x, d1y = x2 - x1, y2 - y1
+    d2x, d2y = x3 - x2, y3 - y2
+    ax, ay = 3.0 * (d0x - 2.0 * d1x + d2x), 3.0 * (d0y - 2.0 * d1y + d2y)
+    bx, by = 6.0 * (d1x - d0x), 6.0 * (d1y - d0y)
+    cx, cy = 3.0 * d0x, 3.0 * d0y
+    p2 = -(ax * by - ay * bx)
+    p1 = 2.0 * (cx * ay - cy * ax)
+    p0 = cx * by - cy * bx
+    return ax, ay, bx, by, cx, cy, p2, p1, p0
+
+
+@njit(cache=True, nogil=True)
+def _curv2(ax, ay, bx, by, cx, cy, p2, p1, p0, t):
+    """Squared curvature at t from :func:`_deriv_coeffs` (inf at a cusp that bends, 0 if straight)."""
+    dx = (ax * t + bx) * t + cx
+    dy = (ay * t + by) * t + cy
+    cr = (p2 * t + p1) * t + p0
     sp2 = dx * dx + dy * dy
-    cr = abs(dx * ddy - dy * ddx)
-    if sp2 <= 1e-300:
-        # A stationary point: straight (0) only if the curve does not bend there.
-        return 0.0 if cr == 0.0 else np.inf
-    return cr / (sp2 * np.sqrt(sp2))
+    if sp2 <= 1e-100:
+        if sp2 <= 1e-300:
+            return 0.0 if cr == 0.0 else np.inf
+        k = abs(cr) / (sp2 * np.sqrt(sp2))  # sp2 cubed would underflow
+        return k * k
+    return cr * cr / (sp2 * sp2 * sp2)
 
 
 @njit(cache=True, nogil=True)
-def _dist_seg(px, py, ax, ay, bx, by):
+def _dist2_seg(px, py, ax, ay, bx, by):
     dx = bx - ax
     dy = by - ay
     ll = dx * dx + dy * dy
-    if ll <= 0.0:
-        return np.hypot(px - ax, py - ay)
-    t = ((px - ax) * dx + (py - ay) * dy) / ll
-    t = min(1.0, max(0.0, t))
-    return np.hypot(px - ax - t * dx, py - ay - t * dy)
+    ex = px - ax
+    ey = py - ay
+    if ll > 0.0:
+        t = min(1.0, max(0.0, (ex * dx + ey * dy) / ll))
+        ex -= t * dx
+        ey -= t * dy
+    return ex * ex + ey * ey
 
 
 @njit(cache=True, nogil=True)
@@ -45,13 +61,18 @@ def seg_eval(x0, y0, x1, y1, x2, y2, x3, y3, ref, nsamp, kstop, dstop):
     """Max curvature and max distance to the 3-vertex reference polyline ``ref`` over nsamp+1 samples.
 
     Stops early (returning values above the limits) as soon as one sample exceeds ``kstop`` or ``dstop``.
+    Squared figures are compared inside the loop (no square roots per sample).
     """
-    kmax = 0.0
-    dmax = 0.0
+    ax, ay, bx, by, cx, cy, p2, p1, p0 = _deriv_coeffs(x0, y0, x1, y1, x2, y2, x3, y3)
+    k2stop = kstop * kstop
+    d2stop = dstop * dstop
+    k2max = 0.0
+    d2max = 0.0
+    r0x, r0y, r1x, r1y, r2x, r2y = ref[0, 0], ref[0, 1], ref[1, 0], ref[1, 1], ref[2, 0], ref[2, 1]
     for j in range(nsamp + 1):
         t = j / nsamp
-        k = curv_at(x0, y0, x1, y1, x2, y2, x3, y3, t)
-        kmax = max(kmax, k)
+        k2 = _curv2(ax, ay, bx, by, cx, cy, p2, p1, p0, t)
+        k2max = max(k2max, k2)
         s = 1.0 - t
         b0 = s * s * s
         b1 = 3.0 * s * s * t
@@ -59,12 +80,11 @@ def seg_eval(x0, y0, x1, y1, x2, y2, x3, y3, ref, nsamp, kstop, dstop):
         b3 = t * t * t
         px = b0 * x0 + b1 * x1 + b2 * x2 + b3 * x3
         py = b0 * y0 + b1 * y1 + b2 * y2 + b3 * y3
-        d = min(_dist_seg(px, py, ref[0, 0], ref[0, 1], ref[1, 0], ref[1, 1]),
-                _dist_seg(px, py, ref[1, 0], ref[1, 1], ref[2, 0], ref[2, 1]))
-        dmax = max(dmax, d)
-        if kmax > kstop or dmax > dstop:
+        d2 = min(_dist2_seg(px, py, r0x, r0y, r1x, r1y), _dist2_seg(px, py, r1x, r1y, r2x, r2y))
+        d2max = max(d2max, d2)
+        if k2max > k2stop or d2max > d2stop:
             break
-    return kmax, dmax
+    return np.sqrt(k2max), np.sqrt(d2max)
 
 
 @njit(cache=True, nogil=True)
@@ -143,12 +163,13 @@ def chain_max_curvature(bz, nsamp):
     m = bz.shape[0]
     out = np.zeros(m)
     for i in range(m):
-        km = 0.0
+        ax, ay, bx, by, cx, cy, p2, p1, p0 = _deriv_coeffs(
+            bz[i, 0, 0], bz[i, 0, 1], bz[i, 1, 0], bz[i, 1, 1], bz[i, 2, 0], bz[i, 2, 1],
+            bz[i, 3, 0], bz[i, 3, 1])
+        k2 = 0.0
         for j in range(nsamp + 1):
-            k = curv_at(bz[i, 0, 0], bz[i, 0, 1], bz[i, 1, 0], bz[i, 1, 1], bz[i, 2, 0], bz[i, 2, 1],
-                        bz[i, 3, 0], bz[i, 3, 1], j / nsamp)
-            km = max(km, k)
-        out[i] = km
+            k2 = max(k2, _curv2(ax, ay, bx, by, cx, cy, p2, p1, p0, j / nsamp))
+        out[i] = np.sqrt(k2)
     return out
 
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["boxes_overlapping", "count_crossings_ref", "crossing_pairs", "points_to_segments",
+__all__ = ["boxes_overlapping", "control_boxes", "count_crossings_ref", "crossing_pairs", "crossing_pairs_of",
+           "cubic_chords", "grow_group_boxes", "points_to_cubic_groups", "points_to_segments",
            "polyline_segments"]
 
 
@@ -90,14 +91,7 @@ def _proper(segs, i, j):
 
 
 @njit(cache=True, nogil=True)
-def crossing_pairs(segs, cell, chain=False):
-    """All pairs (i, j), i < j, of segments that cross properly (interiors meet at one point).
-
-    Touching, shared endpoints and collinear overlaps are not crossings. Each pair is reported once: in the
-    grid cell holding the low corner of the two bounding boxes' intersection. With ``chain`` the segments
-    are consecutive pieces of one path: neighbours (i, i + 1) and (0, S - 1) are never counted, so that
-    rounding at a shared end cannot make a crossing.
-    """
+def _pairs(segs, cell, chain, query, masked):
     ns = segs.shape[0]
     if ns < 2:
         return np.zeros((0, 2), dtype=np.int64)
@@ -112,6 +106,8 @@ def crossing_pairs(segs, cell, chain=False):
             i = items[u]
             for w in range(u + 1, hi):
                 j = items[w]
+                if masked and not (query[i] or query[j]):
+                    continue
                 if chain and (abs(i - j) == 1 or abs(i - j) == ns - 1):
                     continue
                 # bounding-box overlap and ownership of the pair by this cell
@@ -133,6 +129,24 @@ def crossing_pairs(segs, cell, chain=False):
                     out[n, 1] = max(i, j)
                     n += 1
     return out[:n].copy()
+
+
+@njit(cache=True, nogil=True)
+def crossing_pairs(segs, cell, chain=False):
+    """All pairs (i, j), i < j, of segments that cross properly (interiors meet at one point).
+
+    Touching, shared endpoints and collinear overlaps are not crossings. Each pair is reported once: in the
+    grid cell holding the low corner of the two bounding boxes' intersection. With ``chain`` the segments
+    are consecutive pieces of one path: neighbours (i, i + 1) and (0, S - 1) are never counted, so that
+    rounding at a shared end cannot make a crossing.
+    """
+    return _pairs(segs, cell, chain, np.zeros(0, dtype=np.bool_), False)
+
+
+@njit(cache=True, nogil=True)
+def crossing_pairs_of(segs, cell, chain, query):
+    """:func:`crossing_pairs` restricted to pairs with at least one ``query`` (S,) bool segment."""
+    return _pairs(segs, cell, chain, query, True)
 
 
 def count_crossings_ref(segs: np.ndarray) -> int:
@@ -158,6 +172,7 @@ def points_to_segments(pts, segs, cell):
         px, py = pts[p, 0], pts[p, 1]
         cx = int(np.floor((px - x0) / cell))
         cy = int(np.floor((py - y0) / cell))
+        best2 = np.inf
         best = np.inf
         r = 0
         rmax = max(nx, ny) + abs(cx) + abs(cy) + 1
@@ -180,10 +195,15 @@ def points_to_segments(pts, segs, cell):
                         t = 0.0
                         if ll > 0.0:
                             t = min(1.0, max(0.0, ((px - ax) * dx + (py - ay) * dy) / ll))
-                        d = np.hypot(px - ax - t * dx, py - ay - t * dy)
-                        best = min(best, d)
-            # Every segment not yet seen lies at least r * cell away from the point.
-            if best <= r * cell:
+                        ex = px - ax - t * dx
+                        ey = py - ay - t * dy
+                        best2 = min(best2, ex * ex + ey * ey)
+            best = np.sqrt(best2)
+            # Every segment not yet seen lies outside the square of cells searched so far, so at least
+            # as far as that square's nearest side.
+            gap = min(px - (x0 + (cx - r) * cell), x0 + (cx + r + 1) * cell - px,
+                      py - (y0 + (cy - r) * cell), y0 + (cy + r + 1) * cell - py)
+            if best <= gap:
                 break
             r += 1
         out[p] = best
@@ -217,3 +237,91 @@ def boxes_overlapping(a, b, cell):
             if out[i]:
                 break
     return out
+
+
+@njit(cache=True, nogil=True)
+def control_boxes(bz, pad):
+    """Boxes (M, 4) ``(xmin, ymin, xmax, ymax)`` of the control points (M, C, 2), grown by ``pad`` mm."""
+    m = bz.shape[0]
+    out = np.empty((m, 4))
+    for i in range(m):
+        x0, y0 = bz[i, 0, 0], bz[i, 0, 1]
+        x1, y1 = x0, y0
+        for c in range(1, bz.shape[1]):
+            x0 = min(x0, bz[i, c, 0])
+            x1 = max(x1, bz[i, c, 0])
+            y0 = min(y0, bz[i, c, 1])
+            y1 = max(y1, bz[i, c, 1])
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = x0 - pad, y0 - pad, x1 + pad, y1 + pad
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _cubic_point(b, t):
+    s = 1.0 - t
+    w0, w1, w2, w3 = s * s * s, 3.0 * s * s * t, 3.0 * s * t * t, t * t * t
+    return (w0 * b[0, 0] + w1 * b[1, 0] + w2 * b[2, 0] + w3 * b[3, 0],
+            w0 * b[0, 1] + w1 * b[1, 1] + w2 * b[2, 1] + w3 * b[3, 1])
+
+
+@njit(cache=True, nogil=True)
+def points_to_cubic_groups(pts, group, pieces, cnt, nsub):
+    """Largest distance (R,) from the points of each group to that group's cubics.
+
+    ``pts`` (V, 2) in mm belong to group ``group[v]``; group ``g`` draws ``pieces[g, :cnt[g]]`` (cubics,
+    (R, P, 4, 2)), each taken as ``nsub`` chords (a 15-degree chord of an arc of radius r sags by under
+    1 % of r, so ``nsub = 4`` is ample for 60-degree arcs). Groups without points get 0; a group with
+    points but no pieces gets ``inf``.
+    """
+    out = np.zeros(cnt.shape[0])
+    for v in range(pts.shape[0]):
+        g = group[v]
+        px, py = pts[v, 0], pts[v, 1]
+        best = np.inf
+        for c in range(cnt[g]):
+            b = pieces[g, c]
+            qx, qy = b[0, 0], b[0, 1]
+            for j in range(1, nsub + 1):
+                x, y = _cubic_point(b, j / nsub)
+                dx, dy = x - qx, y - qy
+                ll = dx * dx + dy * dy
+                u = 0.0
+                if ll > 0.0:
+                    u = min(1.0, max(0.0, ((px - qx) * dx + (py - qy) * dy) / ll))
+                ex, ey = px - qx - u * dx, py - qy - u * dy
+                best = min(best, ex * ex + ey * ey)
+                qx, qy = x, y
+        out[g] = max(out[g], np.sqrt(best))
+    return out
+
+
+@njit(cache=True, nogil=True)
+def cubic_chords(bz, n):
+    """Each cubic of ``bz`` (M, 4, 2) as ``n`` chords at uniform parameters: segments (M * n, 4)."""
+    m = bz.shape[0]
+    out = np.empty((m * n, 4))
+    for i in range(m):
+        px, py = bz[i, 0, 0], bz[i, 0, 1]
+        for j in range(1, n + 1):
+            if j == n:
+                x, y = bz[i, 3, 0], bz[i, 3, 1]
+            else:
+                x, y = _cubic_point(bz[i], j / n)
+            r = i * n + j - 1
+            out[r, 0], out[r, 1], out[r, 2], out[r, 3] = px, py, x, y
+            px, py = x, y
+    return out
+
+
+@njit(cache=True, nogil=True)
+def grow_group_boxes(boxes, pieces, cnt):
+    """Grow each box (R, 4) ``(xmin, ymin, xmax, ymax)`` in place over the control points of its group's
+    cubics ``pieces[g, :cnt[g]]`` ((R, P, 4, 2))."""
+    for g in range(cnt.shape[0]):
+        for c in range(cnt[g]):
+            for k in range(4):
+                x, y = pieces[g, c, k, 0], pieces[g, c, k, 1]
+                boxes[g, 0] = min(boxes[g, 0], x)
+                boxes[g, 1] = min(boxes[g, 1], y)
+                boxes[g, 2] = max(boxes[g, 2], x)
+                boxes[g, 3] = max(boxes[g, 3], y)

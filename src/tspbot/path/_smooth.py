@@ -19,17 +19,18 @@ Outline (all lengths mm, curvature 1/mm, ``r = 1.02 / kappa``):
    otherwise, for turns over 90 degrees, an outward loop of radius r through (or around, for near
    hairpins) the vertex, joined to the legs by searched S-bends; otherwise the widest fillet that fits
    (over the bound, ``corners_over_curvature``). Vertices of corners that still fail are pulled towards
-   their neighbours (within 0.8 ``dmax`` of the tour, then, curvature first, up to 1.5-4 ``dmax``;
-   reported as deviation).
+   their neighbours' midpoint in small steps, within caps growing to ``dmax`` (never further).
 4. Crossings that the polyline does not have are removed: the corners involved are rounded (fillets stay
    inside their corner triangle), loops replaced by fillets, handles shortened, moved vertices put back;
    as a last resort those corners become small fillets on the polyline itself.
-5. The hard bound (:func:`enforce_curvature`): every run of cubics still over ``kappa`` (257 samples per
-   cubic) is replaced by a Dubins connection between its end poses (arcs of radius ``1.01 / kappa`` as
-   60-degree cubics, straights), ranked by deviation from the polyline, then length; connections that
-   cross the chain try the next word, then grow by a cubic at each end. G1 is kept at every joint.
-6. The caller (:func:`tspbot.path.smooth`) checks every segment at 257 samples and measures the
-   deviation; the reported figures come from that pass.
+5. The hard bound (:func:`enforce_curvature`): every run of cubics still over ``kappa`` (65 samples per
+   cubic, 257 for those within 1 % of the bound) is replaced by a Dubins connection between its end
+   poses (arcs of radius ``1.01 / kappa`` as 60-degree cubics, straights), ranked by deviation from the
+   polyline both ways (its samples from the segments, the vertices it replaces from it), then length;
+   connections that cross the chain try the next word, then grow by a cubic at each end. G1 is kept at
+   every joint.
+6. The caller (:func:`tspbot.path.smooth`) reports the curvature of that last pass and measures the
+   deviation both ways against ``dmax``.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from tspbot.path import _bezier, _dubins, _geom
 __all__ = ["smooth_polyline"]
 
 _SEARCH_SAMPLES = 24
+_LOOP_LEG = 1.3  # leg a loop needs beyond its circle, in r, for the S-bends (tuned on stipple tours)
 _ARC_MARGIN = 1.02  # fillet radius over 1/kappa; a cubic arc's curvature stays within 1 % of the circle's
 
 
@@ -110,19 +112,18 @@ def _search(w0, t0, w1, t1, a0, b0, amax, bmax, ref, kappa, dlim, full):
 
 def _sub_segments(bz: np.ndarray, n: int) -> np.ndarray:
     """Each cubic as ``n`` straight pieces (M * n, 4), in order; used for crossing counts."""
-    t = np.linspace(0.0, 1.0, n + 1)
-    s = 1.0 - t
-    basis = np.stack([s**3, 3 * s * s * t, 3 * s * t * t, t**3], axis=1)  # (n+1, 4)
-    pts = np.matmul(basis[None], bz)  # (M, n+1, 2)
-    return np.ascontiguousarray(np.concatenate([pts[:, :-1], pts[:, 1:]], axis=2).reshape(-1, 4))
-
+    return _geom.cubic_chords(np.ascontiguousarray(bz, dtype=np.float64), int(n))
 
 
 def _cell_for(segs: np.ndarray) -> float:
-    """Grid cell (mm) for crossing searches: ten median segment lengths (few segments per cell)."""
+    """Grid cell (mm) for crossing searches: ten median segment lengths (few segments per cell).
+
+    The median of at most 4096 evenly spaced segments: the cell only sets the speed of the search.
+    """
     if not len(segs):
         return 1.0
-    return max(10.0 * float(np.median(np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]))), 1e-6)
+    s = segs[:: max(1, len(segs) // 4096)]
+    return max(10.0 * float(np.median(np.hypot(s[:, 2] - s[:, 0], s[:, 3] - s[:, 1]))), 1e-6)
 
 
 def _chain_pairs(bz: np.ndarray, nsub: int = 6) -> np.ndarray:
@@ -197,10 +198,13 @@ class _Spline:
         need_f = r * np.tan(th / 2.0)
         dev_f = r * (1.0 / np.cos(th / 2.0) - 1.0)
         want = self.want & ~self.pinned
-        # A loop through the vertex: circle of radius r whose apex is the vertex (centre r behind it) for
-        # turns up to 160 degrees; a near-hairpin gets the circle centred on the vertex (shorter S-bends).
-        self.loop_back = np.where(th < np.radians(160.0), r, 0.0)
-        need_loop = 2.2 * r + self.loop_back
+        # A loop through the vertex: circle of radius r whose apex is the vertex (centre r behind it), which
+        # bulges r (1 - sin(a / 2)) beyond the legs (a = pi - turn, the corner's opening) - while that is
+        # within dmax; a sharper hairpin gets the circle centred on the vertex (r off both ways, the least
+        # any turn of radius r can do there, and shorter S-bends).
+        bulge = r * (1.0 - np.sin(0.5 * (np.pi - th)))
+        self.loop_back = np.where(bulge <= self.dmax, r, 0.0)
+        need_loop = _LOOP_LEG * r + self.loop_back
         nxt = np.roll(np.arange(k), -1)
 
         def available(need):
@@ -299,10 +303,8 @@ class _Spline:
         bmax = np.maximum(b0, 1.2 * chord * sh)
         # Deviation is measured against the original polyline edge, wherever the vertices moved.
         ref = np.stack([self.p0[idx], 0.5 * (self.p0[idx] + self.p0[j]), self.p0[j]], axis=1)
-        # Where the vertices had to move further than 0.8 dmax for the curvature bound (escalation), the
-        # segment may stray as far as they did, plus the usual slack.
-        disp = np.hypot(*(q - self.p0).T)
-        dl = np.maximum(self.dmax, np.maximum(disp[idx], disp[j]) + 0.2 * self.dmax)
+        # Vertices move at most dmax (see ``_relax``), so dmax from the original edge is always possible.
+        dl = np.full(len(idx), self.dmax)
         n_conn = len(idx)
         li = self.loop_idx
         if len(li):
@@ -394,14 +396,15 @@ def _ring(verts: np.ndarray, k: int) -> np.ndarray:
     return np.flatnonzero(mask)
 
 
-def _relax(sp: _Spline, verts: np.ndarray, cap: float) -> np.ndarray:
-    """Move ``verts`` half-way to their neighbours' midpoint, at most ``cap`` mm from the tour vertex."""
+def _relax(sp: _Spline, verts: np.ndarray, cap: float, step: float) -> np.ndarray:
+    """Move ``verts`` a ``step`` share of the way to their neighbours' midpoint, at most ``cap`` mm from
+    the polyline vertex; returns the vertices that moved."""
     verts = np.unique(verts)
     verts = verts[~sp.pinned[verts]]
     if not len(verts):
         return verts
     prv, nxt = sp.q[(verts - 1) % sp.k], sp.q[(verts + 1) % sp.k]
-    target = sp.q[verts] + 0.5 * (0.5 * (prv + nxt) - sp.q[verts])
+    target = sp.q[verts] + step * (0.5 * (prv + nxt) - sp.q[verts])
     off = target - sp.p0[verts]
     n = np.hypot(*off.T)
     over = n > cap
@@ -448,13 +451,14 @@ def _drop_short_legs(p: np.ndarray, min_leg: float, tol: float, closed: bool) ->
 
 
 def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
-                    round_rounds: int = 8, escalate: tuple[float, ...] = (1.5, 2.0, 3.0, 4.0),
-                    rounds_per_level: int = 3, cross_rounds: int = 4) -> tuple[np.ndarray, dict]:
+                    relax_caps: tuple[float, ...] = (0.0, 0.0, 0.0, 0.2, 0.4, 0.6, 0.8, 0.8, 1.0, 1.0),
+                    relax_step: float = 0.25, cross_rounds: int = 4) -> tuple[np.ndarray, dict]:
     """Fit the bounded spline to ``p`` (K, 2), K >= 2, with no repeated consecutive vertices.
 
-    ``escalate``: after ``round_rounds`` rounds within 0.8 ``dmax``, vertices at corners that still cannot
-    meet the curvature bound may move up to these multiples of ``dmax`` (curvature first, deviation
-    reported), ``rounds_per_level`` rounds each. Returns the chain (M, 4, 2) and the fit's counters.
+    One round per entry of ``relax_caps``: corners next to failing segments are rounded, then the
+    vertices of too-tight corners move ``relax_step`` of the way towards their neighbours' midpoint, at most ``relax_caps[i] * dmax`` from where they were (small moves first, so
+    that a vertex moves only as far as its corner needs; never beyond ``dmax``). Returns the chain
+    (M, 4, 2) and the fit's counters.
     """
     n_in = len(p)
     if len(p) > 3:
@@ -466,11 +470,9 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
     sp.fit(assemble=False)
     relaxed = 0
     # Rounds: round the vertices of failing segments (fillet, loop, or the widest fillet that fits); then
-    # pull the vertices of still-failing segments and too-tight corners towards their neighbours, first
-    # within 0.8 dmax, then (curvature first) within the escalated caps.
-    caps = [0.0] * 3 + [0.8 * dmax] * round_rounds
-    caps += [m * dmax for m in escalate for _ in range(rounds_per_level)]
-    for cap in caps:
+    # pull the vertices of too-tight corners towards their neighbours, within growing caps (their
+    # neighbours and the ends of failing segments stay: moving them costs deviation for little).
+    for cap in (c * dmax for c in relax_caps):
         new_r = np.zeros(sp.k, dtype=bool)
         bad = np.flatnonzero(~sp.ok)
         if len(bad):
@@ -484,10 +486,7 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
         moved = np.zeros(0, dtype=np.int64)
         tight = np.flatnonzero(sp.kind == _TIGHT)
         if cap > 0:
-            cand = [tight, (tight - 1) % sp.k, (tight + 1) % sp.k]
-            if cap <= dmax:  # within the deviation bound, failing segments may relax too
-                cand += [bad, (bad + 1) % sp.k]
-            moved = _relax(sp, np.concatenate(cand).astype(np.int64), cap)
+            moved = _relax(sp, tight.astype(np.int64), cap, relax_step)
         if not new_r.any() and not failed_loops.any() and not len(moved):
             if cap > 0 and not len(tight):
                 break
@@ -496,13 +495,16 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
         relaxed += int(len(moved) > 0)
         changed = np.concatenate([np.flatnonzero(new_r), moved, np.flatnonzero(failed_loops)])
         sp.fit(sp.touching(_ring(changed, sp.k)), assemble=False)
-    bz, owner_seg, owner_vtx = sp.fit(full=True)
-    for _ in range(2):  # loops whose S-bends found no handles become fillets
+    # The full search where nothing fits yet (the others' handles stand), then loops whose S-bends found
+    # no handles become fillets; the chain is assembled once, at the end.
+    sp.fit(np.flatnonzero(~sp.ok), full=True, assemble=False)
+    for _ in range(2):
         failed = np.flatnonzero(~sp.loop_ok & ~sp.no_loop)
         if not len(failed):
             break
         sp.no_loop[failed] = True
-        bz, owner_seg, owner_vtx = sp.fit(sp.touching(_ring(failed, sp.k)), full=True)
+        sp.fit(sp.touching(_ring(failed, sp.k)), full=True, assemble=False)
+    bz, owner_seg, owner_vtx = sp.fit(np.zeros(0, dtype=np.int64), full=True)
     # Phase 3: crossings the polyline does not have: straighten what is involved and refit.
     pairs = _chain_pairs(bz)
     for _ in range(cross_rounds):
@@ -542,8 +544,10 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
     # Phase 4: whatever still exceeds the curvature bound becomes a Dubins connection (a hard bound).
     dub: dict = {}
     km = None
+    vkey = np.where(owner_vtx >= 0, owner_vtx, owner_seg + 0.5).astype(np.float64)
     for _ in range(3):  # a second pass only for rounding-size leftovers
-        bz, km, more = enforce_curvature(bz, kappa, closed, cell, poly, dmax, km=km)
+        bz, km, vkey, more = enforce_curvature(bz, kappa, closed, cell, poly, dmax, km=km,
+                                               verts=sp.p0, vkey=vkey)
         for key, val in more.items():
             dub[key] = dub.get(key, 0) + val
         if not (km > kappa).any():
@@ -595,6 +599,21 @@ def _tangent_in(b: np.ndarray) -> np.ndarray | None:
         if n > 1e-12:
             return d / n
     return None
+
+
+def _sampled_curvature(bz: np.ndarray, fine_above: float) -> np.ndarray:
+    """Max curvature (M,) of cubics over 65 uniform samples, and over 257 where that exceeds ``fine_above``.
+
+    The chain's fillet arcs (radius 1.02 / kappa) peak at 0.988 kappa and the Dubins arcs (1.01 / kappa,
+    at most 60 degrees) at 0.992 kappa, with smooth curvature profiles whose 65-sample maximum is within
+    1e-6 of the true one; the fine pass is for everything closer to the bound.
+    """
+    bz = np.ascontiguousarray(bz)
+    km = _bezier.chain_max_curvature(bz, 64)
+    close = np.flatnonzero(km > fine_above)
+    if len(close):
+        km[close] = _bezier.chain_max_curvature(np.ascontiguousarray(bz[close]), 256)
+    return km
 
 
 def _runs(bad: np.ndarray) -> np.ndarray:
@@ -649,8 +668,7 @@ def _merge(runs: np.ndarray, m: int, closed: bool) -> np.ndarray:
 
 def _boxes(bz: np.ndarray, pad: float = 0.0) -> np.ndarray:
     """Bounding boxes (M, 4) of cubics (M, 4, 2) from their control points (convex hull property)."""
-    lo, hi = bz.min(axis=1) - pad, bz.max(axis=1) + pad
-    return np.ascontiguousarray(np.concatenate([lo, hi], axis=1))
+    return _geom.control_boxes(np.ascontiguousarray(bz, dtype=np.float64), float(pad))
 
 
 def _local_crossings(cub: np.ndarray, own: np.ndarray, nsub: int = 6):
@@ -670,7 +688,7 @@ def _local_crossings(cub: np.ndarray, own: np.ndarray, nsub: int = 6):
     keep[0, 0] = True  # a separator first: the chain rule's (first, last) pair is never a real one
     segs = np.ascontiguousarray(rows[keep])
     item = np.repeat(np.arange(n), nsub + 1).reshape(n, nsub + 1)[keep]
-    pairs = _geom.crossing_pairs(segs, _cell_for(segs), True)
+    pairs = _geom.crossing_pairs_of(segs, _cell_for(segs), True, own[item] >= 0)
     if not len(pairs):
         return 0, np.zeros(0, dtype=np.int64)
     o = own[item[pairs]]
@@ -679,23 +697,24 @@ def _local_crossings(cub: np.ndarray, own: np.ndarray, nsub: int = 6):
     return int(hit.sum()), runs[runs >= 0]
 
 
-def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 2):
-    """Max distance (R, 6) in mm of each Dubins word's samples from the polyline segments ``poly``.
+def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 2, verts=None, vrun=None):
+    """Deviation (R, 6) in mm of each Dubins word from the polyline, both ways.
 
-    Also returns the box (R, 4) holding every word's cubics of each pose pair.
+    The larger of: the max distance of the word's samples from the polyline segments ``poly``, and the
+    max distance of the polyline vertices ``verts`` (V, 2) that the run replaces (run ``vrun`` (V,)) from
+    the word. Also returns the box (R, 4) holding every word's cubics of each pose pair.
     """
     nr = len(p0)
-    dev = np.full((nr, 6), np.inf)
     region = np.concatenate([np.minimum(p0, p1), np.maximum(p0, p1)], axis=1)
-    for w in range(6):
-        pieces, cnt = _dubins.build_words(p0, th0, p1, th1, r, np.full(nr, w, dtype=np.int64))
-        valid = (np.arange(pieces.shape[1])[None, :] < cnt[:, None])[..., None]
-        lo = np.where(valid, pieces.min(axis=2), np.inf).min(axis=1)
-        hi = np.where(valid, pieces.max(axis=2), -np.inf).max(axis=1)
-        region[:, :2] = np.minimum(region[:, :2], lo)
-        region[:, 2:] = np.maximum(region[:, 2:], hi)
+    words = [_dubins.build_words(p0, th0, p1, th1, r, np.full(nr, w, dtype=np.int64)) for w in range(6)]
+    for pieces, cnt in words:
+        _geom.grow_group_boxes(region, pieces, cnt)
+    vdev = np.zeros((nr, 6))
+    if verts is not None and len(verts) and nr:
+        for w, (pieces, cnt) in enumerate(words):
+            vdev[:, w] = _geom.points_to_cubic_groups(verts, vrun, pieces, cnt, 4)
     if not len(poly) or not nr:
-        return np.zeros((nr, 6)), region
+        return vdev, region
     # Only the polyline near the connections matters (a Dubins word stays within ~4 r of its ends).
     lo = np.minimum(p0, p1).min(axis=0) - 6.0 * r
     hi = np.maximum(p0, p1).max(axis=0) + 6.0 * r
@@ -707,55 +726,70 @@ def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 2):
     sel = np.flatnonzero(inside)
     sel = sel[_geom.boxes_overlapping(ends, pb[sel], cell)]
     if not len(sel):
-        return np.zeros((nr, 6)), region
+        return vdev, region
     poly = np.ascontiguousarray(poly[sel])
     t = (np.arange(nper) + 1.0) / nper
     s_ = 1.0 - t
     basis = np.stack([s_**3, 3 * s_ * s_ * t, 3 * s_ * t * t, t**3], axis=1)  # (nper, 4)
-    for w in range(6):
-        pieces, cnt = _dubins.build_words(p0, th0, p1, th1, r, np.full(nr, w, dtype=np.int64))
+    pts, owner = [], []  # the samples of every word's pieces, measured in one grid search
+    for w, (pieces, cnt) in enumerate(words):
         valid = np.arange(pieces.shape[1])[None, :] < cnt[:, None]
         run_of = np.broadcast_to(np.arange(nr)[:, None], valid.shape)[valid]
-        pts = np.einsum("tc,pcd->ptd", basis, pieces[valid])  # only the pieces that exist
-        d = _geom.points_to_segments(np.ascontiguousarray(pts.reshape(-1, 2)), poly, cell)
-        worst = np.full(nr, -np.inf)
-        np.maximum.at(worst, run_of, d.reshape(-1, nper).max(axis=1))
-        dev[:, w] = np.where(cnt > 0, worst, np.inf)
+        pts.append(np.einsum("tc,pcd->ptd", basis, pieces[valid]).reshape(-1, 2))  # existing pieces
+        owner.append(np.repeat(run_of * 6 + w, nper))
+    d = _geom.points_to_segments(np.ascontiguousarray(np.concatenate(pts)), poly, cell)
+    worst = np.full(nr * 6, -np.inf)
+    np.maximum.at(worst, np.concatenate(owner), d)
+    cnts = np.stack([cnt for _, cnt in words], axis=1)
+    dev = np.where(cnts > 0, np.maximum(worst.reshape(nr, 6), vdev), np.inf)
     return dev, region
 
 
 def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, poly: np.ndarray,
                       dmax: float, *, km: np.ndarray | None = None, rounds: int = 3,
-                      extensions: int = 4) -> tuple[np.ndarray, np.ndarray, dict]:
+                      extensions: int = 4, verts: np.ndarray | None = None,
+                      vkey: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, dict]:
     """Replace every run of cubics whose sampled curvature exceeds ``kappa`` by a Dubins connection.
 
     The connection joins the end poses of the run (position and the tangent of the neighbouring cubics,
     so the chain stays G1) with arcs of radius ``1.01 / kappa`` and straights, which meets the bound
     everywhere (60-degree cubic arcs stay within 0.2 % of the circle's curvature). Words are ranked by
-    their deviation from the polyline segments ``poly`` (all within ``dmax`` count alike), then by
-    length. Where a connection crosses the chain (a pair that involves it), the runs involved first move
-    on to their next word (``rounds`` times), then grow by one cubic at each end (new end poses, more
-    room to turn; ``extensions`` times, growing faster each time). Crossings that the replaced cubics
-    already had count as the chain's own. The configuration with the fewest such crossings is kept: the
-    curvature bound always holds, a crossing may remain (counted by the caller). ``km`` (M,) is the
-    chain's sampled curvature when known. Returns the chain, its sampled curvature (257 samples per
-    cubic) and counters.
+    their deviation from the polyline (all within ``dmax`` count alike), then by length: the distance of
+    their samples from the segments ``poly`` and, with ``verts`` (V, 2) and ``vkey`` (M,), that of the
+    polyline vertices the run replaces from the word (``vkey``: per cubic, the vertex whose corner it
+    draws, or ``i + 0.5`` on the connection from vertex ``i`` to ``i + 1``; nondecreasing). Where a
+    connection crosses the chain (a pair that involves it), the runs involved first move on to their
+    next word (``rounds`` times), then grow by one cubic at each end (new end poses, more room to turn;
+    ``extensions`` times, growing faster each time). Crossings that the replaced cubics already had
+    count as the chain's own. The configuration with the fewest such crossings is kept: the curvature
+    bound always holds, a crossing may remain (counted by the caller). ``km`` (M,) is the chain's
+    sampled curvature when known (else :func:`_sampled_curvature`). Returns the chain, its sampled
+    curvature (M',), its ``vkey`` (M',) when given (a connection's pieces take the key of the run's
+    first cubic) and counters.
     """
     m = len(bz)
     bz = np.ascontiguousarray(bz)
     if km is None:
-        # 64 samples first; the cubics that come within 2 % of the bound get the full 256 (the fillet
-        # arcs, at 0.99 of the bound, and every corner that could fail).
-        km = _bezier.chain_max_curvature(bz, 64)
-        close = np.flatnonzero(km > 0.98 * kappa)
-        km[close] = _bezier.chain_max_curvature(np.ascontiguousarray(bz[close]), 256)
+        km = _sampled_curvature(bz, 0.99 * kappa)
     over = km > kappa
     info = {"dubins_connections": 0, "dubins_segments_replaced": int(over.sum()),
             "dubins_crossing_retries": 0, "dubins_extensions": 0}
     runs = _runs(over)
     if not len(runs):
-        return bz, km, info
+        return bz, km, vkey, info
     runs = _merge(runs, m, closed)
+
+    def run_vertices(sub):
+        """The polyline vertices (V, 2) strictly inside each run (between its fixed end poses), by run."""
+        if verts is None or vkey is None or not len(sub):
+            return None, None
+        lo = np.ceil(vkey[sub[:, 0]]).astype(np.int64)
+        hi = np.floor(vkey[sub[:, 1] - 1]).astype(np.int64)
+        n_v = np.maximum(hi - lo + 1, 0)
+        vrun = np.repeat(np.arange(len(sub)), n_v)
+        vid = np.arange(n_v.sum()) - np.repeat(np.cumsum(n_v) - n_v, n_v) + np.repeat(lo, n_v)
+        return np.ascontiguousarray(verts[vid % len(verts)]), vrun
     r = 1.01 / kappa
     pcell = max(4.0 * r, 1e-3)
     bz_boxes = _boxes(bz, 1e-9)
@@ -803,12 +837,14 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
         order = np.argsort(key, kind="stable")
         out = np.ascontiguousarray(np.concatenate([bz[outside], flat])[order])
         kms = np.concatenate([km[outside], kp])[order]
+        vk = None if vkey is None else np.concatenate([vkey[outside], vkey[runs[run_id, 0]]])[order]
         out[1:, 0] = out[:-1, 3]
         if closed:
             out[-1, 3] = out[0, 0]
-        return out, kms
+        return out, kms, vk
 
     cache: dict[tuple[int, int], tuple] = {}  # run -> pose, word lengths and deviations
+    chosen: dict[tuple[int, int], int] = {}  # run -> its word rank in the best round of its last level
     best_key, best = (np.inf, np.inf), None
     stalled = 0
     for level in range(extensions + 1):
@@ -818,7 +854,8 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
             sub = runs[new]
             p0, th0, p1, th1 = _poses(bz, sub, closed)
             lengths = _dubins.word_lengths(p0, th0, p1, th1, r)
-            dev, region = _candidate_deviation(p0, th0, p1, th1, r, poly, pcell)
+            vv, vrun = run_vertices(sub)
+            dev, region = _candidate_deviation(p0, th0, p1, th1, r, poly, pcell, verts=vv, vrun=vrun)
             for j, (s, e) in enumerate(sub):
                 cache[(int(s), int(e))] = (p0[j], th0[j], p1[j], th1[j], lengths[j], dev[j],
                                            region[j])
@@ -835,7 +872,8 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
         order = np.argsort(score, axis=1, kind="stable")
         n_valid = np.isfinite(lengths).sum(axis=1)
         nr = len(runs)
-        choice = np.zeros(nr, dtype=np.int64)
+        # a run that did not change keeps the word it ended the last level with
+        choice = np.array([chosen.get((int(s), int(e)), 0) for s, e in runs], dtype=np.int64)
         lvl_key, lvl_bad = (np.inf, np.inf), None
         lvl_key_prev = (np.inf, np.inf)
         inside = inside_mask(runs)
@@ -856,7 +894,7 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
             # Rounding-size pieces could still bend too sharply: those runs need another word (only
             # the runs that changed are sampled again).
             sel = np.arange(len(flat)) if prev is None else np.flatnonzero(np.isin(run_id, step))
-            kp = _bezier.chain_max_curvature(np.ascontiguousarray(flat[sel]), 256)
+            kp = _sampled_curvature(flat[sel], 0.995 * kappa)
             if prev is None:
                 run_k = np.zeros(nr)
             else:
@@ -878,6 +916,7 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
                 best_key, best = k, (runs, flat, run_id, n_cross - own_cross)
             if k < lvl_key:
                 lvl_key, lvl_bad = k, np.union1d(involved, unfit)
+                lvl_choice = choice.copy()
             if k == (0, 0) or it == rounds or (it >= 2 and k >= lvl_key_prev):
                 break
             lvl_key_prev = lvl_key
@@ -887,6 +926,7 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
                 break
             choice[step] += 1
             info["dubins_crossing_retries"] += len(step)
+        chosen.update({(int(s), int(e)): int(c) for (s, e), c in zip(runs, lvl_choice)})
         stalled = stalled + 1 if best_key >= level_start_key else 0
         if (best_key == (0, 0) or lvl_bad is None or not len(lvl_bad) or level == extensions
                 or stalled >= 2):
@@ -898,8 +938,8 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
         runs = _merge(grown, m, closed)
         info["dubins_extensions"] += len(lvl_bad)
     best_runs, flat, run_id, delta = best
-    best_out, best_km = assemble(best_runs, flat, run_id, _bezier.chain_max_curvature(flat, 256))
+    best_out, best_km, best_vk = assemble(best_runs, flat, run_id, _sampled_curvature(flat, 0.995 * kappa))
     # every pair that changed involves a replaced cubic or a new piece, all counted locally
     info["crossings_delta"] = int(delta)
     info["dubins_connections"] = len(best_runs)
-    return best_out, best_km, info
+    return best_out, best_km, best_vk, info

@@ -28,13 +28,21 @@ class SmoothResult:
         Cubic Bézier chain in mm; segment ``i`` ends where segment ``i + 1`` starts (and, for a closed
         path, the last ends where the first starts).
     stats : dict
-        ``max_curvature_per_mm`` (257 samples per segment), ``max_deviation_mm`` (curve sampled every
-        0.2 mm to the input polyline, both directions), ``deviation_beyond_share`` / ``points_beyond_share``
-        (shares of curve samples / polyline vertices farther than ``max_deviation``),
-        ``joints_adjusted_share``, ``corners_rounded`` (with ``corners_filleted``, ``corners_looped``,
-        ``corners_tight``), ``corners_over_curvature`` (segments over the bound after the Dubins pass: 0),
-        ``dubins_connections``, ``dubins_segments_replaced``, ``crossings_polyline``, ``crossings_curve``,
-        ``duplicates_removed``, ``seconds``.
+        ``max_curvature_per_mm`` (at most ``kappa_eps``; 65 samples per segment, 257 for the segments
+        within 1 % of the bound, 0.5 % for the Dubins arcs, whose curvature is 0.992 ``kappa_eps``),
+        ``max_deviation_mm`` (two-sided, curve sampled every 0.2 mm, to the input polyline), ``deviation_beyond_share`` (share of the curve's length farther than
+        ``max_deviation`` from the polyline), ``points_beyond_share`` (share of the polyline's vertices
+        farther than that from the curve) and ``corners_beyond_deviation`` (their number: the corners
+        that could not meet both bounds); the full figures as ``deviation_*`` (see the contract in
+        :func:`smooth`): ``deviation_curve_max_mm``, ``deviation_curve_p99_mm``,
+        ``deviation_curve_beyond_share``, ``deviation_vertex_max_mm``, ``deviation_vertex_p99_mm``,
+        ``deviation_vertices_beyond``, ``deviation_vertices_beyond_share``, ``deviation_max_mm``,
+        ``deviation_limit_mm``; ``joints_adjusted_share``, ``corners_rounded`` (with
+        ``corners_filleted``, ``corners_looped``, ``corners_tight``), ``corners_over_curvature``
+        (segments over the bound after the Dubins pass: 0), ``dubins_connections``,
+        ``dubins_segments_replaced``, ``vertices_moved``, ``max_vertex_move_mm`` (at most
+        ``max_deviation``), ``crossings_polyline``, ``crossings_curve``, ``duplicates_removed``,
+        ``seconds``.
     """
 
     beziers: np.ndarray
@@ -108,30 +116,56 @@ def dedupe(points: np.ndarray, *, closed: bool = False, tol: float = 1e-9) -> np
     return idx.astype(np.int64)
 
 
-def _chain_stats(beziers: np.ndarray, polyline: np.ndarray, closed: bool, step: float = 0.1,
-                 km: np.ndarray | None = None, limit: float = DEFAULT_MAX_DEVIATION_MM):
-    """Max curvature (257 samples/segment) and two-sided deviation between chain and polyline.
+def _deviation_figures(beziers: np.ndarray, polyline: np.ndarray, closed: bool, limit: float, *,
+                      step: float = 0.1) -> dict[str, float]:
+    """Distances between a Bézier chain and a polyline, both ways, against a limit (compiled, exact).
 
-    ``km`` (M,): the per-segment curvature when already known (it is not sampled again). Returns
-    ``kmax, deviation, samples, beyond`` with ``beyond`` the shares of the curve samples (so of its length)
-    and of the polyline's vertices farther than ``limit`` mm from the other.
-    The deviation is measured on arc-length samples ``step`` mm apart (exact distances to the polyline),
-    so the continuous figure is at most ``step / 2`` larger.
+    Parameters
+    ----------
+    beziers : ndarray, shape (M, 4, 2)
+        The chain in mm.
+    polyline : ndarray, shape (K, 2)
+        Vertices in mm (with the closing edge when ``closed``).
+    closed : bool
+        The polyline is a loop.
+    limit : float
+        Distance in mm the shares and counts are taken against.
+    step : float
+        Arc-length spacing of the curve samples in mm; distances from the polyline to the curve are
+        measured to the chords between the samples, so both figures are within ``step / 2`` (less, on
+        gentle curves) of the continuous ones.
+
+    Returns
+    -------
+    dict
+        ``curve_max_mm``, ``curve_p99_mm`` and ``curve_beyond_share`` (distance of the curve samples from
+        the polyline; the share is of the curve's length), ``vertex_max_mm``, ``vertex_p99_mm``,
+        ``vertices_beyond`` and ``vertices_beyond_share`` (distance of the polyline's vertices from the
+        curve), ``max_mm`` (the larger maximum: a two-sided Hausdorff figure) and ``limit_mm``.
     """
     from tspbot.path.sample import sample_chain
 
-    if km is None:
-        km = max_curvature(beziers) if len(beziers) else np.zeros(0)
-    kmax = float(km.max(initial=0.0))
+    poly_pts = np.ascontiguousarray(polyline, dtype=np.float64)
+    out = {"limit_mm": float(limit)}
+    if not len(beziers) or len(poly_pts) < 1:
+        return {**out, "curve_max_mm": 0.0, "curve_p99_mm": 0.0, "curve_beyond_share": 0.0,
+                "vertex_max_mm": 0.0, "vertex_p99_mm": 0.0, "vertices_beyond": 0,
+                "vertices_beyond_share": 0.0, "max_mm": 0.0}
     samples = sample_chain(beziers, step)
-    poly = _geom.polyline_segments(polyline, closed)
-    curve = _geom.polyline_segments(samples, False)
+    poly = _geom.polyline_segments(poly_pts, closed)
     cell = max(step * 4, 1e-3)
-    d1 = _geom.points_to_segments(samples, poly, cell) if len(poly) else np.zeros(1)
-    d2 = _geom.points_to_segments(np.ascontiguousarray(polyline), curve, cell)
-    beyond = {"deviation_beyond_share": float(np.mean(d1 > limit)),
-              "points_beyond_share": float(np.mean(d2 > limit))}
-    return kmax, float(max(d1.max(), d2.max())), samples, beyond
+    if len(poly):
+        d1 = _geom.points_to_segments(samples, poly, cell)
+    else:  # a single point
+        d1 = np.hypot(*(samples - poly_pts[0]).T)
+    d2 = _geom.points_to_segments(poly_pts, _geom.polyline_segments(samples, False), cell)
+    out.update(curve_max_mm=float(d1.max()), curve_p99_mm=float(np.percentile(d1, 99)),
+               curve_beyond_share=float(np.mean(d1 > limit)), vertex_max_mm=float(d2.max()),
+               vertex_p99_mm=float(np.percentile(d2, 99)),
+               vertices_beyond=int(np.count_nonzero(d2 > limit)),
+               vertices_beyond_share=float(np.mean(d2 > limit)))
+    out["max_mm"] = max(out["curve_max_mm"], out["vertex_max_mm"])
+    return out
 
 
 def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
@@ -143,15 +177,22 @@ def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
     length, c the distance of the next control point from the tangent line) while every segment is checked
     along its whole length, not only at the joints. Where a corner cannot be passed within both bounds it
     is rounded (a circular fillet of radius ``1.02 / kappa_eps``, or an outward loop for sharp turns);
-    vertices of clusters too tight for either are pulled towards their neighbours (up to 4
-    ``max_deviation``). Whatever still exceeds the bound is then replaced by a Dubins connection between
-    the fixed end poses (position and tangent) of the offending pieces: circular arcs of radius
-    ``1.01 / kappa_eps`` (60-degree cubics, within 0.2 % of the circle's curvature) and straights, the word
-    with the smallest deviation from the polyline (then the shortest) that creates no crossing, so the
-    bound holds on every segment (``corners_over_curvature`` = 0), at the price of a deviation that is
-    measured and reported (``max_deviation_mm``, ``deviation_beyond_share``, ``points_beyond_share``).
+    vertices of clusters too tight for either are pulled towards their neighbours in small steps, never
+    further than ``max_deviation``. Whatever still exceeds the bound is then replaced by a Dubins
+    connection between the fixed end poses (position and tangent) of the offending pieces: circular arcs
+    of radius ``1.01 / kappa_eps`` (60-degree cubics, within 0.2 % of the circle's curvature) and
+    straights, the word with the smallest deviation from the polyline, both ways (then the shortest),
+    that creates no crossing, so the bound holds on every segment (``corners_over_curvature`` = 0).
     Smoothing avoids crossings that the polyline does not have; where no connection avoids one it is
     counted in ``crossings_curve``.
+
+    Contract. The curvature bound is hard. The deviation bound is ``max_deviation`` between the curve and
+    the input polyline, both ways (curve samples to the polyline, polyline vertices to the curve), except
+    at corners that cannot meet both bounds: sharp turns whose legs are too short for a turn of radius
+    ``1 / kappa_eps`` within the bound (a hairpin needs about ``1 / kappa_eps`` on either side). Those are
+    rounded locally, and what exceeds the bound is measured and counted, not hidden: the maxima, 99th
+    percentiles and shares beyond the bound are in ``stats`` (``deviation_*``,
+    ``corners_beyond_deviation``).
 
     Parameters
     ----------
@@ -191,16 +232,21 @@ def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
     q = np.ascontiguousarray(p[keep])
     stats: dict[str, Any] = {"points": len(p), "duplicates_removed": len(p) - len(q)}
     if len(q) < 2:
+        fig = _deviation_figures(np.zeros((0, 4, 2)), q, closed, float(max_deviation))
+        stats.update({f"deviation_{k}": v for k, v in fig.items()})
         stats.update(max_curvature_per_mm=0.0, max_deviation_mm=0.0, joints_adjusted_share=0.0,
                      corners_rounded=0, corners_over_curvature=0, crossings_polyline=0,
                      crossings_curve=0, deviation_beyond_share=0.0, points_beyond_share=0.0,
-                     seconds=time.perf_counter() - t0)
+                     corners_beyond_deviation=0, seconds=time.perf_counter() - t0)
         return SmoothResult(np.zeros((0, 4, 2)), stats)
     bz, fit_stats = smooth_polyline(q, float(kappa_eps), float(max_deviation), bool(closed))
     km = fit_stats.pop("_segment_curvature")  # 257 samples per segment, from the curvature pass
     stats.update(fit_stats)
-    kmax, dev, _, beyond = _chain_stats(bz, q, closed, step=0.2, km=km, limit=max_deviation)
-    stats.update(beyond)
-    stats.update(max_curvature_per_mm=kmax, max_deviation_mm=dev, segments=len(bz),
+    fig = _deviation_figures(bz, q, closed, float(max_deviation), step=0.2)
+    stats.update({f"deviation_{k}": v for k, v in fig.items()})
+    stats.update(max_curvature_per_mm=float(km.max(initial=0.0)), max_deviation_mm=fig["max_mm"],
+                 deviation_beyond_share=fig["curve_beyond_share"],
+                 points_beyond_share=fig["vertices_beyond_share"],
+                 corners_beyond_deviation=fig["vertices_beyond"], segments=len(bz),
                  seconds=time.perf_counter() - t0)
     return SmoothResult(bz, stats)

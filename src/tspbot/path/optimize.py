@@ -10,7 +10,7 @@ import numpy as np
 
 from tspbot.errors import ParameterError
 from tspbot.path import _geom
-from tspbot.path.bezier import DEFAULT_MAX_DEVIATION_MM, _chain_stats, dedupe, smooth
+from tspbot.path.bezier import DEFAULT_MAX_DEVIATION_MM, _deviation_figures, dedupe, smooth
 from tspbot.path.simplify import check_points, simplify
 
 __all__ = ["PathResult", "count_crossings", "optimize_path"]
@@ -30,15 +30,26 @@ class PathResult:
     beziers : ndarray, shape (M, 4, 2)
         The cubic Bézier chain the pen follows, in mm.
     stats : dict
-        ``points_before``, ``points_after``, ``max_deviation_mm`` (two-sided, between the input tour
-        polyline and the curve sampled every 0.1 mm), ``deviation_beyond_share`` (share of the curve's
-        length farther than ``max_deviation`` from the tour) and ``points_beyond_share`` (share of tour
-        vertices farther than that from the curve), ``max_curvature_per_mm`` (257 samples per segment;
-        at most ``kappa_eps``), ``joints_adjusted_share``, ``corners_rounded``,
+        ``points_before``, ``points_after``, ``max_curvature_per_mm`` (at most ``kappa_eps``),
+        ``max_deviation_mm`` (two-sided, between the input tour polyline and the curve sampled every
+        0.1 mm), ``deviation_beyond_share`` (share of the curve's length farther than ``d_eps +
+        max_deviation`` from the tour) and ``points_beyond_share`` (share of tour vertices farther than
+        that from the curve). These two used the limit ``max_deviation`` alone before, which mixed the
+        RDP tolerance into the figure; the curve's bound relative to the tour is ``d_eps +
+        max_deviation``. The full figures, against the tour with that combined limit (``tour_*``) and
+        against the simplified polyline with ``max_deviation`` (``simplified_*``): ``*_curve_max_mm``,
+        ``*_curve_p99_mm``, ``*_curve_beyond_share`` (curve to polyline; share of the curve's length),
+        ``*_vertex_max_mm``, ``*_vertex_p99_mm``, ``*_vertices_beyond``, ``*_vertices_beyond_share``
+        (polyline vertices to the curve), ``*_max_mm``, ``*_limit_mm``; ``max_deviation_simplified_mm``
+        (= ``simplified_max_mm``), ``corners_beyond_deviation`` (simplified vertices farther than
+        ``max_deviation`` from the curve: the corners that could not meet both bounds),
+        ``joints_adjusted_share``, ``corners_rounded``, ``corners_looped``, ``corners_tight``,
         ``corners_over_curvature`` (segments still over the bound: 0), ``dubins_connections`` (pieces
         replaced by curvature-bounded Dubins connections) and ``dubins_segments_replaced``,
-        ``crossings_before`` (input tour), ``crossings_simplified``, ``crossings_after`` (the curve),
-        ``seconds`` and per-step times.
+        ``vertices_moved``, ``max_vertex_move_mm``, ``crossings_before`` (input tour),
+        ``crossings_simplified``, ``crossings_after`` (the curve), ``seconds`` and per-step times. With
+        ``measure=False`` the ``tour_*`` figures and ``crossings_before`` are left out (the latter None)
+        and the three tour-level keys above take the simplified polyline's figures.
     """
 
     kept_indices: np.ndarray
@@ -103,6 +114,7 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
     sm = smooth(p[kept], kappa_eps, closed=closed and len(kept) > 2, max_deviation=max_deviation)
     t2 = time.perf_counter()
     st = sm.stats
+    lim = DEFAULT_MAX_DEVIATION_MM if max_deviation is None else float(max_deviation)
     stats: dict[str, Any] = {
         "points_before": len(p),
         "points_after": len(kept),
@@ -110,6 +122,7 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
         "kappa_eps_per_mm": float(kappa_eps),
         "max_curvature_per_mm": st["max_curvature_per_mm"],
         "max_deviation_simplified_mm": st["max_deviation_mm"],
+        "corners_beyond_deviation": st["corners_beyond_deviation"],
         "joints_adjusted_share": st["joints_adjusted_share"],
         "corners_rounded": st["corners_rounded"],
         "corners_looped": st.get("corners_looped", 0),
@@ -117,17 +130,22 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
         "corners_tight": st.get("corners_tight", 0),
         "dubins_connections": st.get("dubins_connections", 0),
         "dubins_segments_replaced": st.get("dubins_segments_replaced", 0),
+        "vertices_moved": st.get("vertices_moved", 0),
+        "max_vertex_move_mm": st.get("max_vertex_move_mm", 0.0),
         "segments": len(sm.beziers),
         "crossings_simplified": st["crossings_polyline"],
         "crossings_after": st["crossings_curve"],
         "seconds_simplify": t1 - t0,
         "seconds_smooth": t2 - t1,
     }
-    if measure and len(sm.beziers):
-        lim = DEFAULT_MAX_DEVIATION_MM if max_deviation is None else float(max_deviation)
-        _, dev, _, beyond = _chain_stats(sm.beziers, q, closed, km=np.zeros(0), limit=lim)
-        stats["max_deviation_mm"] = dev
-        stats.update(beyond)
+    stats.update({"simplified_" + k[len("deviation_"):]: v for k, v in st.items()
+                  if k.startswith("deviation_") and k != "deviation_beyond_share"})
+    if measure:
+        fig = _deviation_figures(sm.beziers, q, closed, float(d_eps) + lim, step=0.1)
+        stats.update({f"tour_{k}": v for k, v in fig.items()})
+        stats["max_deviation_mm"] = fig["max_mm"]
+        stats["deviation_beyond_share"] = fig["curve_beyond_share"]
+        stats["points_beyond_share"] = fig["vertices_beyond_share"]
         stats["crossings_before"] = count_crossings(_geom.polyline_segments(q, closed), chain=True)
     else:
         stats["max_deviation_mm"] = st["max_deviation_mm"]
