@@ -6,7 +6,9 @@ For every instance and budget: TSPLIB length, gap to the best known length, cros
 time, ILS kicks; beside it the baseline measured in the same run (our greedy-edge tour improved by
 plain first-improvement 2-opt with neighbour lists and don't-look bits, no kicks) and the ratios.
 ``--quick``: ml1k and ml10k at 5 s, three seeds (medians). Full: mona-lisa100K, d18512, pla85900,
-ml1k, ml10k at 10/30/60 s, one seed. Figures go to ``benchmarks/results/tour.json``.
+ml1k, ml10k at 10/30/60 s, one seed. ``--compare-descent`` adds each case with threshold accepting
+off (kicks kept only when they do not lengthen the tour, as before) and ``--compare-plain`` without
+the Hilbert renumbering, both in the same run. Figures go to ``benchmarks/results/tour.json``.
 """
 
 from __future__ import annotations
@@ -70,17 +72,22 @@ def run_case(
     budget: float,
     seeds: list[int],
     *,
-    renumber: bool = True,
+    overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
+    """Solve ``inst`` once per seed with ``budget`` seconds; ``overrides``: engine constants to set
+    for the run (``_solver`` module attributes, for A/B variants)."""
     rows = []
     for seed in seeds:
-        saved, _solver._RENUMBER = _solver._RENUMBER, renumber
+        saved = {k: getattr(_solver, k) for k in overrides or {}}
         try:
+            for k, v in (overrides or {}).items():
+                setattr(_solver, k, v)
             w0, c0 = time.perf_counter(), time.process_time()
             res = solve_tour(inst.coords, time_limit=budget, seed=seed)
             wall, cpu = time.perf_counter() - w0, time.process_time() - c0
         finally:
-            _solver._RENUMBER = saved
+            for k, v in saved.items():
+                setattr(_solver, k, v)
         length = tsplib.tour_length(inst.coords, res.order, inst.edge_weight_type)
         rows.append(
             {
@@ -94,6 +101,8 @@ def run_case(
                 "kicks_per_s": res.stats.get("kicks", 0) / max(res.stats.get("kick_s", 0.0), 1e-9),
                 "load_avg_1min": os.getloadavg()[0],
                 "candidates_s": res.stats.get("candidates_s"),
+                "accept_max": res.stats.get("accept_max"),
+                "kicks_restored": res.stats.get("kicks_restored"),
                 "local_search_gap_pct": 100.0
                 * (res.stats.get("local_search_length", length) / BEST[name] - 1.0),
             }
@@ -121,6 +130,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "--compare-plain",
         action="store_true",
         help="also run each case without the Hilbert renumbering (the previous engine) for ratios",
+    )
+    ap.add_argument(
+        "--compare-descent",
+        action="store_true",
+        help="also run each case with threshold accepting off (pure descent, the previous engine)",
     )
     ap.add_argument("--seeds", nargs="*", type=int, help="override the seeds")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "tour.json"))
@@ -151,7 +165,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     }
     print(f"first-call kernel load/compile: {compile_s:.2f} s (excluded from budgets)")
     hdr = (
-        f"{'instance':14s} {'n':>7s} {'budget':>6s} {'gap%':>7s} {'cross':>5s} {'wall s':>7s} {'cpu s':>7s} "
+        f"{'instance':22s} {'n':>7s} {'budget':>6s} {'gap%':>7s} {'cross':>5s} {'wall s':>7s} {'cpu s':>7s} "
         f"{'kicks':>9s} {'kicks/s':>7s} {'load':>4s} | {'base gap%':>9s} {'base wall':>9s} "
         f"{'base cpu':>8s} | {'len ratio':>9s}"
     )
@@ -170,16 +184,21 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         }
         results["baseline"][name] = base
         for budget in budgets:
-            variants = [("", True)] + ([(" plain", False)] if args.compare_plain else [])
-            for tag, renumber in variants:
-                case = run_case(name, inst, budget, seeds, renumber=renumber)
-                case["renumbered"] = renumber
+            variants: list[tuple[str, dict[str, Any]]] = [("", {})]
+            if args.compare_plain:
+                variants.append((" plain", {"_RENUMBER": False}))
+            if args.compare_descent:
+                variants.append((" descent", {"_ACCEPT": 0.0}))
+            for tag, overrides in variants:
+                case = run_case(name, inst, budget, seeds, overrides=overrides)
+                case["variant"] = tag.strip() or "default"
+                case["renumbered"] = overrides.get("_RENUMBER", True)
                 case["length_ratio_vs_baseline"] = case["median"]["length"] / bl
                 results["cases"].append(case)
                 m = case["median"]
                 label = f"{name}{tag}"
                 print(
-                    f"{label:14s} {case['n']:7d} {budget:6.0f} {m['gap_pct']:7.3f} "
+                    f"{label:22s} {case['n']:7d} {budget:6.0f} {m['gap_pct']:7.3f} "
                     f"{case['max_crossings']:5d} {m['wall_s']:7.2f} {m['cpu_s']:7.2f} "
                     f"{int(m['kicks']):9d} {m['kicks_per_s']:7.0f} {m['load_avg_1min']:4.1f} | "
                     f"{base['gap_pct']:9.3f} {bw:9.2f} {bc:8.2f} | "

@@ -125,9 +125,10 @@ def test_kick_and_undo_restore_the_tour():
         assert np.array_equal(tour, ref) and np.array_equal(pos[tour], np.arange(400))
 
 
-@pytest.mark.parametrize("depth", [3, 6])
-def test_ils_bookkeeping_with_and_without_lk_deepening(depth):
-    # kicks + repairs: the returned total equals the numpy length change; tour stays a permutation
+@pytest.mark.parametrize(("depth", "accept"), [(3, 0.0), (6, 0.0), (3, 1e18)])
+def test_ils_bookkeeping_with_and_without_lk_deepening(depth, accept):
+    # kicks + repairs: the returned total equals the numpy length change; tour stays a permutation;
+    # with accept = 0 the tour never gets longer; with an unbounded threshold every kick is kept
     pts = clustered_points(600, 9)
     x, y = pts[:, 0].copy(), pts[:, 1].copy()
     neigh = _construct.candidate_lists(pts, 8)
@@ -157,6 +158,7 @@ def test_ils_bookkeeping_with_and_without_lk_deepening(depth):
         50,
         1,
         3000,
+        accept,
         q,
         inq,
         journal,
@@ -165,7 +167,11 @@ def test_ils_bookkeeping_with_and_without_lk_deepening(depth):
     )
     after = tour_length_float(x, y, tour)
     assert total == pytest.approx(before - after, rel=1e-9, abs=1e-9)
-    assert after <= before + 1e-9
+    if accept == 0.0:
+        assert after <= before + 1e-9
+        assert counters[3] > 0
+    else:
+        assert counters[3] == 0
     assert counters[0] == 3000 and counters[1] + counters[3] == 3000
     assert np.array_equal(np.sort(tour), np.arange(600)) and np.array_equal(
         pos[tour], np.arange(600)

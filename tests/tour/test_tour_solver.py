@@ -13,7 +13,6 @@ from tspbot.errors import ParameterError
 from tspbot.tour import count_crossings, solve_tour
 from tspbot.tour._solver import path_length
 
-
 _TINY = 4.84036688e-82
 
 
@@ -97,6 +96,36 @@ def test_quality_on_random_points():
     res = solve_tour(pts, max_kicks=20000, seed=0)
     assert res.length < res.stats["local_search_length"] * 0.99
     assert res.stats["greedy_length"] > res.stats["local_search_length"]
+
+
+def test_threshold_accepting_keeps_the_shortest_tour(monkeypatch):
+    # an absurd threshold that never falls: kicks keep lengthening the tour, so the solver must put
+    # back the shortest tour it saw, which is never longer than the first local optimum
+    from tspbot.tour import _solver
+
+    monkeypatch.setattr(_solver, "_ACCEPT", 50.0)
+    monkeypatch.setattr(_solver, "_ACCEPT_END", 1e9)
+    pts = random_points(400, 6)
+    res = solve_tour(pts, max_kicks=10000, seed=3)
+    assert res.stats["accept_max"] > 0.0 and res.stats["kicks_restored"]
+    assert _is_perm(res.order, 400) and res.crossings == 0
+    assert res.length <= res.stats["local_search_length"] + 1e-9
+    assert res.length == pytest.approx(path_length(pts, res.order, True))
+
+
+def test_threshold_accepting_helps_with_many_kicks(monkeypatch):
+    # at 40 kicks per point the default schedule must end shorter than pure descent (measured at
+    # 10 s: ml1k +0.00 % against +0.32 %, ml10k +0.25 % against +0.43 %); summed over three seeds
+    from tspbot.tour import _solver
+
+    pts = random_points(500, 21)
+    plain, thresh = [], []
+    for seed in range(3):
+        thresh.append(solve_tour(pts, max_kicks=20000, seed=seed).length)
+        with monkeypatch.context() as m:
+            m.setattr(_solver, "_ACCEPT", 0.0)
+            plain.append(solve_tour(pts, max_kicks=20000, seed=seed).length)
+    assert sum(thresh) < sum(plain)
 
 
 def test_same_seed_same_tour():

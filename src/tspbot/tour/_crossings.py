@@ -257,9 +257,7 @@ def untangle(x, y, order, closed, max_rounds):
             # Uncrossing a proper crossing shortens the tour in exact arithmetic (strict triangle
             # inequality), even where the gain is below float resolution (points 1e-80 apart next
             # to edges of length 1), so it needs no length test and the pass still terminates.
-            proper = (
-                segment_conflict(x[u1], y[u1], x[u2], y[u2], x[v1], y[v1], x[v2], y[v2]) == 1
-            )
+            proper = segment_conflict(x[u1], y[u1], x[u2], y[u2], x[v1], y[v1], x[v2], y[v2]) == 1
             if not proper and (new >= old * (1.0 - 1e-15) or old - new <= 0.0):
                 continue
             length = j - i

@@ -667,13 +667,15 @@ def ils(
     local,
     tries,
     n_kicks,
+    accept,
     q,
     inq,
     journal,
     state,
     counters,
 ):
-    """Run ``n_kicks`` kick + repair steps, keeping each unless it made the tour longer.
+    """Run ``n_kicks`` kick + repair steps, keeping each unless it made the tour longer by more than
+    ``accept`` (length units; 0: keep only steps that do not lengthen the tour).
 
     ``counters`` accumulates [kicks, accepted, improved, undone]. Returns the total length decrease.
     """
@@ -688,7 +690,7 @@ def ils(
         down = local_search(x, y, neigh, k2max, maxrev, tour, pos, q, inq, journal, state)
         counters[0] += 1
         change = up - down
-        if change > 1e-7 and state[_J_OVERFLOW] == 0:
+        if change > accept + 1e-7 and state[_J_OVERFLOW] == 0:
             undo_journal(tour, pos, journal, state)
             counters[3] += 1
         else:
@@ -715,6 +717,7 @@ def ils_parallel(
     local,
     tries,
     n_kicks,
+    accept,
     qs,
     inq,
     journals,
@@ -749,6 +752,7 @@ def ils_parallel(
             local,
             tries,
             n_kicks,
+            accept,
             qs[t],
             inq,
             journals[t],

@@ -36,6 +36,19 @@ _THREADS = 2  # disjoint tour ranges kicked in parallel (fixed, for determinism)
 _PARALLEL_MIN = 20_000  # points from which the ranges run in parallel
 # edges exchanged per move; > 3 adds Lin-Kernighan deepening (fewer kicks, no better at equal time)
 _LK_DEPTH = 3
+# threshold accepting: at first a kick that lengthens the tour by less than tau times the mean edge
+# is kept, tau falling linearly to 0 at _ACCEPT_END of the kick phase; tau grows from 0 to _ACCEPT
+# with the kicks per node the budget allows (between _ACCEPT_KPN). Measured at equal kicks:
+# ml10k (30 per node) +0.44 % -> +0.25..0.28 %, d18512 (16) +0.40 % -> +0.32 %, ml1k (100) +0.39 %
+# -> +0.09 %, mona-lisa100K at 12 per node +0.191 % -> +0.164 % (tau 0.24; tau 0.41: +0.176 %), but
+# at 1.5 per node (mona-lisa100K at 10 s) tau 0.3 costs +0.356 % -> +0.385 %: every kick must count
+# at 30 per node: mona-lisa100K (3M kicks) tau 1 +0.151 %, 0.4 +0.123 %, 0 +0.159 %; pla85900 (2.5M)
+# tau 1 +0.567 %, 0.4 +0.599 %: the cap below favours stipple sets, the engine's purpose
+_ACCEPT = 1.0
+_ACCEPT_PARALLEL = 0.4  # the largest tau when the kicks run on parallel ranges (from 20,000 points)
+_ACCEPT_KPN = (8.0, 25.0)
+_ACCEPT_END = 0.7
+_LS_DEPTH = 3  # edges exchanged per move in the first local search (before the kicks)
 _MAXREV_FACTOR = 30.0  # during kicks, reversals longer than this times sqrt(N) are skipped
 _RENUMBER = True  # solve on Hilbert-curve renumbered points (cache locality; off: A/B benchmarks)
 _compile_seconds: float | None = None
@@ -61,7 +74,9 @@ class TourResult:
         Counts and timings: ``candidates_s``, ``construction_s``, ``local_search_s``, ``ils_s``,
         ``untangle_s``, ``kicks``, ``kicks_accepted``, ``kicks_improved``, ``kicks_undone``,
         ``kick_s`` / ``kick_cpu_s`` (wall / CPU seconds of the kick phase, for kicks per second),
-        ``kick_reversed`` (array entries moved by reversals during the kicks),
+        ``kick_reversed`` (array entries moved by reversals during the kicks), ``accept_max``
+        (largest threshold, in length units, below which a lengthening kick was kept),
+        ``kicks_restored`` (whether the shortest tour of the kick phase had to be put back),
         ``greedy_length``, ``local_search_length``, ``crossings_fixed``, ``compile_s``, ``backend``...
     """
 
@@ -216,9 +231,10 @@ def hilbert_order(points: np.ndarray, bits: int = 16) -> np.ndarray:
     lo = points.min(axis=0)
     ext = float((points.max(axis=0) - lo).max())
     side = 1 << bits
-    scale = (side - 1) / ext if ext > 0 else 0.0
-    xi = np.minimum(((points[:, 0] - lo[0]) * scale).astype(np.int64), side - 1)
-    yi = np.minimum(((points[:, 1] - lo[1]) * scale).astype(np.int64), side - 1)
+    # divide by the extent first: (side - 1) / ext overflows for a subnormal extent
+    unit = (points - lo) / ext if ext > 0 else np.zeros_like(points)
+    xi = np.minimum((unit[:, 0] * (side - 1)).astype(np.int64), side - 1)
+    yi = np.minimum((unit[:, 1] * (side - 1)).astype(np.int64), side - 1)
     d = np.zeros(n, np.int64)
     s = side >> 1
     while s > 0:
@@ -298,7 +314,7 @@ def _solve(
     inq = np.zeros(n, np.uint8)
     journal = np.empty((_JOURNAL_CAP, 2), np.int64)
     state = np.zeros(ls.STATE_SIZE, np.int64)
-    state[ls._DEPTH] = _LK_DEPTH if lk_depth is None else lk_depth
+    state[ls._DEPTH] = _LS_DEPTH
     # or-3opt helps large instances but trapped the kicks on ml1k (+0.3 % vs +0.007 % measured)
     state[ls._NO_OR3] = 1 if n < _OR3_MIN else 0
     for v in tour:  # queue every node, in tour order
@@ -315,6 +331,7 @@ def _solve(
     stats["local_search_length"] = tour_length_float(x, y, tour)
 
     rng = _seed_state(seed)
+    state[ls._DEPTH] = _LK_DEPTH if lk_depth is None else lk_depth
     rev0 = int(state[ls._REVERSED])
     c3 = time.process_time()
     counters = np.zeros(4, np.int64)
@@ -328,25 +345,50 @@ def _solve(
     batch = _Batch(
         x, y, neigh, k2, maxrev, tour, pos, rng, window, q, inq, journal, state, counters
     )
+    keeper = _Best(tour, stats["local_search_length"])
+    stats["accept_max"] = 0.0  # largest acceptance threshold used (length units)
+
+    def threshold(frac: float, kicks_per_node: float) -> float:
+        # early kicks may lengthen the tour a little, which lets the search leave the basin of the
+        # first local optimum; the end of the phase is pure descent
+        lo, hi = _ACCEPT_KPN
+        top = _ACCEPT if batch.threads == 1 else min(_ACCEPT, _ACCEPT_PARALLEL)
+        tau = top * min(1.0, max(0.0, (kicks_per_node - lo) / (hi - lo)))
+        return tau * keeper.mean_edge * max(0.0, 1.0 - frac / _ACCEPT_END)
+
     if max_kicks is not None:
-        left = int(max_kicks)
+        total = left = int(max_kicks)
         while left > 0:
-            left -= batch.run(min(left, 8192))
+            thr = threshold(1.0 - left / max(total, 1), total / n)
+            keeper.before(thr > 0.0)
+            stats["accept_max"] = max(stats["accept_max"], thr)
+            done, gain = batch.run(min(left, 8192 if thr == 0.0 else 2048), thr)
+            keeper.after(gain)
+            left -= done
             _report(progress, batch.totals(), x, y, tour, t0)
     elif deadline is not None:
         # reserve a little for untangling; batches sized to ~50 ms so the deadline is kept
         reserve = 0.05 + 5e-6 * n
+        span = max(deadline - reserve - t3, 1e-9)
         while True:
             if time.perf_counter() + reserve >= deadline:
                 break
             tc = time.perf_counter()
-            done = batch.run(chunk)
+            # kicks per node the whole budget allows, at the rate measured so far
+            done_kicks = int(batch.totals()[0])
+            expect = done_kicks + (done_kicks / max(tc - t3, 1e-9)) * (t3 + span - tc)
+            thr = threshold((tc - t3) / span, expect / n if done_kicks else 0.0)
+            keeper.before(thr > 0.0)
+            stats["accept_max"] = max(stats["accept_max"], thr)
+            done, gain = batch.run(chunk, thr)
+            keeper.after(gain)
             dt = time.perf_counter() - tc
             per = max(dt / max(done, 1), 1e-7)
             budget = min(0.05, max(deadline - reserve - time.perf_counter(), 0.0))
             chunk = int(max(1, min(1 << 20, budget / per)))
             _report(progress, batch.totals(), x, y, tour, t0)
     counters = batch.totals()
+    stats["kicks_restored"] = keeper.restore(pos)
     stats["kick_s"] = time.perf_counter() - t3
     stats["kick_cpu_s"] = time.process_time() - c3
     batch.merge_stats()
@@ -371,6 +413,42 @@ def _solve(
     return _finish(points, x, y, tour, closed, neigh, t0, stats)
 
 
+class _Best:
+    """Keeps the shortest tour of the kick phase once threshold accepting may lengthen the tour.
+
+    The length is followed through the kernels' exact gain bookkeeping (no O(N) length per batch);
+    the tour is copied only at batch boundaries where it is the shortest so far.
+    """
+
+    def __init__(self, tour: np.ndarray, length: float):
+        self.tour = tour
+        self.mean_edge = length / tour.shape[0]
+        self.length = self.best = length
+        self.saved: np.ndarray | None = None
+
+    def before(self, accepting: bool) -> None:
+        """Call before a batch; ``accepting``: whether the batch may keep lengthening kicks."""
+        if accepting and self.saved is None:
+            self.best = self.length
+            self.saved = self.tour.copy()
+
+    def after(self, gain: float) -> None:
+        """Call after a batch with its total length decrease."""
+        self.length -= gain
+        if self.saved is not None and self.length < self.best:
+            self.best = self.length
+            self.saved = self.tour.copy()
+
+    def restore(self, pos: np.ndarray) -> bool:
+        """Put the shortest saved tour back if the current one is longer; return whether it did."""
+        if self.saved is None or self.length <= self.best + 1e-9 * abs(self.best):
+            return False
+        self.tour[:] = self.saved
+        pos[self.tour] = np.arange(self.tour.shape[0])
+        self.length = self.best
+        return True
+
+
 class _Batch:
     """Runs kick batches: sequential below ``_PARALLEL_MIN`` points, else on ``_THREADS`` disjoint
     position ranges at once (their boundaries move every batch). The thread count is fixed, not the
@@ -392,12 +470,15 @@ class _Batch:
             self.qs = np.empty((t, n), np.int64)
             self.journals = np.empty((t,) + journal.shape, np.int64)
             self.states = np.tile(state, (t, 1))
+            self.states[:, ls._EVALS] = 0  # per-range counts, added to ``state`` at the end
+            self.states[:, ls._REVERSED] = 0
             self.pcounters = np.zeros((t, 4), np.int64)
 
-    def run(self, kicks: int) -> int:
-        """Run about ``kicks`` kicks in all; return how many were made (a multiple of the ranges)."""
+    def run(self, kicks: int, accept: float = 0.0) -> tuple[int, float]:
+        """Run about ``kicks`` kicks in all, keeping those that lengthen the tour by at most
+        ``accept``; return how many were made (a multiple of the ranges) and the length decrease."""
         if self.threads == 1 or kicks < self.threads:
-            ls.ils(
+            gain = ls.ils(
                 *self.args,
                 self.rng,
                 self.window,
@@ -406,32 +487,34 @@ class _Batch:
                 _LOCAL,
                 _TRIES,
                 kicks,
+                accept,
                 self.q,
                 self.inq,
                 self.journal,
                 self.state,
                 self.counters,
             )
-            return kicks
+            return kicks, gain
         per = kicks // self.threads
         n = self.args[5].shape[0]
         # golden-ratio offsets: every part of the tour is away from a range boundary most rounds
         offset = int((self.round * 0.6180339887498949 % 1.0) * n)
         self.round += 1
-        ls.ils_parallel(
+        gain = ls.ils_parallel(
             *self.args,
             self.rngs,
             offset,
             _LOCAL,
             _TRIES,
             per,
+            accept,
             self.qs,
             self.inq,
             self.journals,
             self.states,
             self.pcounters,
         )
-        return per * self.threads
+        return per * self.threads, gain
 
     def totals(self) -> np.ndarray:
         """Kick counters [kicks, accepted, improved, undone] over all ranges."""
