@@ -368,7 +368,7 @@ def _solve(
             _report(progress, batch.totals(), x, y, tour, t0)
     elif deadline is not None:
         # reserve a little for untangling; batches sized to ~50 ms so the deadline is kept
-        reserve = 0.05 + 5e-6 * n
+        reserve = 0.05 + 2e-6 * n  # measured: the final pass and untangling take ~0.1 s at 100k
         span = max(deadline - reserve - t3, 1e-9)
         while True:
             if time.perf_counter() + reserve >= deadline:
