@@ -52,6 +52,7 @@ _LS_DEPTH = 3  # edges exchanged per move in the first local search (before the 
 _MAXREV_FACTOR = 30.0  # during kicks, reversals longer than this times sqrt(N) are skipped
 _RENUMBER = True  # solve on Hilbert-curve renumbered points (cache locality; off: A/B benchmarks)
 _compile_seconds: float | None = None
+_parallel_ready = False  # the two-thread kick kernel is loaded
 
 
 @dataclass
@@ -179,19 +180,28 @@ def _brute_force(points: np.ndarray) -> np.ndarray:
     return best
 
 
-def warm_up() -> float:
-    """Load (or compile, on the very first run) every kernel; return the seconds it took."""
-    global _compile_seconds, _PARALLEL_MIN
+def warm_up(parallel: bool = True) -> float:
+    """Load (or compile, on the very first run) the kernels; return the seconds it took so far.
+
+    ``parallel=False`` skips the two-thread kick kernel, which only instances from
+    ``_PARALLEL_MIN`` points use (its compile is a fifth of the engine's); it is loaded on the
+    first call that needs it, still outside the time budget.
+    """
+    global _compile_seconds, _parallel_ready, _PARALLEL_MIN
+    t = time.perf_counter()
+    pts = np.random.default_rng(0).random((40, 2))
     if _compile_seconds is None:
-        t = time.perf_counter()
-        pts = np.random.default_rng(0).random((40, 2))
         _solve(pts, time_limit=None, seed=0, closed=False, max_kicks=20, progress=None, k=8)
-        saved, _PARALLEL_MIN = _PARALLEL_MIN, 0  # the parallel kernel too
+        _compile_seconds = time.perf_counter() - t
+        t = time.perf_counter()
+    if parallel and not _parallel_ready:
+        saved, _PARALLEL_MIN = _PARALLEL_MIN, 0
         try:
             _solve(pts, time_limit=None, seed=0, closed=True, max_kicks=20, progress=None, k=8)
         finally:
             _PARALLEL_MIN = saved
-        _compile_seconds = time.perf_counter() - t
+        _parallel_ready = True
+        _compile_seconds += time.perf_counter() - t
     return _compile_seconds
 
 
@@ -206,7 +216,7 @@ def solve_native(
     candidates: int = 8,
 ) -> TourResult:
     """Native engine (see :func:`tspbot.tour.solve_tour`); ``points`` already validated."""
-    compile_s = warm_up()
+    compile_s = warm_up(parallel=points.shape[0] >= _PARALLEL_MIN)
     res = _solve(
         points,
         time_limit=time_limit,
