@@ -366,15 +366,20 @@ def _solve(
         tau = top * min(1.0, max(0.0, (kicks_per_node - lo) / (hi - lo)))
         return tau * keeper.mean_edge * max(0.0, 1.0 - frac / _ACCEPT_END)
 
+    def kick_batch(thr: float, kicks: int) -> int:
+        # one batch at threshold ``thr``, the shortest tour kept across it; returns kicks made
+        keeper.before(thr > 0.0)
+        stats["accept_max"] = max(stats["accept_max"], thr)
+        done, gain = batch.run(kicks, thr)
+        keeper.after(gain)
+        return done
+
     if max_kicks is not None:
         total = left = int(max_kicks)
         while left > 0:
             thr = threshold(1.0 - left / max(total, 1), total / n)
-            keeper.before(thr > 0.0)
-            stats["accept_max"] = max(stats["accept_max"], thr)
-            done, gain = batch.run(min(left, 8192 if thr == 0.0 else 2048), thr)
-            keeper.after(gain)
-            left -= done
+            # smaller batches while accepting, so the shortest tour is caught more often
+            left -= kick_batch(thr, min(left, 8192 if thr == 0.0 else 2048))
             _report(progress, batch.totals(), x, y, tour, t0)
     elif deadline is not None:
         # reserve a little for untangling; batches sized to ~50 ms so the deadline is kept
@@ -387,11 +392,7 @@ def _solve(
             # kicks per node the whole budget allows, at the rate measured so far
             done_kicks = int(batch.totals()[0])
             expect = done_kicks + (done_kicks / max(tc - t3, 1e-9)) * (t3 + span - tc)
-            thr = threshold((tc - t3) / span, expect / n if done_kicks else 0.0)
-            keeper.before(thr > 0.0)
-            stats["accept_max"] = max(stats["accept_max"], thr)
-            done, gain = batch.run(chunk, thr)
-            keeper.after(gain)
+            done = kick_batch(threshold((tc - t3) / span, expect / n if done_kicks else 0.0), chunk)
             dt = time.perf_counter() - tc
             per = max(dt / max(done, 1), 1e-7)
             budget = min(0.05, max(deadline - reserve - time.perf_counter(), 0.0))
