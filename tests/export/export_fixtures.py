@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from fake_motion import ArmTraj, Seg
 
 UR = [
     "shoulder_pan_joint",
@@ -26,35 +27,12 @@ class Model:
 
 
 @dataclass
-class Seg:
-    """Shaped like tspbot.motion.Segment (``pen`` the contact flag, ``layer`` the pen name)."""
-
-    kind: str
-    t0: float
-    t1: float
-    pen: int
-    layer: str | None = None
-
-
-@dataclass
 class Event:
     """Shaped like tspbot.motion.GripperEvent."""
 
     t: float
     command: str
     pen: str | None = None
-
-
-@dataclass
-class ArmTraj:
-    arm: str
-    model: object
-    joint_names: list
-    t: np.ndarray
-    q: np.ndarray
-    pen: np.ndarray
-    segments: list = field(default_factory=list)
-    gripper: list = field(default_factory=list)
 
 
 @dataclass

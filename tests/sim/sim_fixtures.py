@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from types import SimpleNamespace
 
 import numpy as np
+from fake_motion import ArmTraj, Seg
 
 from tspbot.drawing import Drawing
 from tspbot.export._bezier import stroke_polyline
@@ -67,29 +67,6 @@ class Scara:
         b = np.arccos(np.clip(cb, -1, 1))
         a = np.arctan2(y, x) - np.arctan2(self.l2 * np.sin(b), self.l1 + self.l2 * np.cos(b))
         return np.column_stack([a, b, self.h - z])
-
-
-@dataclass
-class Seg:
-    """Shaped like tspbot.motion.Segment: ``pen`` the contact flag, ``layer`` the pen name."""
-
-    kind: str
-    t0: float
-    t1: float
-    pen: int
-    layer: str | int | None
-
-
-@dataclass
-class ArmTraj:
-    arm: str
-    model: object
-    joint_names: list
-    t: np.ndarray
-    q: np.ndarray
-    pen: np.ndarray
-    segments: list = field(default_factory=list)
-    gripper: list = field(default_factory=list)
 
 
 def make_cell(base_xyz=(0.0, 0.0, 0.0), canvas_xyz=(0.15, -0.12, 0.0), arm: str = "arm"):

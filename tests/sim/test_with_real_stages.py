@@ -1,4 +1,4 @@
-"""The exporters and the simulation on a real plan (cell, robot and motion stages), when they exist."""
+"""The exporters and the simulation on a real plan (cell, robot and motion stages)."""
 
 from __future__ import annotations
 
@@ -10,11 +10,9 @@ from tspbot.drawing import Drawing, Layer, Pen, Stroke
 
 @pytest.fixture(scope="module")
 def real_plan():
-    try:
-        from tspbot.cell import load_cell, place
-        from tspbot.motion import plan_motion
-    except ImportError as exc:  # the robot half is not there (yet)
-        pytest.skip(f"cell/motion stages unavailable: {exc}")
+    from tspbot.cell import load_cell, place
+    from tspbot.motion import plan_motion
+
     bz = np.array(
         [[[10, 10], [40, 0], [60, 40], [90, 20]], [[90, 20], [100, 15], [110, 40], [100, 60]]]
     )
