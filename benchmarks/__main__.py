@@ -25,6 +25,8 @@ def _load(stage: str):
     path = HERE / f"bench_{stage}.py"
     if not path.is_file():
         return None
+    if str(HERE) not in sys.path:  # the scripts import shared helpers (_timing) as top-level modules
+        sys.path.insert(0, str(HERE))
     spec = importlib.util.spec_from_file_location(f"benchmarks.bench_{stage}", path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _timing import timed
 
 from tspbot import fsutil
 from tspbot.cell import (
@@ -29,17 +30,6 @@ from tspbot.cell._rect import widest_by_height, widest_by_height_ref
 from tspbot.cell.canvas import _mobile_reach, count_base_moves
 from tspbot.cell.reach import canvas_poses, get_robot
 from tspbot.drawing import Drawing, Layer, Pen, Stroke
-
-
-def _timed(fn, repeats: int) -> tuple[Any, float, float]:
-    """Result, median wall s, median CPU s."""
-    walls, cpus, out = [], [], None
-    for _ in range(repeats):
-        w0, c0 = time.perf_counter(), time.process_time()
-        out = fn()
-        walls.append(time.perf_counter() - w0)
-        cpus.append(time.process_time() - c0)
-    return out, float(np.median(walls)), float(np.median(cpus))
 
 
 def _baseline_per_point(cell, arm: str, rm, n: int, seed: int = 0) -> tuple[float, float, float]:
@@ -74,7 +64,7 @@ def main(argv: list[str] | None = None) -> dict:
         ("dual ur5e plane 1 cm", dual, "left", lambda: reachability_map(dual, resolution_m=0.01)),
         ("iiwa7 wall 1 cm", mob, "arm", lambda: _mobile_reach(mob, 0.01)),
     ):
-        rm, w, c = _timed(fn, reps)
+        rm, w, c = timed(fn, reps)
         cells = rm.shape[0] * rm.shape[1] * len(rm.masks)
         bw, bc, agree = _baseline_per_point(cell, arm, rm, n_base)
         base_w = bw * cells
@@ -91,8 +81,8 @@ def main(argv: list[str] | None = None) -> dict:
 
     rm = reachability_map(dual, resolution_m=0.01)
     m = rm.mask
-    _, kw, kc = _timed(lambda: widest_by_height(m), reps)
-    _, rw, rc = _timed(lambda: widest_by_height_ref(m), reps)
+    _, kw, kc = timed(lambda: widest_by_height(m), reps)
+    _, rw, rc = timed(lambda: widest_by_height_ref(m), reps)
     print(f"\nlargest rectangle on {m.shape}: kernel {kw * 1e3:.2f} ms (cpu {kc * 1e3:.2f}), numpy reference "
           f"{rw * 1e3:.1f} ms (cpu {rc * 1e3:.1f}), ratio {rw / kw:.0f}x")
     res["canvas"]["rect_kernel_s"] = kw
@@ -113,14 +103,14 @@ def main(argv: list[str] | None = None) -> dict:
 
     print(f"\n{'mobile canvas':22} {'regions':>7} {'base moves':>10} {'region mm':>14} {'wall s':>8} {'cpu s':>8}")
     for w_mm, h_mm in ((3600.0, 400.0), (850.0, 300.0), (400.0, 350.0)):
-        regs, wt, ct = _timed(lambda w=w_mm, h=h_mm: plan_regions(mob, w, h, resolution_m=0.01), reps)
+        regs, wt, ct = timed(lambda w=w_mm, h=h_mm: plan_regions(mob, w, h, resolution_m=0.01), reps)
         r0 = regs[0].rect
         res["mobile"][f"{w_mm:.0f}x{h_mm:.0f}"] = {"regions": len(regs), "base_moves": count_base_moves(regs),
                                                    "region_mm": [r0.w, r0.h], "wall_s": wt, "cpu_s": ct}
         print(f"{w_mm:6.0f} x {h_mm:<13.0f} {len(regs):7d} {count_base_moves(regs):10d} "
               f"{r0.w:6.0f} x {r0.h:<5.0f} {wt:8.3f} {ct:8.3f}")
     cands = np.round(np.arange(0.50, 1.001, 0.05), 3)
-    regs, wt, ct = _timed(lambda: plan_regions(mob, 3600.0, 400.0, resolution_m=0.01, standoffs_m=cands),
+    regs, wt, ct = timed(lambda: plan_regions(mob, 3600.0, 400.0, resolution_m=0.01, standoffs_m=cands),
                           max(1, reps // 3))
     d = float(np.dot(regs[0].bases["arm"][:3, 3] - mob.canvas.pose[:3, 3], mob.canvas.normal))
     r0 = regs[0].rect
@@ -135,7 +125,7 @@ def main(argv: list[str] | None = None) -> dict:
     layers = [Layer(Pen(f"p{k}", "#000000"), [Stroke(np.cumsum(rng.normal(0, 3, (2000, 2)), axis=0)
                                                      % [315, 250]) for _ in range(5)]) for k in range(4)]
     d = Drawing(315.0, 250.0, layers)
-    pl, pw, pc = _timed(lambda: place(d, dual, reach=rm, step_mm=1.0), max(1, reps // 2))
+    pl, pw, pc = timed(lambda: place(d, dual, reach=rm, step_mm=1.0), max(1, reps // 2))
     n = pl.report["n_poses"]
     res["place"] = {"n_poses": n, "wall_s": pw, "cpu_s": pc, "poses_per_s": n / pw,
                     "canvas_mm": pl.report["canvas_mm"]}

@@ -17,13 +17,12 @@ beforehand). Writes ``benchmarks/results/colour.json``.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _timing import timed
 
 RESULTS = Path(__file__).resolve().parent / "results"
 N_POINTS = 20_000
@@ -55,16 +54,6 @@ def _separate(rgb: np.ndarray, mode: str):
     return separate(rgb, mode, rng=0)
 
 
-def _timed(fn, repeats: int) -> tuple[Any, float, float]:
-    walls, cpus, out = [], [], None
-    for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = fn()
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-    return out, statistics.median(walls), statistics.median(cpus)
-
-
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="small images, fewer repeats (< 1 min)")
@@ -82,7 +71,7 @@ def main(argv: list[str] | None = None) -> dict:
         sigma = stipple_spacing(rgb.shape, N_POINTS)
         base = None
         for mode in MODES:
-            sep, wall, cpu = _timed(lambda rgb=rgb, mode=mode: _separate(rgb, mode), repeats)
+            sep, wall, cpu = timed(lambda rgb=rgb, mode=mode: _separate(rgb, mode), repeats)
             fid = separation_fidelity(rgb, sep, sigma_px=sigma)
             row = {"image": iname, "shape": list(rgb.shape[:2]), "mode": mode, "pens": len(sep.pens),
                    "sigma_px": sigma, **fid, "wall_s": wall, "cpu_s": cpu}
@@ -109,7 +98,7 @@ def main(argv: list[str] | None = None) -> dict:
     mp = resize(imgs["astronaut"], (1000, 1000, 3), order=1)
     timing = []
     for mode in (["cmyk", "cmy+k", "kmeans:6"] if args.quick else MODES):
-        _, wall, cpu = _timed(lambda mode=mode: _separate(mp, mode), repeats)
+        _, wall, cpu = timed(lambda mode=mode: _separate(mp, mode), repeats)
         timing.append({"mode": mode, "megapixels": 1.0, "wall_s": wall, "cpu_s": cpu})
     print("\nseparation of a 1-megapixel image (astronaut resized to 1000 x 1000):")
     for t in timing:

@@ -18,13 +18,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _timing import timed
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
@@ -32,16 +32,6 @@ sys.path.insert(0, str(ROOT / "src"))
 from tspbot.motion import time_path
 
 PAPER_STARRY_MIN = 124.0
-
-
-def _timed(fn, repeats: int):
-    cpu, wall, out = [], [], None
-    for _ in range(repeats):
-        c0, w0 = time.process_time(), time.perf_counter()
-        out = fn()
-        cpu.append(time.process_time() - c0)
-        wall.append(time.perf_counter() - w0)
-    return out, statistics.median(cpu), statistics.median(wall)
 
 
 def scribble_mm(length_mm: float, *, seed: int = 0, size=(315.0, 250.0), step_mm: float = 1.0) -> np.ndarray:
@@ -132,12 +122,12 @@ def bench_timing(sizes: list[int], repeats: int, toppra_fine_max: int) -> list[d
             if factor == 4 and n > toppra_fine_max:
                 continue
             if factor == 0:
-                tp, cpu, wall = _timed(lambda r=robot, qq=q: time_path(r, qq, speed_scale=0.2, grid_factor=4),
+                tp, wall, cpu = timed(lambda r=robot, qq=q: time_path(r, qq, speed_scale=0.2, grid_factor=4),
                                       repeats)
                 rv, ra = _dense_ratio_ours(tp, vlim, alim)
                 dur, grid = tp.duration, tp.stats["grid_points"]
             else:
-                (traj, grid), cpu, wall = _timed(lambda qq=q, f=factor, v=vlim, a=alim: _toppra(qq, v, a, f), repeats)
+                (traj, grid), wall, cpu = timed(lambda qq=q, f=factor, v=vlim, a=alim: _toppra(qq, v, a, f), repeats)
                 rv, ra = _dense_ratio_toppra(traj, grid, vlim, alim)
                 dur = traj.duration
             base_cpu = cpu if base_cpu is None else base_cpu

@@ -22,15 +22,14 @@ import argparse
 import importlib.util
 import json
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _timing import timed
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "path"))
@@ -52,30 +51,20 @@ def _load_baseline(directory: str) -> None:
     spec.loader.exec_module(mod)
 
 
-def _timed(fn, repeats: int) -> tuple[Any, float, float]:
-    walls, cpus, out = [], [], None
-    for _ in range(repeats):
-        c0, w0 = time.process_time(), time.perf_counter()
-        out = fn()
-        cpus.append(time.process_time() - c0)
-        walls.append(time.perf_counter() - w0)
-    return out, statistics.median(walls), statistics.median(cpus)
-
-
 def _run_stage(tour: np.ndarray, d_eps: float, kappa: float, repeats: int) -> dict:
     """Time simplify, smooth and both steps with whatever ``tspbot.path`` is imported; keep the output."""
     from tspbot.path import optimize_path, simplify, smooth
 
     optimize_path(tour[:300], d_eps=d_eps, kappa_eps=kappa)  # numba compilation or cache load
     try:
-        kept, w_rdp, c_rdp = _timed(lambda: simplify(tour, d_eps, preserve_topology=True), repeats)
+        kept, w_rdp, c_rdp = timed(lambda: simplify(tour, d_eps, preserve_topology=True), repeats)
     except TypeError:  # a version without the option
-        kept, w_rdp, c_rdp = _timed(lambda: simplify(tour, d_eps), repeats)
+        kept, w_rdp, c_rdp = timed(lambda: simplify(tour, d_eps), repeats)
     simp = tour[kept]
-    _, w_sm, c_sm = _timed(lambda: smooth(simp, kappa), repeats)
-    res, w_both, c_both = _timed(lambda: optimize_path(tour, d_eps=d_eps, kappa_eps=kappa,
+    _, w_sm, c_sm = timed(lambda: smooth(simp, kappa), repeats)
+    res, w_both, c_both = timed(lambda: optimize_path(tour, d_eps=d_eps, kappa_eps=kappa,
                                                        measure=False), repeats)
-    _, w_meas, c_meas = _timed(lambda: optimize_path(tour, d_eps=d_eps, kappa_eps=kappa), 1)
+    _, w_meas, c_meas = timed(lambda: optimize_path(tour, d_eps=d_eps, kappa_eps=kappa), 1)
     return {"timing": {"rdp_wall_s": w_rdp, "rdp_cpu_s": c_rdp, "smooth_wall_s": w_sm,
                        "smooth_cpu_s": c_sm, "both_wall_s": w_both, "both_cpu_s": c_both,
                        "both_measured_wall_s": w_meas, "both_measured_cpu_s": c_meas},
@@ -201,13 +190,13 @@ def main(argv: list[str] | None = None) -> dict:
     import shapely
 
     line = shapely.LineString(tour)
-    shp, w_shp, c_shp = _timed(lambda: shapely.simplify(line, d_eps, preserve_topology=False),
+    shp, w_shp, c_shp = timed(lambda: shapely.simplify(line, d_eps, preserve_topology=False),
                                args.repeats)
     rdp_baselines = {"shapely": {"wall_s": w_shp, "cpu_s": c_shp, "points_after": len(shp.coords)}}
     try:
         from simplification.cutil import simplify_coords  # type: ignore[import-not-found]
 
-        sc, w_sc, c_sc = _timed(lambda: np.asarray(simplify_coords(tour, d_eps)), args.repeats)
+        sc, w_sc, c_sc = timed(lambda: np.asarray(simplify_coords(tour, d_eps)), args.repeats)
         rdp_baselines["simplification"] = {"wall_s": w_sc, "cpu_s": c_sc, "points_after": len(sc)}
     except ImportError:
         pass

@@ -26,14 +26,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _timing import timed
 
 RESULTS = Path(__file__).resolve().parent / "results"
 REPO = Path(__file__).resolve().parents[1]
@@ -193,16 +191,6 @@ def dls_path(model: Any, P: np.ndarray, q0: np.ndarray, *, lam: float = 1e-3, to
 # ------------------------------------------------------------------------------------------ runner
 
 
-def _timed(fn: Callable[[], Any], repeats: int) -> tuple[Any, float, float]:
-    walls, cpus, out = [], [], None
-    for _ in range(repeats):
-        w, c = time.perf_counter(), time.process_time()
-        out = fn()
-        walls.append(time.perf_counter() - w)
-        cpus.append(time.process_time() - c)
-    return out, statistics.median(walls), statistics.median(cpus)
-
-
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="20k poses, smaller baseline subset")
@@ -223,13 +211,13 @@ def main(argv: list[str] | None = None) -> dict:
         model = robot.load(name)
         P = canvas_poses(canvas, xy)
         model.follow(P[:50])  # compile / load the numba cache outside the timing
-        res, wall, cpu = _timed(lambda m=model, p=P: m.follow(p), args.repeats)
+        res, wall, cpu = timed(lambda m=model, p=P: m.follow(p), args.repeats)
         q_ours = np.asarray(res.q)
         qual = _quality(model, P, q_ours, np.asarray(res.yaw))
         spot = _yourdfpy_spot_check(model, q_ours)
         # baseline: same start configuration, fixed yaw (generic 6-D pose IK)
         sub = P[:n_base]
-        q_b, bwall, bcpu = _timed(lambda m=model, p=sub, q=q_ours[0]: dls_path(m, p, q), 1)
+        q_b, bwall, bcpu = timed(lambda m=model, p=sub, q=q_ours[0]: dls_path(m, p, q), 1)
         bqual = _quality(model, sub, q_b, np.zeros(len(sub)))
         b_cpu_full = bcpu * n / n_base
         b_wall_full = bwall * n / n_base
@@ -254,7 +242,7 @@ def main(argv: list[str] | None = None) -> dict:
     for name in ("ur5e", "iiwa7"):
         model = robot.load(name)
         model.reachable(grid[:10])
-        r, wall, cpu = _timed(lambda m=model: m.reachable(grid), args.repeats)
+        r, wall, cpu = timed(lambda m=model: m.reachable(grid), args.repeats)
         results["reachability"][name] = {"poses": len(grid), "wall_s": wall, "cpu_s": cpu,
                                          "reachable_fraction": float(np.mean(r))}
 

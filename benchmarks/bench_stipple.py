@@ -21,12 +21,12 @@ import argparse
 import json
 import statistics
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _timing import timed
 
 from tspbot.stipple import _reference, metrics, stipple, stipple_channels
 from tspbot.stipple._core import (
@@ -68,19 +68,13 @@ def naive_cmyk(rgb: np.ndarray) -> np.ndarray:
     return np.clip(np.concatenate([np.moveaxis(cmy, 2, 0), k[None]], axis=0), 0.0, 1.0)
 
 
-def _timed(fn: Callable[[], Any]) -> tuple[Any, float, float]:
-    w0, c0 = time.perf_counter(), time.process_time()
-    out = fn()
-    return out, time.perf_counter() - w0, time.process_time() - c0
-
-
 def _run(
     name: str, fn: Callable[[], Any], darkness: np.ndarray, n: int, repeat: int
 ) -> dict[str, Any]:
     walls, cpus = [], []
     res = None
     for _ in range(repeat):
-        res, w, c = _timed(fn)
+        res, w, c = timed(fn)
         walls.append(w)
         cpus.append(c)
     pts, iters = res if isinstance(res, tuple) else (res.points, res.iterations)
@@ -146,7 +140,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         cmyk = naive_cmyk(rgb)
         ink = cmyk.reshape(4, -1).sum(axis=1)
         counts = [int(np.rint(100_000 * v / ink.sum())) for v in ink]
-        chans, w, c = _timed(lambda: stipple_channels(cmyk, counts, rng=3))
+        chans, w, c = timed(lambda: stipple_channels(cmyk, counts, rng=3))
         cmyk_row = {
             "counts": counts,
             "got": [r.points.shape[0] for r in chans],
