@@ -3,11 +3,10 @@
 Only the first run after an install or an upgrade compiles (about 50 s of CPU for the whole job);
 later runs load the kernels from numba's on-disk cache in a second or two. Compiling holds the GIL,
 so it overlaps with real work only in another process: a spawned child compiles the tour kernels
-(the largest share), then the robot half's by planning a tiny drawing, then the tour's two-thread
-kernel (needed only from 20,000 points per pen), while the parent stipples and compiles the path
-kernels. Numba writes cache files atomically (temporary file, then rename), so the parent simply
-loads what the child wrote. Nothing here changes any result: it only
-moves compile time onto an idle core.
+(the largest share, its two-thread kick kernel included: pens from 5,000 points use it), then the
+robot half's by planning a tiny drawing, while the parent stipples and compiles the path kernels.
+Numba writes cache files atomically (temporary file, then rename), so the parent simply loads what
+the child wrote. Nothing here changes any result: it only moves compile time onto an idle core.
 
 The CLI starts it (:func:`start`); the pipeline calls :func:`wait` before a stage that needs the
 child's kernels. Library callers who never call :func:`start` see no difference. Set
@@ -170,9 +169,7 @@ def _child(stages: tuple[str, ...], cell: str | None, events: dict[str, Any]) ->
                 if stage == "tour":
                     from tspbot.tour._solver import warm_up
 
-                    # what every instance needs; the two-thread kernel (only from 20k points) is
-                    # compiled last, after the stages the parent waits for
-                    warm_up(parallel=False)
+                    warm_up(parallel=True)
                 elif stage == "path":
                     warm_path()
                 elif stage == "plan":
@@ -183,10 +180,3 @@ def _child(stages: tuple[str, ...], cell: str | None, events: dict[str, Any]) ->
                 pass
             finally:
                 events[stage].set()
-        if "tour" in stages:
-            try:
-                from tspbot.tour._solver import warm_up
-
-                warm_up(parallel=True)
-            except BaseException:
-                pass

@@ -116,8 +116,14 @@ def test_kick_and_undo_restore_the_tour():
         state[ls._J_ON] = 1
         state[ls._J_COUNT] = 0
         before = tour_length_float(x, y, tour)
-        up = ls.segment_kick(x, y, neigh, tour, pos, rng, 300, 0, 1, 60, 1, q, inq, journal, state)
+        up, removed = ls.segment_kick(
+            x, y, neigh, tour, pos, rng, 300, 0, 1, 60, 1, q, inq, journal, state
+        )
         assert up == pytest.approx(tour_length_float(x, y, tour) - before, abs=1e-9)
+        # ``removed``: the 4 edges of the old tour that the double bridge cut
+        gone = _edges(ref) - _edges(tour)
+        assert len(gone) == 4
+        assert removed == pytest.approx(sum(np.hypot(*(pts[a] - pts[b])) for a, b in gone))
         assert np.array_equal(np.sort(tour), np.arange(400))
         down = ls.local_search(x, y, neigh, 5, 400, tour, pos, q, inq, journal, state)
         assert down == pytest.approx(before + up - tour_length_float(x, y, tour), abs=1e-9)
@@ -125,10 +131,18 @@ def test_kick_and_undo_restore_the_tour():
         assert np.array_equal(tour, ref) and np.array_equal(pos[tour], np.arange(400))
 
 
-@pytest.mark.parametrize(("depth", "accept"), [(3, 0.0), (6, 0.0), (3, 1e18)])
-def test_ils_bookkeeping_with_and_without_lk_deepening(depth, accept):
+def _edges(tour):
+    return {frozenset((int(a), int(b))) for a, b in zip(tour, np.roll(tour, -1))}
+
+
+@pytest.mark.parametrize(
+    ("depth", "accept", "accept_local"),
+    [(3, 0.0, 0.0), (6, 0.0, 0.0), (3, 1e18, 0.0), (3, 0.0, 1e18)],
+)
+def test_ils_bookkeeping_with_and_without_lk_deepening(depth, accept, accept_local):
     # kicks + repairs: the returned total equals the numpy length change; tour stays a permutation;
-    # with accept = 0 the tour never gets longer; with an unbounded threshold every kick is kept
+    # with no threshold the tour never gets longer; with an unbounded one (absolute or relative to
+    # the kick's removed edges) every kick is kept
     pts = clustered_points(600, 9)
     x, y = pts[:, 0].copy(), pts[:, 1].copy()
     neigh = _construct.candidate_lists(pts, 8)
@@ -159,6 +173,7 @@ def test_ils_bookkeeping_with_and_without_lk_deepening(depth, accept):
         1,
         3000,
         accept,
+        accept_local,
         q,
         inq,
         journal,
@@ -167,7 +182,7 @@ def test_ils_bookkeeping_with_and_without_lk_deepening(depth, accept):
     )
     after = tour_length_float(x, y, tour)
     assert total == pytest.approx(before - after, rel=1e-9, abs=1e-9)
-    if accept == 0.0:
+    if accept == 0.0 and accept_local == 0.0:
         assert after <= before + 1e-9
         assert counters[3] > 0
     else:

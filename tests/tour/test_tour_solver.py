@@ -113,6 +113,32 @@ def test_threshold_accepting_keeps_the_shortest_tour(monkeypatch):
     assert res.length == pytest.approx(path_length(pts, res.order, True))
 
 
+def test_tie_share_tells_grids_from_stipples():
+    from tspbot.tour import _construct
+
+    grid = np.stack(np.meshgrid(np.arange(40.0), np.arange(25.0)), -1).reshape(-1, 2)
+    for pts, lo, hi in ((grid, 0.99, 1.0), (random_points(1000, 4), 0.0, 0.01)):
+        neigh = _construct.candidate_lists(pts, 8)
+        share = _construct.tie_share(pts[:, 0].copy(), pts[:, 1].copy(), neigh)
+        assert lo <= share <= hi
+    none = np.full((3, 8), -1, np.int32)
+    assert _construct.tie_share(np.zeros(3), np.zeros(3), none) == 0.0
+
+
+def test_threshold_top_follows_the_instance():
+    # grid-like sets (tied nearest distances) get the plateau threshold, others the default;
+    # the schedule is on from 8 kicks per point
+    from tspbot.tour import _solver
+
+    grid = np.stack(np.meshgrid(np.arange(40.0), np.arange(25.0)), -1).reshape(-1, 2)
+    g = solve_tour(grid, max_kicks=20 * grid.shape[0], seed=0)
+    r = solve_tour(random_points(1000, 4), max_kicks=20000, seed=0)
+    assert g.stats["accept_top"] == _solver._ACCEPT_PLATEAU
+    assert r.stats["accept_top"] == _solver._ACCEPT
+    assert 0.0 < r.stats["accept_max"] <= _solver._ACCEPT
+    assert g.crossings == 0 and _is_perm(g.order, grid.shape[0])
+
+
 def test_threshold_accepting_helps_with_many_kicks(monkeypatch):
     # at 40 kicks per point the default schedule must end shorter than pure descent (measured at
     # 10 s: ml1k +0.00 % against +0.32 %, ml10k +0.25 % against +0.43 %); summed over three seeds

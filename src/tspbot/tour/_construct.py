@@ -233,3 +233,20 @@ def greedy_tour(points: np.ndarray, neigh: np.ndarray) -> np.ndarray:
                 q *= 4
         cur_start = nxt
     return out
+
+
+def tie_share(x: np.ndarray, y: np.ndarray, neigh: np.ndarray) -> float:
+    """Share of points whose two nearest candidates are equally far (to 1e-9 relative).
+
+    Near 0 for stipples and cities, about two thirds on the grid-like ``pla*`` VLSI instances: the
+    solver reads it as a sign of wide plateaus of equally long tours.
+    """
+    has2 = neigh[:, 1] >= 0 if neigh.shape[1] > 1 else np.zeros(neigh.shape[0], bool)
+    if not has2.any():
+        return 0.0
+    i = np.flatnonzero(has2)
+    a = neigh[i, 0]
+    b = neigh[i, 1]
+    da = np.hypot(x[a] - x[i], y[a] - y[i])
+    db = np.hypot(x[b] - x[i], y[b] - y[i])
+    return float(np.mean(np.abs(da - db) <= 1e-9 * np.maximum(db, 1e-300)))

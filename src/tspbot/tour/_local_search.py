@@ -553,7 +553,9 @@ def _kick_delta(x, y, tour, base, offs):
 def segment_kick(
     x, y, neigh, tour, pos, rng, window, walk, minseg, local, tries, q, inq, journal, state
 ):
-    """Apply a local double-bridge kick and queue its 8 endpoints; return the length increase.
+    """Apply a local double-bridge kick and queue its 8 endpoints.
+
+    Returns ``(increase, removed)``: the length increase and the total length of the 4 removed edges.
 
     The segments ``S1 S2 S3`` between four cut points become ``S3 S2 S1`` (a double bridge: 4 edges
     change, no single 2-opt or 3-opt move undoes it). With ``walk > 0`` the cut points come from
@@ -648,7 +650,8 @@ def segment_kick(
             _journal(journal, state, s, ln)
     for node in (a1, a2, b1, b2, c1, c2, d1, d2):
         _push(q, inq, state, node)
-    return delta
+    removed = _dist(x, y, a1, a2) + _dist(x, y, b1, b2) + _dist(x, y, c1, c2) + _dist(x, y, d1, d2)
+    return delta, removed
 
 
 @njit(cache=True)
@@ -668,6 +671,7 @@ def ils(
     tries,
     n_kicks,
     accept,
+    accept_local,
     q,
     inq,
     journal,
@@ -675,7 +679,8 @@ def ils(
     counters,
 ):
     """Run ``n_kicks`` kick + repair steps, keeping each unless it made the tour longer by more than
-    ``accept`` (length units; 0: keep only steps that do not lengthen the tour).
+    ``accept + accept_local * m``, where ``m`` is the mean length of the four edges the kick
+    removed (``accept`` in length units; both 0: keep only steps that do not lengthen the tour).
 
     ``counters`` accumulates [kicks, accepted, improved, undone]. Returns the total length decrease.
     """
@@ -684,13 +689,13 @@ def ils(
         state[_J_COUNT] = 0
         state[_J_OVERFLOW] = 0
         state[_J_ON] = 1
-        up = segment_kick(
+        up, removed = segment_kick(
             x, y, neigh, tour, pos, rng, window, walk, minseg, local, tries, q, inq, journal, state
         )
         down = local_search(x, y, neigh, k2max, maxrev, tour, pos, q, inq, journal, state)
         counters[0] += 1
         change = up - down
-        if change > accept + 1e-7 and state[_J_OVERFLOW] == 0:
+        if change > accept + accept_local * 0.25 * removed + 1e-7 and state[_J_OVERFLOW] == 0:
             undo_journal(tour, pos, journal, state)
             counters[3] += 1
         else:
@@ -718,6 +723,7 @@ def ils_parallel(
     tries,
     n_kicks,
     accept,
+    accept_local,
     qs,
     inq,
     journals,
@@ -753,6 +759,7 @@ def ils_parallel(
             tries,
             n_kicks,
             accept,
+            accept_local,
             qs[t],
             inq,
             journals[t],

@@ -33,19 +33,27 @@ _LOCAL = 100  # tour-order window of a kick
 _TRIES = 1  # random kicks sampled per kick; the least lengthening one is applied
 _OR3_MIN = 5_000  # points from which the or-3opt move is used
 _THREADS = 2  # disjoint tour ranges kicked in parallel (fixed, for determinism)
-_PARALLEL_MIN = 20_000  # points from which the ranges run in parallel
+_PARALLEL_MIN = 5_000  # points from which the ranges run in parallel
 # edges exchanged per move; > 3 adds Lin-Kernighan deepening (fewer kicks, no better at equal time)
 _LK_DEPTH = 3
-# threshold accepting: at first a kick that lengthens the tour by less than tau times the mean edge
-# is kept, tau falling linearly to 0 at _ACCEPT_END of the kick phase; tau grows from 0 to _ACCEPT
-# with the kicks per node the budget allows (between _ACCEPT_KPN). Measured at equal kicks:
-# ml10k (30 per node) +0.44 % -> +0.25..0.28 %, d18512 (16) +0.40 % -> +0.32 %, ml1k (100) +0.39 %
-# -> +0.09 %, mona-lisa100K at 12 per node +0.191 % -> +0.164 % (tau 0.24; tau 0.41: +0.176 %), but
-# at 1.5 per node (mona-lisa100K at 10 s) tau 0.3 costs +0.356 % -> +0.385 %: every kick must count
-# at 30 per node: mona-lisa100K (3M kicks) tau 1 +0.151 %, 0.4 +0.123 %, 0 +0.159 %; pla85900 (2.5M)
-# tau 1 +0.567 %, 0.4 +0.599 %: the cap below favours stipple sets, the engine's purpose
+# threshold accepting: at first a kick is kept when it lengthens the tour by less than tau times the
+# mean length of the four edges it removed (the local spacing), tau falling linearly to 0 at
+# _ACCEPT_END of the kick phase; tau grows from 0 to its top with the kicks per node the budget
+# allows (between _ACCEPT_KPN). At 1.5 kicks per node (mona-lisa100K at 10 s) every kick must count.
+# The top depends on the instance (measured at 30 s; medians of seeds 1-3 unless noted; "before":
+# the previous rule, tau times the mean edge of the tour, capped at 0.4 on two threads):
+# - below 20k points, 1.0: on two threads d18512 +0.164 %, ml10k +0.158 % (before, on one thread:
+#   +0.184 %, +0.181 %; on two: +0.186 %, +0.191 %);
+# - stipple sets from 20k, 0.4: mona-lisa100K +0.131 % (before +0.137 %; 1.0: +0.155 %, 4.0:
+#   +0.205 %, seed 0);
+# - grid-like sets whose nearest distances tie (pla*), 4.0: pla85900 +0.462 % (seed 0; before
+#   +0.689 %), pla33810 +0.312 % against +0.487 % (seeds 1-2, both with the mean-edge rule): such
+#   sets have wide plateaus of equally long tours for the search to cross
 _ACCEPT = 1.0
-_ACCEPT_PARALLEL = 0.4  # the largest tau when the kicks run on parallel ranges (from 20,000 points)
+_ACCEPT_LARGE = 0.4  # the top from _ACCEPT_LARGE_MIN points
+_ACCEPT_LARGE_MIN = 20_000
+_ACCEPT_PLATEAU = 4.0  # the top when _PLATEAU_TIES of the points have tied nearest distances
+_PLATEAU_TIES = 0.25
 _ACCEPT_KPN = (8.0, 25.0)
 _ACCEPT_END = 0.7
 _LS_DEPTH = 3  # edges exchanged per move in the first local search (before the kicks)
@@ -75,8 +83,9 @@ class TourResult:
         Counts and timings: ``candidates_s``, ``construction_s``, ``local_search_s``, ``ils_s``,
         ``untangle_s``, ``kicks``, ``kicks_accepted``, ``kicks_improved``, ``kicks_undone``,
         ``kick_s`` / ``kick_cpu_s`` (wall / CPU seconds of the kick phase, for kicks per second),
-        ``kick_reversed`` (array entries moved by reversals during the kicks), ``accept_max``
-        (largest threshold, in length units, below which a lengthening kick was kept),
+        ``kick_reversed`` (array entries moved by reversals during the kicks), ``accept_top`` /
+        ``accept_max`` (the threshold schedule's top and the largest tau used: a kick that
+        lengthens the tour by less than tau times the mean of the edges it removed is kept),
         ``kicks_restored`` (whether the shortest tour of the kick phase had to be put back),
         ``greedy_length``, ``local_search_length``, ``crossings_fixed``, ``compile_s``, ``backend``...
     """
@@ -356,21 +365,25 @@ def _solve(
         x, y, neigh, k2, maxrev, tour, pos, rng, window, q, inq, journal, state, counters
     )
     keeper = _Best(tour, stats["local_search_length"])
-    stats["accept_max"] = 0.0  # largest acceptance threshold used (length units)
+    if _construct.tie_share(x, y, neigh) >= _PLATEAU_TIES:
+        top = _ACCEPT_PLATEAU
+    else:
+        top = _ACCEPT if n < _ACCEPT_LARGE_MIN else min(_ACCEPT, _ACCEPT_LARGE)
+    stats["accept_top"] = top
+    stats["accept_max"] = 0.0  # largest tau used (relative to the kick's removed edges)
 
     def threshold(frac: float, kicks_per_node: float) -> float:
         # early kicks may lengthen the tour a little, which lets the search leave the basin of the
         # first local optimum; the end of the phase is pure descent
         lo, hi = _ACCEPT_KPN
-        top = _ACCEPT if batch.threads == 1 else min(_ACCEPT, _ACCEPT_PARALLEL)
         tau = top * min(1.0, max(0.0, (kicks_per_node - lo) / (hi - lo)))
-        return tau * keeper.mean_edge * max(0.0, 1.0 - frac / _ACCEPT_END)
+        return tau * max(0.0, 1.0 - frac / _ACCEPT_END)
 
-    def kick_batch(thr: float, kicks: int) -> int:
-        # one batch at threshold ``thr``, the shortest tour kept across it; returns kicks made
-        keeper.before(thr > 0.0)
-        stats["accept_max"] = max(stats["accept_max"], thr)
-        done, gain = batch.run(kicks, thr)
+    def kick_batch(tau: float, kicks: int) -> int:
+        # one batch at threshold ``tau``, the shortest tour kept across it; returns kicks made
+        keeper.before(tau > 0.0)
+        stats["accept_max"] = max(stats["accept_max"], tau)
+        done, gain = batch.run(kicks, tau)
         keeper.after(gain)
         return done
 
@@ -433,7 +446,6 @@ class _Best:
 
     def __init__(self, tour: np.ndarray, length: float):
         self.tour = tour
-        self.mean_edge = length / tour.shape[0]
         self.length = self.best = length
         self.saved: np.ndarray | None = None
 
@@ -487,7 +499,8 @@ class _Batch:
 
     def run(self, kicks: int, accept: float = 0.0) -> tuple[int, float]:
         """Run about ``kicks`` kicks in all, keeping those that lengthen the tour by at most
-        ``accept``; return how many were made (a multiple of the ranges) and the length decrease."""
+        ``accept`` times the mean length of the edges the kick removed; return how many were made
+        (a multiple of the ranges) and the length decrease."""
         if self.threads == 1 or kicks < self.threads:
             gain = ls.ils(
                 *self.args,
@@ -498,6 +511,7 @@ class _Batch:
                 _LOCAL,
                 _TRIES,
                 kicks,
+                0.0,
                 accept,
                 self.q,
                 self.inq,
@@ -518,6 +532,7 @@ class _Batch:
             _LOCAL,
             _TRIES,
             per,
+            0.0,
             accept,
             self.qs,
             self.inq,
