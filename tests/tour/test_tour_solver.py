@@ -133,9 +133,10 @@ def test_threshold_top_follows_the_instance():
     grid = np.stack(np.meshgrid(np.arange(40.0), np.arange(25.0)), -1).reshape(-1, 2)
     g = solve_tour(grid, max_kicks=20 * grid.shape[0], seed=0)
     r = solve_tour(random_points(1000, 4), max_kicks=20000, seed=0)
-    assert g.stats["accept_top"] == _solver._ACCEPT_PLATEAU
-    assert r.stats["accept_top"] == _solver._ACCEPT
-    assert 0.0 < r.stats["accept_max"] <= _solver._ACCEPT
+    assert g.stats["accept_schedule"] == "plateau" and r.stats["accept_schedule"] == "small"
+    assert g.stats["accept_top"] == _solver._SCHEDULES["plateau"][0]
+    assert r.stats["accept_top"] == _solver._SCHEDULES["small"][0]
+    assert 0.0 < r.stats["accept_max"] <= r.stats["accept_top"]
     assert g.crossings == 0 and _is_perm(g.order, grid.shape[0])
 
 

@@ -39,22 +39,26 @@ _LK_DEPTH = 3
 # threshold accepting: at first a kick is kept when it lengthens the tour by less than tau times the
 # mean length of the four edges it removed (the local spacing), tau falling linearly to 0 at
 # _ACCEPT_END of the kick phase; tau grows from 0 to its top with the kicks per node the budget
-# allows (between _ACCEPT_KPN). At 1.5 kicks per node (mona-lisa100K at 10 s) every kick must count.
-# The top depends on the instance (measured at 30 s; medians of seeds 1-3 unless noted; "before":
-# the previous rule, tau times the mean edge of the tour, capped at 0.4 on two threads):
-# - below 20k points, 1.0: on two threads d18512 +0.164 %, ml10k +0.158 % (before, on one thread:
-#   +0.184 %, +0.181 %; on two: +0.186 %, +0.191 %);
-# - stipple sets from 20k, 0.4: mona-lisa100K +0.131 % (before +0.137 %; 1.0: +0.155 %, 4.0:
-#   +0.205 %, seed 0);
-# - grid-like sets whose nearest distances tie (pla*), 4.0: pla85900 +0.462 % (seed 0; before
-#   +0.689 %), pla33810 +0.312 % against +0.487 % (seeds 1-2, both with the mean-edge rule): such
-#   sets have wide plateaus of equally long tours for the search to cross
-_ACCEPT = 1.0
-_ACCEPT_LARGE = 0.4  # the top from _ACCEPT_LARGE_MIN points
-_ACCEPT_LARGE_MIN = 20_000
-_ACCEPT_PLATEAU = 4.0  # the top when _PLATEAU_TIES of the points have tied nearest distances
-_PLATEAU_TIES = 0.25
-_ACCEPT_KPN = (8.0, 25.0)
+# allows, between a schedule's `from` and `full`. At 1.5 kicks per node (mona-lisa100K at 10 s)
+# every kick must count. The schedule depends on the instance; "before" below is the previous rule
+# (tau times the mean edge of the tour, top 1.0, capped at 0.4 on two threads, full at 25):
+# - small, below 20k points, top 1.0: at 30 s on two threads, medians of seeds 1-3, d18512 +0.164 %,
+#   ml10k +0.158 % (before, on one thread: +0.184 %, +0.181 %; on two: +0.186 %, +0.191 %);
+# - large stipple sets, from 20k points, top 0.2 full at 16: mona-lisa100K seeds 1 / 2, at 60 s
+#   +0.107 / +0.113 % against +0.123 / +0.128 % with top 0.4 full at 25, at 30 s +0.142 / +0.137 %
+#   against +0.138 / +0.132 % (same-run pairs); top 0.4 against the rule before at 30 s, seeds 1-3:
+#   +0.131 % against +0.137 %; tops 1.0 and 4.0: +0.155 % and +0.205 % (seed 0);
+# - plateau, grid-like sets whose nearest distances tie (pla*), top 4.0: at 30 s pla85900 +0.462 %
+#   (seed 0; before +0.689 %), pla33810 +0.312 % against +0.487 % (seeds 1-2, both with the
+#   mean-edge rule): such sets have wide plateaus of equally long tours for the search to cross
+_ACCEPT = 1.0  # scales every schedule's top (0: pure descent)
+_SCHEDULES = {  # kind: (top, kicks per node from which tau grows, kicks per node where it is full)
+    "small": (1.0, 8.0, 25.0),
+    "large": (0.2, 8.0, 16.0),
+    "plateau": (4.0, 8.0, 25.0),
+}
+_LARGE_MIN = 20_000  # points from which a set that is not a plateau gets the "large" schedule
+_PLATEAU_TIES = 0.25  # share of points with tied nearest distances that makes a plateau set
 _ACCEPT_END = 0.7
 _LS_DEPTH = 3  # edges exchanged per move in the first local search (before the kicks)
 _MAXREV_FACTOR = 30.0  # during kicks, reversals longer than this times sqrt(N) are skipped
@@ -83,9 +87,10 @@ class TourResult:
         Counts and timings: ``candidates_s``, ``construction_s``, ``local_search_s``, ``ils_s``,
         ``untangle_s``, ``kicks``, ``kicks_accepted``, ``kicks_improved``, ``kicks_undone``,
         ``kick_s`` / ``kick_cpu_s`` (wall / CPU seconds of the kick phase, for kicks per second),
-        ``kick_reversed`` (array entries moved by reversals during the kicks), ``accept_top`` /
-        ``accept_max`` (the threshold schedule's top and the largest tau used: a kick that
-        lengthens the tour by less than tau times the mean of the edges it removed is kept),
+        ``kick_reversed`` (array entries moved by reversals during the kicks), ``accept_schedule`` /
+        ``accept_top`` / ``accept_max`` (the threshold schedule chosen for the instance, its top
+        and the largest tau used: a kick that lengthens the tour by less than tau times the mean
+        of the edges it removed is kept),
         ``kicks_restored`` (whether the shortest tour of the kick phase had to be put back),
         ``greedy_length``, ``local_search_length``, ``crossings_fixed``, ``compile_s``, ``backend``...
     """
@@ -366,16 +371,18 @@ def _solve(
     )
     keeper = _Best(tour, stats["local_search_length"])
     if _construct.tie_share(x, y, neigh) >= _PLATEAU_TIES:
-        top = _ACCEPT_PLATEAU
+        kind = "plateau"
     else:
-        top = _ACCEPT if n < _ACCEPT_LARGE_MIN else min(_ACCEPT, _ACCEPT_LARGE)
+        kind = "small" if n < _LARGE_MIN else "large"
+    top, lo, hi = _SCHEDULES[kind]
+    top *= _ACCEPT
+    stats["accept_schedule"] = kind
     stats["accept_top"] = top
     stats["accept_max"] = 0.0  # largest tau used (relative to the kick's removed edges)
 
     def threshold(frac: float, kicks_per_node: float) -> float:
         # early kicks may lengthen the tour a little, which lets the search leave the basin of the
         # first local optimum; the end of the phase is pure descent
-        lo, hi = _ACCEPT_KPN
         tau = top * min(1.0, max(0.0, (kicks_per_node - lo) / (hi - lo)))
         return tau * max(0.0, 1.0 - frac / _ACCEPT_END)
 
