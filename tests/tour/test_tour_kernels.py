@@ -135,14 +135,11 @@ def _edges(tour):
     return {frozenset((int(a), int(b))) for a, b in zip(tour, np.roll(tour, -1))}
 
 
-@pytest.mark.parametrize(
-    ("depth", "accept", "accept_local"),
-    [(3, 0.0, 0.0), (6, 0.0, 0.0), (3, 1e18, 0.0), (3, 0.0, 1e18)],
-)
-def test_ils_bookkeeping_with_and_without_lk_deepening(depth, accept, accept_local):
+@pytest.mark.parametrize(("depth", "accept"), [(3, 0.0), (6, 0.0), (3, 1e18)])
+def test_ils_bookkeeping_with_and_without_lk_deepening(depth, accept):
     # kicks + repairs: the returned total equals the numpy length change; tour stays a permutation;
-    # with no threshold the tour never gets longer; with an unbounded one (absolute or relative to
-    # the kick's removed edges) every kick is kept
+    # with no threshold the tour never gets longer; with an unbounded one (relative to the kick's
+    # removed edges) every kick is kept
     pts = clustered_points(600, 9)
     x, y = pts[:, 0].copy(), pts[:, 1].copy()
     neigh = _construct.candidate_lists(pts, 8)
@@ -173,7 +170,6 @@ def test_ils_bookkeeping_with_and_without_lk_deepening(depth, accept, accept_loc
         1,
         3000,
         accept,
-        accept_local,
         q,
         inq,
         journal,
@@ -182,7 +178,7 @@ def test_ils_bookkeeping_with_and_without_lk_deepening(depth, accept, accept_loc
     )
     after = tour_length_float(x, y, tour)
     assert total == pytest.approx(before - after, rel=1e-9, abs=1e-9)
-    if accept == 0.0 and accept_local == 0.0:
+    if accept == 0.0:
         assert after <= before + 1e-9
         assert counters[3] > 0
     else:

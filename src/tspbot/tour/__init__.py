@@ -9,10 +9,11 @@ tsplib : read/write TSPLIB instances and tours, TSPLIB tour lengths.
 The native engine (numba) builds candidate lists (Delaunay + nearest neighbours), a greedy-edge tour,
 improves it with 2-opt, Or-opt, sequential 3-opt and or-3opt moves (neighbour lists, don't-look
 queue) on an array tour, then runs an iterated local search with local double-bridge kicks until the
-time budget is spent (from 20,000 points on two disjoint tour ranges in parallel, deterministically),
+time budget is spent (from 5,000 points on two disjoint tour ranges in parallel, deterministically),
 and finally removes every crossing by 2-opt. When the budget allows many kicks per point, early kicks
-may lengthen the tour a little (threshold accepting, falling to zero), which lets the search leave the
-basin of its first local optimum; the shortest tour seen is kept.
+may lengthen the tour by a little against the local point spacing (threshold accepting, falling to
+zero; the threshold's schedule depends on the size of the set and on whether it is grid-like), which
+lets the search leave the basin of its first local optimum; the shortest tour seen is kept.
 """
 
 from __future__ import annotations

@@ -671,7 +671,6 @@ def ils(
     tries,
     n_kicks,
     accept,
-    accept_local,
     q,
     inq,
     journal,
@@ -679,8 +678,8 @@ def ils(
     counters,
 ):
     """Run ``n_kicks`` kick + repair steps, keeping each unless it made the tour longer by more than
-    ``accept + accept_local * m``, where ``m`` is the mean length of the four edges the kick
-    removed (``accept`` in length units; both 0: keep only steps that do not lengthen the tour).
+    ``accept`` times the mean length of the four edges the kick removed (the local spacing; 0: keep
+    only steps that do not lengthen the tour).
 
     ``counters`` accumulates [kicks, accepted, improved, undone]. Returns the total length decrease.
     """
@@ -695,7 +694,7 @@ def ils(
         down = local_search(x, y, neigh, k2max, maxrev, tour, pos, q, inq, journal, state)
         counters[0] += 1
         change = up - down
-        if change > accept + accept_local * 0.25 * removed + 1e-7 and state[_J_OVERFLOW] == 0:
+        if change > accept * 0.25 * removed + 1e-7 and state[_J_OVERFLOW] == 0:
             undo_journal(tour, pos, journal, state)
             counters[3] += 1
         else:
@@ -723,7 +722,6 @@ def ils_parallel(
     tries,
     n_kicks,
     accept,
-    accept_local,
     qs,
     inq,
     journals,
@@ -759,7 +757,6 @@ def ils_parallel(
             tries,
             n_kicks,
             accept,
-            accept_local,
             qs[t],
             inq,
             journals[t],

@@ -46,8 +46,8 @@ _LK_DEPTH = 3
 #   ml10k +0.158 % (before, on one thread: +0.184 %, +0.181 %; on two: +0.186 %, +0.191 %);
 # - large stipple sets, from 20k points, top 0.2 full at 16: mona-lisa100K seeds 1 / 2, at 60 s
 #   +0.107 / +0.113 % against +0.123 / +0.128 % with top 0.4 full at 25, at 30 s +0.142 / +0.137 %
-#   against +0.138 / +0.132 % (seed 2 pairs from one run); top 0.4 against the rule before at 30 s, seeds 1-3:
-#   +0.131 % against +0.137 %; tops 1.0 and 4.0: +0.155 % and +0.205 % (seed 0);
+#   against +0.138 / +0.132 % (seed 2 pairs from one run); top 0.4 against the rule before at
+#   30 s, seeds 1-3: +0.131 % against +0.137 %; tops 1.0 and 4.0: +0.155 % and +0.205 % (seed 0);
 # - plateau, grid-like sets whose nearest distances tie (pla*), top 4.0: at 30 s pla85900 +0.462 %
 #   (seed 0; before +0.689 %), pla33810 +0.312 % against +0.487 % (seeds 1-2, both with the
 #   mean-edge rule): such sets have wide plateaus of equally long tours for the search to cross
@@ -518,7 +518,6 @@ class _Batch:
                 _LOCAL,
                 _TRIES,
                 kicks,
-                0.0,
                 accept,
                 self.q,
                 self.inq,
@@ -539,7 +538,6 @@ class _Batch:
             _LOCAL,
             _TRIES,
             per,
-            0.0,
             accept,
             self.qs,
             self.inq,
