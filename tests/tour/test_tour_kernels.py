@@ -37,6 +37,31 @@ def test_candidates_contain_nearest(pts):
         assert dr[min(4, len(dr) - 1)] <= np.sort(d[i])[4] + 1e-9
 
 
+@pytest.mark.parametrize("pts", [random_points(400, 7), clustered_points(300, 8)])
+def test_delaunay_neighbours_match_qhull(pts):
+    # GEOS gives the triangulation as coordinates; read back as point ids it must be Qhull's
+    # (points in general position have one Delaunay triangulation)
+    from scipy.spatial import Delaunay
+
+    indptr, indices = _construct.delaunay_neighbours(pts, _construct.delaunay_edges(pts))
+    ip, ix = Delaunay(pts).vertex_neighbor_vertices
+    for i in range(pts.shape[0]):
+        assert set(indices[indptr[i] : indptr[i + 1]]) == set(ix[ip[i] : ip[i + 1]])
+
+
+def test_degenerate_sets_still_get_candidates():
+    # collinear points (no triangle), a subnormal extent (GEOS gives nothing), coincident points
+    line = np.c_[np.arange(12.0), 2.0 * np.arange(12.0)]
+    indptr, indices = _construct.delaunay_neighbours(line, _construct.delaunay_edges(line))
+    for i in range(12):  # the path along the line
+        assert set(indices[indptr[i] : indptr[i + 1]]) == {i - 1, i + 1} & set(range(12))
+    rng = np.random.default_rng(3)
+    for pts in (line, rng.random((50, 2)) * 1e-300, np.ones((20, 2)), duplicate_points(60, 4)):
+        neigh = _construct.candidate_lists(pts, 8)
+        assert np.all(neigh[:, 0] >= 0)
+        assert np.all(neigh != np.arange(pts.shape[0])[:, None])
+
+
 def test_candidate_graph_connects_clusters():
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components

@@ -1,17 +1,23 @@
 """Candidate neighbour lists and the greedy-edge starting tour.
 
 Candidates are the union of the Delaunay neighbours (which connect clusters, where plain k-nearest
-lists fail) and the few nearest neighbours (which cover coincident points, that Qhull drops), sorted by
-length and cut to ``k`` per node. Memory is O(n k).
+lists fail) and the few nearest neighbours (which cover coincident points, that a triangulation
+merges), sorted by length and cut to ``k`` per node. Memory is O(n k).
+
+The triangulation comes from GEOS (shapely): at 100k points it takes 0.37-0.43 s against 0.65-1.04 s
+for Qhull (scipy), and it runs without the GIL, beside the nearest-neighbour query.
 """
 
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
+import shapely
 from numba import njit
-from scipy.spatial import Delaunay, QhullError, cKDTree
+from scipy.spatial import cKDTree
+from shapely.errors import GEOSException
 
 
 @njit(cache=True)
@@ -50,6 +56,131 @@ def _merge_candidates(x, y, knn, indptr, indices, k):
     return out
 
 
+@njit(cache=True)
+def _find_point(xs, ys, cx, cy):
+    """Index into the (x, y)-sorted arrays of the first point equal to (cx, cy), or -1."""
+    lo = 0
+    hi = xs.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if xs[mid] < cx or (xs[mid] == cx and ys[mid] < cy):
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < xs.shape[0] and xs[lo] == cx and ys[lo] == cy:
+        return lo
+    return -1
+
+
+@njit(cache=True)
+def _edges_to_csr(x, y, srt, ends):
+    """Map edge end coordinates (2E, 2), two rows per edge, to point ids; adjacency as CSR."""
+    n = x.shape[0]
+    xs = x[srt]
+    ys = y[srt]
+    m = ends.shape[0] // 2
+    ea = np.empty(m, np.int64)
+    eb = np.empty(m, np.int64)
+    deg = np.zeros(n + 1, np.int64)
+    for j in range(m):
+        a = _find_point(xs, ys, ends[2 * j, 0], ends[2 * j, 1])
+        b = _find_point(xs, ys, ends[2 * j + 1, 0], ends[2 * j + 1, 1])
+        if a >= 0 and b >= 0 and a != b:
+            a = srt[a]
+            b = srt[b]
+            deg[a + 1] += 1
+            deg[b + 1] += 1
+        else:
+            a = b = -1  # not a point of ours (cannot happen with exact copies): skipped
+        ea[j] = a
+        eb[j] = b
+    indptr = np.cumsum(deg)
+    fill = indptr[:-1].copy()
+    indices = np.empty(indptr[n], np.int64)
+    for j in range(m):
+        if ea[j] >= 0:
+            indices[fill[ea[j]]] = eb[j]
+            fill[ea[j]] += 1
+            indices[fill[eb[j]]] = ea[j]
+            fill[eb[j]] += 1
+    return indptr, indices
+
+
+def delaunay_edges(points: np.ndarray):
+    """Edges of the Delaunay triangulation of ``points`` (N, 2) as a GEOS geometry.
+
+    This is the slow part of the candidate lists, and GEOS runs it without the GIL, so it can run in
+    a worker thread; :func:`delaunay_neighbours` maps it to point ids. Returns ``None`` when there
+    is no triangulation (fewer than 3 points, all collinear, or GEOS refused the input).
+    """
+    if points.shape[0] < 3:
+        return None
+    try:
+        edges = shapely.delaunay_triangles(shapely.multipoints(points), only_edges=True)
+    except GEOSException:
+        return None
+    return None if edges.is_empty else edges
+
+
+def delaunay_neighbours(points: np.ndarray, edges) -> tuple[np.ndarray, np.ndarray]:
+    """Delaunay neighbours of every point as CSR arrays ``(indptr, indices)``.
+
+    ``edges``: the result of :func:`delaunay_edges`. Coincident points share one triangulation
+    vertex, given to the first of them; the nearest-neighbour part of the candidate lists links the
+    others.
+    """
+    n = points.shape[0]
+    if edges is None:
+        return np.zeros(1, np.int64), np.zeros(0, np.int64)
+    ends = shapely.get_coordinates(edges)
+    if ends.shape[0] % 2:
+        raise AssertionError("GEOS returned a Delaunay edge without two ends")
+    x = np.ascontiguousarray(points[:, 0], dtype=np.float64)
+    y = np.ascontiguousarray(points[:, 1], dtype=np.float64)
+    srt = np.lexsort((y, x)).astype(np.int64)
+    indptr, indices = _edges_to_csr(x, y, srt, np.ascontiguousarray(ends, dtype=np.float64))
+    assert indptr.shape[0] == n + 1
+    return indptr, indices
+
+
+def nearest_neighbours(points: np.ndarray, m: int) -> np.ndarray:
+    """The ``m`` nearest other points of every point, closest first, (N, m) int64 (-1 padded)."""
+    n = points.shape[0]
+    kq = min(m + 1, n)
+    _, knn = cKDTree(points).query(points, k=kq)
+    knn = np.asarray(knn, dtype=np.int64).reshape(n, kq)
+    return _drop_self(knn, m)
+
+
+@njit(cache=True)
+def _drop_self(knn, m):
+    # the point itself is not always first: coincident points tie at distance 0
+    n = knn.shape[0]
+    out = np.full((n, m), -1, np.int64)
+    for i in range(n):
+        c = 0
+        for j in range(knn.shape[1]):
+            if knn[i, j] != i and knn[i, j] < n and c < m:
+                out[i, c] = knn[i, j]
+                c += 1
+    return out
+
+
+def merge_candidates(
+    points: np.ndarray, nearest: np.ndarray, delaunay: tuple[np.ndarray, np.ndarray] | None, k: int
+) -> np.ndarray:
+    """Candidate lists from nearest neighbours (N, m) and Delaunay CSR neighbours (or ``None``).
+
+    Returns an (N, k) int32 array sorted by distance, padded with -1.
+    """
+    x = np.ascontiguousarray(points[:, 0], dtype=np.float64)
+    y = np.ascontiguousarray(points[:, 1], dtype=np.float64)
+    indptr, indices = (
+        delaunay if delaunay is not None else (np.zeros(1, np.int64), np.zeros(0, np.int64))
+    )
+    return _merge_candidates(x, y, np.ascontiguousarray(nearest), indptr, indices, k)
+
+
 def candidate_lists(points: np.ndarray, k: int = 8, *, n_nearest: int = 5) -> np.ndarray:
     """Candidate neighbours of every point.
 
@@ -68,24 +199,16 @@ def candidate_lists(points: np.ndarray, k: int = 8, *, n_nearest: int = 5) -> np
         Candidate ids sorted by distance, padded with -1.
     """
     n = points.shape[0]
-    x = np.ascontiguousarray(points[:, 0], dtype=np.float64)
-    y = np.ascontiguousarray(points[:, 1], dtype=np.float64)
     if n < 2:
         return np.full((n, k), -1, np.int32)
-    kq = min(max(n_nearest, 1) + 1, n)
-    _, knn = cKDTree(points).query(points, k=kq)
-    knn = np.asarray(knn, dtype=np.int64).reshape(n, kq)
-    indptr = np.zeros(1, np.int64)
-    indices = np.zeros(0, np.int64)
-    if n >= 4:
-        try:
-            tri = Delaunay(points)
-            ip, ix = tri.vertex_neighbor_vertices
-            indptr = ip.astype(np.int64)
-            indices = ix.astype(np.int64)
-        except (QhullError, ValueError):
-            pass  # all points collinear: nearest neighbours alone
-    return _merge_candidates(x, y, knn, indptr, indices, k)
+    if n < 4:
+        return merge_candidates(points, nearest_neighbours(points, max(n_nearest, 1)), None, k)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        # GEOS triangulates without the GIL while the k-d tree answers the nearest-neighbour query
+        edges = pool.submit(delaunay_edges, points)
+        near = nearest_neighbours(points, max(n_nearest, 1))
+        tri = delaunay_neighbours(points, edges.result())
+    return merge_candidates(points, near, tri, k)
 
 
 @njit(cache=True)
