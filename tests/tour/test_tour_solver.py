@@ -127,17 +127,19 @@ def test_tie_share_tells_grids_from_stipples():
 
 def test_threshold_top_follows_the_instance():
     # grid-like sets (tied nearest distances) get the plateau threshold, others the default;
-    # the schedule is on from 8 kicks per point
+    # the threshold starts at the schedule's floor and reaches its top with enough kicks per point
     from tspbot.tour import _solver
 
     grid = np.stack(np.meshgrid(np.arange(40.0), np.arange(25.0)), -1).reshape(-1, 2)
     g = solve_tour(grid, max_kicks=20 * grid.shape[0], seed=0)
     r = solve_tour(random_points(1000, 4), max_kicks=20000, seed=0)
     assert g.stats["accept_schedule"] == "plateau" and r.stats["accept_schedule"] == "small"
-    assert g.stats["accept_top"] == _solver._SCHEDULES["plateau"][0]
-    assert r.stats["accept_top"] == _solver._SCHEDULES["small"][0]
+    assert g.stats["accept_top"] == _solver._SCHEDULES["plateau"][1]
+    assert r.stats["accept_top"] == _solver._SCHEDULES["small"][1]
     assert 0.0 < r.stats["accept_max"] <= r.stats["accept_top"]
     assert g.crossings == 0 and _is_perm(g.order, grid.shape[0])
+    short = solve_tour(random_points(1000, 4), max_kicks=2000, seed=0)  # 2 kicks per point
+    assert short.stats["accept_max"] == _solver._SCHEDULES["small"][0] > 0.0
 
 
 def test_threshold_accepting_helps_with_many_kicks(monkeypatch):

@@ -49,7 +49,7 @@ def solve_tour(
         package (academic/non-commercial licence; O(N²) setup, small N only). ``"auto"`` is native.
     max_kicks : int or None
         Exact number of kick + repair steps; when given, ``time_limit`` is not used, so the result is
-        deterministic regardless of machine speed. From 20,000 points the kicks run on two disjoint
+        deterministic regardless of machine speed. From 5,000 points the kicks run on two disjoint
         tour ranges in two threads; the thread count is fixed, so this stays deterministic.
     candidates : int
         Candidate neighbours per point (5-16).

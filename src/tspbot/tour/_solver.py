@@ -36,26 +36,31 @@ _THREADS = 2  # disjoint tour ranges kicked in parallel (fixed, for determinism)
 _PARALLEL_MIN = 5_000  # points from which the ranges run in parallel
 # edges exchanged per move; > 3 adds Lin-Kernighan deepening (fewer kicks, no better at equal time)
 _LK_DEPTH = 3
-# threshold accepting: at first a kick is kept when it lengthens the tour by less than tau times the
-# mean length of the four edges it removed (the local spacing), tau falling linearly to 0 at
-# _ACCEPT_END of the kick phase; tau grows from 0 to its top with the kicks per node the budget
-# allows, between a schedule's `from` and `full`. At 1.5 kicks per node (mona-lisa100K at 10 s)
-# every kick must count. The schedule depends on the instance; "before" below is the previous rule
-# (tau times the mean edge of the tour, top 1.0, capped at 0.4 on two threads, full at 25):
-# - small, below 20k points, top 1.0: at 30 s on two threads, medians of seeds 1-3, d18512 +0.164 %,
-#   ml10k +0.158 % (before, on one thread: +0.184 %, +0.181 %; on two: +0.186 %, +0.191 %);
-# - large stipple sets, from 20k points, top 0.2 full at 16: mona-lisa100K seeds 1 / 2, at 60 s
-#   +0.107 / +0.113 % against +0.123 / +0.128 % with top 0.4 full at 25, at 30 s +0.142 / +0.137 %
-#   against +0.138 / +0.132 % (seed 2 pairs from one run); top 0.4 against the rule before at
-#   30 s, seeds 1-3: +0.131 % against +0.137 %; tops 1.0 and 4.0: +0.155 % and +0.205 % (seed 0);
-# - plateau, grid-like sets whose nearest distances tie (pla*), top 4.0: at 30 s pla85900 +0.462 %
-#   (seed 0; before +0.689 %), pla33810 +0.312 % against +0.487 % (seeds 1-2, both with the
-#   mean-edge rule): such sets have wide plateaus of equally long tours for the search to cross
-_ACCEPT = 1.0  # scales every schedule's top (0: pure descent)
-_SCHEDULES = {  # kind: (top, kicks per node from which tau grows, kicks per node where it is full)
-    "small": (1.0, 8.0, 25.0),
-    "large": (0.2, 8.0, 16.0),
-    "plateau": (4.0, 8.0, 25.0),
+# threshold accepting: a kick is kept when it lengthens the tour by less than tau times the mean
+# length of the four edges it removed (the local spacing), tau falling linearly to 0 at _ACCEPT_END
+# of the kick phase (the end is pure descent). tau starts at a schedule's floor and grows to its top
+# with the kicks per node the budget allows, between `from` and `full`; the schedule depends on the
+# instance. Gaps below are TSPLIB gaps at a fixed number of kicks per node (kpn), means of seeds,
+# against a floor of 0 (the rule before: no threshold below 8 kpn):
+# - small, below 20k points, floor 0.5, top 1.0 from 8 to 25 kpn: at 10 kpn (seeds 1-3) d18512
+#   +0.412 % against +0.461 %, ml10k +0.441 % against +0.576 %; at 4 kpn d18512 +0.564 % against
+#   +0.625 %; ml10k at 3 kpn +0.792 % against +0.840 %. A floor of 1.0 was as good on average but
+#   left one seed of d18512 at +0.84 % (4 kpn): too much noise for a short search. The top, 1.0:
+#   at 30 s d18512 +0.164 %, ml10k +0.158 % (medians of seeds 1-3) against +0.186 % and +0.191 %
+#   with the older mean-edge rule.
+# - large stipple sets, from 20k points, constant 0.15: mona-lisa100K at 4 kpn (seeds 3-6)
+#   +0.233 % against +0.259 % (tau 0.05 / 0.08 / 0.12 / 0.2 / 0.35: +0.241 / 0.240 / 0.234 / 0.239
+#   / 0.259 %), at 10 kpn (seeds 1-2) +0.168 % against +0.192 %, at 25 kpn +0.1185 % against
+#   +0.1189 % for the previous 0.2 (0.12: +0.124 %), at 1.5 kpn +0.350 % against +0.354 %.
+# - plateau, grid-like sets whose nearest distances tie (pla*), constant 4.0: pla85900 at 6 kpn
+#   (seeds 1-2) +0.706 % against +1.032 %; at 30 s the top of 4.0 gave +0.462 % against +0.689 %
+#   with the mean-edge rule (seed 0), pla33810 +0.312 % against +0.487 %: such sets have wide
+#   plateaus of equally long tours for the search to cross.
+_ACCEPT = 1.0  # scales every schedule's floor and top (0: pure descent)
+_SCHEDULES = {  # kind: (floor, top, kicks per node from which tau grows from floor to top, full)
+    "small": (0.5, 1.0, 8.0, 25.0),
+    "large": (0.15, 0.15, 8.0, 16.0),
+    "plateau": (4.0, 4.0, 8.0, 25.0),
 }
 _LARGE_MIN = 20_000  # points from which a set that is not a plateau gets the "large" schedule
 _PLATEAU_TIES = 0.25  # share of points with tied nearest distances that makes a plateau set
@@ -374,7 +379,8 @@ def _solve(
         kind = "plateau"
     else:
         kind = "small" if n < _LARGE_MIN else "large"
-    top, lo, hi = _SCHEDULES[kind]
+    floor, top, lo, hi = _SCHEDULES[kind]
+    floor *= _ACCEPT
     top *= _ACCEPT
     stats["accept_schedule"] = kind
     stats["accept_top"] = top
@@ -383,7 +389,7 @@ def _solve(
     def threshold(frac: float, kicks_per_node: float) -> float:
         # early kicks may lengthen the tour a little, which lets the search leave the basin of the
         # first local optimum; the end of the phase is pure descent
-        tau = top * min(1.0, max(0.0, (kicks_per_node - lo) / (hi - lo)))
+        tau = floor + (top - floor) * min(1.0, max(0.0, (kicks_per_node - lo) / (hi - lo)))
         return tau * max(0.0, 1.0 - frac / _ACCEPT_END)
 
     def kick_batch(tau: float, kicks: int) -> int:
