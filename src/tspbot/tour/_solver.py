@@ -48,10 +48,12 @@ _LK_DEPTH = 3
 #   left one seed of d18512 at +0.84 % (4 kpn): too much noise for a short search. The top, 1.0:
 #   at 30 s d18512 +0.164 %, ml10k +0.158 % (medians of seeds 1-3) against +0.186 % and +0.191 %
 #   with the older mean-edge rule.
-# - large stipple sets, from 20k points, constant 0.15: mona-lisa100K at 4 kpn (seeds 3-6)
-#   +0.233 % against +0.259 % (tau 0.05 / 0.08 / 0.12 / 0.2 / 0.35: +0.241 / 0.240 / 0.234 / 0.239
-#   / 0.259 %), at 10 kpn (seeds 1-2) +0.168 % against +0.192 %, at 25 kpn +0.1185 % against
-#   +0.1189 % for the previous 0.2 (0.12: +0.124 %), at 1.5 kpn +0.350 % against +0.354 %.
+# - large stipple sets, from 20k points, floor 0.15, top 0.2 from 8 to 16 kpn: mona-lisa100K at
+#   4 kpn (seeds 3-6) +0.233 % against +0.259 % (tau 0.05 / 0.08 / 0.12 / 0.2 / 0.35: +0.241 /
+#   0.240 / 0.234 / 0.239 / 0.259 %), at 10 kpn (seeds 1-2) +0.169 % against +0.192 % (constant
+#   0.15: +0.168 %), at 1.5 kpn +0.350 % against +0.354 %. The top, 0.2: at 25 kpn constant 0.15
+#   gave +0.1185 % against +0.1189 % (0.12: +0.124 %), at 60 s +0.120 / +0.114 % against +0.113 /
+#   +0.112 % (seeds 1 / 2, same-run pairs), so from 16 kpn the schedule is the one before.
 # - plateau, grid-like sets whose nearest distances tie (pla*), constant 4.0: pla85900 at 6 kpn
 #   (seeds 1-2) +0.706 % against +1.032 %; at 30 s the top of 4.0 gave +0.462 % against +0.689 %
 #   with the mean-edge rule (seed 0), pla33810 +0.312 % against +0.487 %: such sets have wide
@@ -59,7 +61,7 @@ _LK_DEPTH = 3
 _ACCEPT = 1.0  # scales every schedule's floor and top (0: pure descent)
 _SCHEDULES = {  # kind: (floor, top, kicks per node from which tau grows from floor to top, full)
     "small": (0.5, 1.0, 8.0, 25.0),
-    "large": (0.15, 0.15, 8.0, 16.0),
+    "large": (0.15, 0.2, 8.0, 16.0),
     "plateau": (4.0, 4.0, 8.0, 25.0),
 }
 _LARGE_MIN = 20_000  # points from which a set that is not a plateau gets the "large" schedule
