@@ -55,7 +55,9 @@ _LK_DEPTH = 3
 #   gave +0.1185 % against +0.1189 % (0.12: +0.124 %), at 60 s +0.120 / +0.114 % against +0.113 /
 #   +0.112 % (seeds 1 / 2, same-run pairs), so from 16 kpn the schedule is the one before.
 # - plateau, grid-like sets whose nearest distances tie (pla*), constant 4.0: pla85900 at 6 kpn
-#   (seeds 1-2) +0.706 % against +1.032 %; at 30 s the top of 4.0 gave +0.462 % against +0.689 %
+#   (seeds 1-2) +0.706 % against +1.032 %, held-out pla33810 at 20 kpn +0.400 % against +0.484 %
+#   (but at 10 s, medians of seeds 1-3, +0.506 % against +0.408 %: plateau sets are the noisiest
+#   here); at 30 s the top of 4.0 gave +0.462 % against +0.689 %
 #   with the mean-edge rule (seed 0), pla33810 +0.312 % against +0.487 %: such sets have wide
 #   plateaus of equally long tours for the search to cross.
 _ACCEPT = 1.0  # scales every schedule's floor and top (0: pure descent)
