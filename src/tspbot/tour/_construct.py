@@ -125,11 +125,11 @@ def delaunay_edges(points: np.ndarray):
 def delaunay_neighbours(points: np.ndarray, edges) -> tuple[np.ndarray, np.ndarray]:
     """Delaunay neighbours of every point as CSR arrays ``(indptr, indices)``.
 
-    ``edges``: the result of :func:`delaunay_edges`. Coincident points share one triangulation
-    vertex, given to the first of them; the nearest-neighbour part of the candidate lists links the
-    others.
+    ``edges``: the result of :func:`delaunay_edges`; for ``None`` the arrays are empty (``indptr``
+    of length 1, which the merge reads as "no triangulation"). Coincident points share one
+    triangulation vertex, given to the first of them; the nearest-neighbour part of the candidate
+    lists links the others.
     """
-    n = points.shape[0]
     if edges is None:
         return np.zeros(1, np.int64), np.zeros(0, np.int64)
     ends = shapely.get_coordinates(edges)
@@ -138,9 +138,7 @@ def delaunay_neighbours(points: np.ndarray, edges) -> tuple[np.ndarray, np.ndarr
     x = np.ascontiguousarray(points[:, 0], dtype=np.float64)
     y = np.ascontiguousarray(points[:, 1], dtype=np.float64)
     srt = np.lexsort((y, x)).astype(np.int64)
-    indptr, indices = _edges_to_csr(x, y, srt, np.ascontiguousarray(ends, dtype=np.float64))
-    assert indptr.shape[0] == n + 1
-    return indptr, indices
+    return _edges_to_csr(x, y, srt, np.ascontiguousarray(ends, dtype=np.float64))
 
 
 def nearest_neighbours(points: np.ndarray, m: int) -> np.ndarray:

@@ -527,6 +527,7 @@ def _randint(rng, m):
 
 @njit(cache=True)
 def _kick_delta(x, y, tour, base, offs):
+    """Length change of the double bridge at ``offs`` after ``base``, and the removed edges' length."""
     n = tour.shape[0]
     p0 = (base + offs[0]) % n
     a1 = tour[p0]
@@ -537,16 +538,18 @@ def _kick_delta(x, y, tour, base, offs):
     c2 = tour[(base + offs[2] + 1) % n]
     d1 = tour[(base + offs[3]) % n]
     d2 = tour[(base + offs[3] + 1) % n]
-    return (
-        _dist(x, y, a1, c2)
-        + _dist(x, y, d1, b2)
-        + _dist(x, y, c1, a2)
-        + _dist(x, y, b1, d2)
-        - _dist(x, y, a1, a2)
-        - _dist(x, y, b1, b2)
-        - _dist(x, y, c1, c2)
-        - _dist(x, y, d1, d2)
+    ra = _dist(x, y, a1, a2)
+    rb = _dist(x, y, b1, b2)
+    rc = _dist(x, y, c1, c2)
+    rd = _dist(x, y, d1, d2)
+    delta = (
+        (_dist(x, y, a1, c2) + _dist(x, y, d1, b2) + _dist(x, y, c1, a2) + _dist(x, y, b1, d2))
+        - ra
+        - rb
+        - rc
+        - rd
     )
+    return delta, ra + rb + rc + rd
 
 
 @njit(cache=True)
@@ -614,7 +617,7 @@ def segment_kick(
                 cand.sort()
                 if cand[0] < cand[1] and cand[1] < cand[2] and cand[2] < cand[3]:
                     break
-            dlt = _kick_delta(x, y, tour, base, cand)
+            dlt, _ = _kick_delta(x, y, tour, base, cand)
             if dlt < best:
                 best = dlt
                 offs[:] = cand
@@ -630,16 +633,7 @@ def segment_kick(
     c2 = tour[(p0 + l1 + l2 + 1) % n]
     d1 = tour[(p0 + l1 + l2 + l3) % n]
     d2 = tour[(p0 + l1 + l2 + l3 + 1) % n]
-    delta = (
-        _dist(x, y, a1, c2)
-        + _dist(x, y, d1, b2)
-        + _dist(x, y, c1, a2)
-        + _dist(x, y, b1, d2)
-        - _dist(x, y, a1, a2)
-        - _dist(x, y, b1, b2)
-        - _dist(x, y, c1, c2)
-        - _dist(x, y, d1, d2)
-    )
+    delta, removed = _kick_delta(x, y, tour, base, offs)
     start = (p0 + 1) % n
     total = l1 + l2 + l3
     rev_range(tour, pos, start, total)
@@ -650,7 +644,6 @@ def segment_kick(
             _journal(journal, state, s, ln)
     for node in (a1, a2, b1, b2, c1, c2, d1, d2):
         _push(q, inq, state, node)
-    removed = _dist(x, y, a1, a2) + _dist(x, y, b1, b2) + _dist(x, y, c1, c2) + _dist(x, y, d1, d2)
     return delta, removed
 
 
