@@ -127,6 +127,46 @@ def test_local_search_gain_is_exact():
             assert new >= old - 1e-7
 
 
+def _converge(x, y, neigh, maxrev, tour, pos, q, inq, journal, state):
+    total = 0.0
+    for _ in range(50):
+        for v in tour:
+            ls._push(q, inq, state, v)
+        gain = ls.local_search(x, y, neigh, 5, maxrev, tour, pos, q, inq, journal, state)
+        total += gain
+        if gain == 0.0:
+            return total
+    raise AssertionError("local search did not converge")
+
+
+@pytest.mark.parametrize("pts", [random_points(1500, 11), clustered_points(1200, 12)])
+def test_deeper_sequential_moves_are_exact_and_improve_a_3opt_optimum(pts):
+    # the moves of depth 4-6 are searched in a virtual tour (reflections of offsets), then applied
+    # as 2-opt moves: a wrong virtual neighbour would break the gain bookkeeping or the permutation
+    n = pts.shape[0]
+    x, y = pts[:, 0].copy(), pts[:, 1].copy()
+    neigh = _construct.candidate_lists(pts, 8)
+    tour = _construct.greedy_tour(pts, neigh).astype(np.int64)
+    pos = np.empty(n, np.int64)
+    pos[tour] = np.arange(n)
+    q, inq, _, state = _state(n)
+    journal = np.empty((1 << 16, 2), np.int64)
+    state[ls._DEPTH] = 3
+    _converge(x, y, neigh, n, tour, pos, q, inq, journal, state)
+    before = tour_length_float(x, y, tour)
+    state[ls._DEPTH] = 6
+    state[ls._K3], state[ls._K4], state[ls._K5] = 3, 2, 1
+    state[ls._J_ON] = 1  # record every reversal: none may be longer than maxrev
+    maxrev = 200
+    gain = _converge(x, y, neigh, maxrev, tour, pos, q, inq, journal, state)
+    after = tour_length_float(x, y, tour)
+    assert state[ls._J_OVERFLOW] == 0 and state[ls._J_COUNT] > 0
+    assert np.all(journal[: state[ls._J_COUNT], 1] <= maxrev)
+    assert gain > 1e-5 * before  # depth 6 finds what depth 3 could not
+    assert gain == pytest.approx(before - after, rel=1e-9)
+    assert np.array_equal(np.sort(tour), np.arange(n)) and np.array_equal(pos[tour], np.arange(n))
+
+
 def test_kick_and_undo_restore_the_tour():
     pts = random_points(400, 8)
     x, y = pts[:, 0].copy(), pts[:, 1].copy()
@@ -161,7 +201,7 @@ def _edges(tour):
 
 
 @pytest.mark.parametrize(("depth", "accept"), [(3, 0.0), (6, 0.0), (3, 1e18)])
-def test_ils_bookkeeping_with_and_without_lk_deepening(depth, accept):
+def test_ils_bookkeeping_at_depth_3_and_6(depth, accept):
     # kicks + repairs: the returned total equals the numpy length change; tour stays a permutation;
     # with no threshold the tour never gets longer; with an unbounded one (relative to the kick's
     # removed edges) every kick is kept
@@ -173,6 +213,7 @@ def test_ils_bookkeeping_with_and_without_lk_deepening(depth, accept):
     pos[tour] = np.arange(600)
     q, inq, journal, state = _state(600)
     state[ls._DEPTH] = depth
+    state[ls._K3], state[ls._K4], state[ls._K5] = 3, 2, 1
     for v in tour:
         ls._push(q, inq, state, v)
     ls.local_search(x, y, neigh, 5, 600, tour, pos, q, inq, journal, state)

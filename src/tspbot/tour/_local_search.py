@@ -44,7 +44,8 @@ _Q_HEAD, _Q_COUNT, _J_COUNT, _J_OVERFLOW, _J_ON, _REVERSED, _DEPTH, _EVALS = 0, 
 # range mode (parallel kicks): moves confined to positions lo .. lo + len - 1 (len 0: whole tour)
 _LO, _LEN = 8, 9
 _NO_OR3 = 10  # 1: skip the or-3opt move
-STATE_SIZE = 11
+_K3, _K4, _K5 = 11, 12, 13  # breadths of the third, fourth and every later exchange
+STATE_SIZE = 14
 
 
 @njit(cache=True, inline="always")
@@ -221,16 +222,139 @@ def _apply_oropt(tour, pos, a, sf, sl, b, c, e, fwd, journal, state):
         move_2opt(tour, pos, u, sl, v, sf, journal, state)
 
 
+@njit(cache=True, inline="always")
+def _refl(v, e):
+    """Offset ``v`` after reversing the virtual offsets 1..e (offset 0 is t1, never moved)."""
+    if 1 <= v <= e:
+        return e + 1 - v
+    return v
+
+
+@njit(cache=True, inline="always")
+def _roff(pos, p1, fwd, n, a):
+    """Offset of node ``a`` from position ``p1`` in the reading direction."""
+    return (pos[a] - p1) % n if fwd else (p1 - pos[a]) % n
+
+
+@njit(cache=True, inline="always")
+def _at(tour, p1, fwd, n, r):
+    """Node at offset ``r`` from position ``p1`` in the reading direction."""
+    return tour[(p1 + r) % n] if fwd else tour[(p1 - r) % n]
+
+
 @njit(cache=True)
-def improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, q, inq, journal, state):
+def _sequential(
+    x, y, neigh, k2max, maxrev, tour, pos, t1, t2, t3, t4, fwd, g, e1, wi, wg, q, inq, journal,
+    state,
+):
+    """Exchanges 2.. of a sequential move after the first, (t1 t2)(t4 t3) -> (t2 t3)(t4 t1).
+
+    Each exchange is a 2-opt move that keeps t1: the node ``last`` after t1 gets a candidate ``c``
+    and the node ``d`` before ``c`` becomes the new ``last``. The moves are not applied while they
+    are searched: the tour after k of them is the real one with the virtual offsets 1..e_1, then
+    1..e_2, ... reversed in turn, so a virtual neighbour costs k reflections and nothing is undone.
+    Depth-first up to ``state[_DEPTH]`` exchanged edges, with breadth ``k2max`` for the second
+    exchange, ``state[_K3]``, ``state[_K4]`` for the next two and ``state[_K5]`` later; the first
+    closing with a gain is applied and its gain returned (0: none). ``wi`` (L, 4) and ``wg`` (L,)
+    are scratch: per level its last node, chosen (c, d), next candidate index; its reflection end
+    and partial gain.
+    """
+    n = tour.shape[0]
+    levels = min(state[_DEPTH] - 2, wi.shape[0])
+    p1 = pos[t1]
+    lv = 0
+    wi[0, 0] = t4
+    wi[0, 3] = 0
+    wg[0] = g
+    ends = wi[:, 1]  # reflection ends live in column 1 of the level after the one that made them
+    ends[0] = e1
+    cut = t3  # the node ``last`` was cut from: re-adding that edge is never useful
+    while lv >= 0:
+        if lv == 0:
+            breadth = k2max
+        else:
+            breadth = state[_K3] if lv == 1 else (state[_K4] if lv == 2 else state[_K5])
+        k = wi[lv, 3]
+        last = wi[lv, 0]
+        found = False
+        while k < breadth:
+            c = neigh[last, k]
+            k += 1
+            if c < 0:
+                break
+            gc = wg[lv] - _dist(x, y, last, c)
+            if gc <= EPS:
+                break
+            if c == cut or not _ok(pos, state, c):
+                continue
+            v = _roff(pos, p1, fwd, n, c)
+            for j in range(lv + 1):
+                v = _refl(v, ends[j])
+            if v < 3:
+                continue  # t1, last itself, or last's virtual successor
+            e = v - 1
+            if min(e, n - e) > maxrev:
+                continue
+            r = e
+            for j in range(lv, -1, -1):
+                r = _refl(r, ends[j])
+            d = _at(tour, p1, fwd, n, r)
+            if not _ok(pos, state, d):
+                continue
+            # the removed edge (c, d) must not be one this move added
+            if (c == t2 and d == t3) or (c == t3 and d == t2):
+                continue
+            added = False
+            for j in range(lv):
+                a0 = wi[j, 0]
+                a1 = wi[j + 1, 2]
+                if (c == a0 and d == a1) or (c == a1 and d == a0):
+                    added = True
+                    break
+            if added:
+                continue
+            gd = gc + _dist(x, y, c, d)
+            gain = gd - _dist(x, y, d, t1)
+            if gain > EPS:
+                wi[lv + 1, 2] = c
+                wi[lv + 1, 0] = d
+                move_2opt(tour, pos, t1, t2, t3, t4, journal, state)
+                _push(q, inq, state, t1)
+                _push(q, inq, state, t2)
+                _push(q, inq, state, t3)
+                _push(q, inq, state, t4)
+                for j in range(lv + 1):
+                    cj = wi[j + 1, 2]
+                    dj = wi[j + 1, 0]
+                    move_2opt(tour, pos, t1, wi[j, 0], cj, dj, journal, state)
+                    _push(q, inq, state, cj)
+                    _push(q, inq, state, dj)
+                return gain
+            if lv + 1 < levels and lv + 2 < wi.shape[0]:
+                found = True
+                wi[lv, 3] = k
+                wi[lv + 1, 0] = d
+                wi[lv + 1, 2] = c
+                wi[lv + 1, 3] = 0
+                ends[lv + 1] = e
+                wg[lv + 1] = gd
+                cut = c
+                lv += 1
+                break
+        if not found:
+            lv -= 1
+            if lv >= 0:
+                cut = t3 if lv == 0 else wi[lv, 2]
+    return 0.0
+
+
+@njit(cache=True)
+def improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, wi, wg, q, inq, journal, state):
     """Try to improve the tour around ``t1``; apply the first improving move and return its gain."""
     n = tour.shape[0]
     kmax = neigh.shape[1]
     if not _ok(pos, state, t1):
         return 0.0
-    # best non-closing sequential 3-opt prefix, the start of a deeper LK chain
-    bg = 0.0
-    b2 = b3 = b4 = b5 = b6 = -1
     for direction in range(2):
         fwd = direction == 0
         t2 = _succ(tour, pos, t1) if fwd else _pred(tour, pos, t1)
@@ -264,49 +388,13 @@ def improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, q, inq, journal, sta
                 return gain
             if n < 8 or k2max <= 0:
                 continue
-            # second exchange in the virtual tour where t2..t4 is reversed (t4 follows t1)
-            g1p = g1 + d34
-            for kk in range(k2max):
-                t5 = neigh[t4, kk]
-                if t5 < 0:
-                    break
-                g2 = g1p - _dist(x, y, t4, t5)
-                if g2 <= EPS:
-                    break
-                if t5 == t1 or t5 == t3:
-                    continue
-                if t5 == t4 or not _ok(pos, state, t5):
-                    continue
-                # virtual predecessor of t5 (reading direction): reversed inside t2..t4
-                off = (pos[t5] - p2) % n if fwd else (p2 - pos[t5]) % n
-                if off <= seglen:
-                    t6 = _succ(tour, pos, t5) if fwd else _pred(tour, pos, t5)
-                else:
-                    t6 = _pred(tour, pos, t5) if fwd else _succ(tour, pos, t5)
-                if t6 == t4 or not _ok(pos, state, t6):
-                    continue  # t5 already follows t4 in the virtual tour
-                # offset of t6 from t1 in the virtual tour gives the second reversal's length
-                off6 = (pos[t6] - p2) % n if fwd else (p2 - pos[t6]) % n
-                voff = 1 + seglen - off6 if off6 <= seglen else off6 + 1
-                if min(voff, n - voff) > maxrev:
-                    continue
-                if (t5 == t2 and t6 == t3) or (t5 == t3 and t6 == t2):
-                    continue
-                gain = g2 + _dist(x, y, t5, t6) - _dist(x, y, t6, t1)
-                if gain > EPS:
-                    move_2opt(tour, pos, t1, t2, t3, t4, journal, state)
-                    move_2opt(tour, pos, t1, t4, t5, t6, journal, state)
-                    _push(q, inq, state, t1)
-                    _push(q, inq, state, t2)
-                    _push(q, inq, state, t3)
-                    _push(q, inq, state, t4)
-                    _push(q, inq, state, t5)
-                    _push(q, inq, state, t6)
-                    return gain
-                gp = g2 + _dist(x, y, t5, t6)
-                if gp > bg:
-                    bg = gp
-                    b2, b3, b4, b5, b6 = t2, t3, t4, t5, t6
+            # deeper exchanges in the virtual tour where t2..t4 is reversed (t4 follows t1)
+            gain = _sequential(
+                x, y, neigh, k2max, maxrev, tour, pos, t1, t2, t3, t4, fwd, g1 + d34,
+                seglen + 1, wi, wg, q, inq, journal, state,
+            )
+            if gain > 0.0:
+                return gain
             # the other choice of t4 (after t3) closes t2..t3 into a cycle; a third exchange
             # (t5, t6) inside that segment reconnects it: segment swap or double reversal (or-3opt)
             u4 = _succ(tour, pos, t3) if fwd else _pred(tour, pos, t3)
@@ -405,104 +493,19 @@ def improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, q, inq, journal, sta
                         _push(q, inq, state, sf)
                         _push(q, inq, state, sl)
                         return delta
-    if state[_DEPTH] > 3 and b2 >= 0:
-        return _lk_chain(
-            x, y, neigh, maxrev, tour, pos, t1, b2, b3, b4, b5, b6, bg, q, inq, journal, state
-        )
     return 0.0
-
-
-@njit(cache=True)
-def _lk_chain(x, y, neigh, maxrev, tour, pos, t1, t2, t3, t4, t5, t6, g, q, inq, journal, state):
-    """Lin-Kernighan deepening: apply the 3-opt prefix, then greedy 2-opt steps from (t1, last).
-
-    Each step adds the edge (last, c) with the best partial gain and removes (c, d); the chain stops
-    when the partial gain is used up or the depth limit is reached. The best closing point is kept,
-    everything after it undone (the journal gives exact undo). Returns the gain (0 if none).
-    """
-    n = tour.shape[0]
-    depth = state[_DEPTH]
-    if state[_J_COUNT] + 2 * depth + 4 >= journal.shape[0]:
-        return 0.0
-    saved_on = state[_J_ON]
-    base = state[_J_COUNT]
-    state[_J_ON] = 1
-    touched = np.empty(2 * depth + 2, np.int64)
-    touched[0] = t1
-    touched[1] = t2
-    touched[2] = t3
-    touched[3] = t4
-    touched[4] = t5
-    touched[5] = t6
-    nt = 6
-    move_2opt(tour, pos, t1, t2, t3, t4, journal, state)
-    move_2opt(tour, pos, t1, t4, t5, t6, journal, state)
-    best = 0.0
-    best_j = -1
-    best_nt = 0
-    last = t6
-    for _level in range(3, depth):
-        fwd = _succ(tour, pos, t1) == last
-        dl = -1.0
-        bc = -1
-        bd = -1
-        for k in range(neigh.shape[1]):
-            c = neigh[last, k]
-            if c < 0:
-                break
-            gc = g - _dist(x, y, last, c)
-            if gc <= EPS:
-                break
-            if c == t1 or not _ok(pos, state, c):
-                continue
-            d = _pred(tour, pos, c) if fwd else _succ(tour, pos, c)
-            if d == last or not _ok(pos, state, d):
-                continue
-            # reversal of last..d: its length from the positions
-            off = (pos[d] - pos[last]) % n if fwd else (pos[last] - pos[d]) % n
-            if min(off + 1, n - off - 1) > maxrev:
-                continue
-            val = gc + _dist(x, y, c, d)
-            if val > dl:
-                dl = val
-                bc = c
-                bd = d
-        if bc < 0:
-            break
-        move_2opt(tour, pos, t1, last, bc, bd, journal, state)
-        g = dl
-        last = bd
-        touched[nt] = bc
-        touched[nt + 1] = bd
-        nt += 2
-        close = g - _dist(x, y, last, t1)
-        if close > best + EPS:
-            best = close
-            best_j = state[_J_COUNT]
-            best_nt = nt
-    # undo the steps after the best closing point (all of them when nothing closed with a gain)
-    keep = best_j if best_j >= 0 else base
-    for k in range(state[_J_COUNT] - 1, keep - 1, -1):
-        rev_range(tour, pos, journal[k, 0], journal[k, 1])
-    state[_J_COUNT] = keep
-    if saved_on == 0:
-        state[_J_COUNT] = base
-        state[_J_ON] = 0
-    if best_j < 0:
-        return 0.0
-    for k in range(best_nt):
-        _push(q, inq, state, touched[k])
-    return best
 
 
 @njit(cache=True)
 def local_search(x, y, neigh, k2max, maxrev, tour, pos, q, inq, journal, state):
     """Process the queue until it is empty; return the total gain (length decrease)."""
     total = 0.0
+    wi = np.empty((16, 4), np.int64)  # scratch of the sequential move search
+    wg = np.empty(16)
     while state[_Q_COUNT] > 0:
         t1 = _pop(q, inq, state)
         state[_EVALS] += 1
-        g = improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, q, inq, journal, state)
+        g = improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, wi, wg, q, inq, journal, state)
         if g > 0.0:
             total += g
             _push(q, inq, state, t1)

@@ -34,8 +34,12 @@ _TRIES = 1  # random kicks sampled per kick; the least lengthening one is applie
 _OR3_MIN = 5_000  # points from which the or-3opt move is used
 _THREADS = 2  # disjoint tour ranges kicked in parallel (fixed, for determinism)
 _PARALLEL_MIN = 5_000  # points from which the ranges run in parallel
-# edges exchanged per move; > 3 adds Lin-Kernighan deepening (fewer kicks, no better at equal time)
-_LK_DEPTH = 3
+# edges exchanged per sequential move during the kicks, by threshold schedule (see below)
+_LK_DEPTH = {"small": 6, "large": 6, "plateau": 3}
+# breadths of the third, fourth and every later exchange (the second has _SECOND_LEVEL)
+_BREADTH3 = 3
+_BREADTH4 = 2
+_BREADTH5 = 1
 # threshold accepting: a kick is kept when it lengthens the tour by less than tau times the mean
 # length of the four edges it removed (the local spacing), tau falling linearly to 0 at _ACCEPT_END
 # of the kick phase (the end is pure descent). tau starts at a schedule's floor and grows to its top
@@ -348,6 +352,9 @@ def _solve(
     journal = np.empty((_JOURNAL_CAP, 2), np.int64)
     state = np.zeros(ls.STATE_SIZE, np.int64)
     state[ls._DEPTH] = _LS_DEPTH
+    state[ls._K3] = _BREADTH3
+    state[ls._K4] = _BREADTH4
+    state[ls._K5] = _BREADTH5
     # or-3opt helps large instances but trapped the kicks on ml1k (+0.3 % vs +0.007 % measured)
     state[ls._NO_OR3] = 1 if n < _OR3_MIN else 0
     for v in tour:  # queue every node, in tour order
@@ -364,7 +371,11 @@ def _solve(
     stats["local_search_length"] = tour_length_float(x, y, tour)
 
     rng = _seed_state(seed)
-    state[ls._DEPTH] = _LK_DEPTH if lk_depth is None else lk_depth
+    if _construct.tie_share(x, y, neigh) >= _PLATEAU_TIES:
+        kind = "plateau"
+    else:
+        kind = "small" if n < _LARGE_MIN else "large"
+    state[ls._DEPTH] = _LK_DEPTH[kind] if lk_depth is None else lk_depth
     rev0 = int(state[ls._REVERSED])
     c3 = time.process_time()
     counters = np.zeros(4, np.int64)
@@ -379,10 +390,6 @@ def _solve(
         x, y, neigh, k2, maxrev, tour, pos, rng, window, q, inq, journal, state, counters
     )
     keeper = _Best(tour, stats["local_search_length"])
-    if _construct.tie_share(x, y, neigh) >= _PLATEAU_TIES:
-        kind = "plateau"
-    else:
-        kind = "small" if n < _LARGE_MIN else "large"
     floor, top, lo, hi = _SCHEDULES[kind]
     floor *= _ACCEPT
     top *= _ACCEPT
