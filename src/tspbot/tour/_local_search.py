@@ -1,4 +1,4 @@
-"""Compiled local search on an array tour: 2-opt, Or-opt, sequential 3-opt and segment kicks.
+"""Compiled local search on an array tour: 2-opt, Or-opt, sequential k-opt and segment kicks.
 
 The tour is an array ``tour`` (position -> node) with its inverse ``pos`` (node -> position). Every
 change is a reversal of a circular range of positions; the shorter side is reversed, which gives the
@@ -11,17 +11,15 @@ undone exactly when it made the tour longer.
 Moves tried from a node ``t1`` (both tour directions), first improvement:
 
 * 2-opt over the candidate neighbours of ``t2``;
-* sequential 3-opt (a Lin-Kernighan step with three exchanged edges): when the 2-opt closing is not
-  improving but the partial gain stays positive, the second exchange is searched in the virtual tour
-  after the first reversal, without applying it;
+* sequential moves of up to ``state[_DEPTH]`` exchanged edges (Lin-Kernighan steps, each a 2-opt
+  move that keeps t1): when the 2-opt closing is not improving but the partial gain stays positive,
+  the next exchanges are searched depth-first in the virtual tour after the first reversals,
+  without applying them (see :func:`_sequential`), so a failed search costs no reversal;
 * or-3opt: the other choice of ``t4`` (which alone would split the tour) closes ``t2..t3`` into a
   cycle, and a third exchange inside that segment reconnects it, either swapping two adjacent
   segments (pure segment insertion, any length) or reversing both in place;
 * Or-opt: the segment of 1-3 nodes starting at ``t1`` is moved, in either orientation, next to a
-  candidate neighbour of ``t1``;
-* optionally (``state[_DEPTH] > 3``) Lin-Kernighan deepening: the best non-closing 3-opt prefix is
-  applied and extended by greedy 2-opt steps up to ``depth`` exchanged edges, keeping the best
-  closing point.
+  candidate neighbour of ``t1``.
 
 ``k2max`` is the breadth of the second exchange (0: no 3-opt, -1: plain 2-opt only, the benchmark
 baseline); ``maxrev`` skips moves whose reversals would be longer (array reversals cost O(length),
@@ -244,7 +242,25 @@ def _at(tour, p1, fwd, n, r):
 
 @njit(cache=True)
 def _sequential(
-    x, y, neigh, k2max, maxrev, tour, pos, t1, t2, t3, t4, fwd, g, e1, wi, wg, q, inq, journal,
+    x,
+    y,
+    neigh,
+    k2max,
+    maxrev,
+    tour,
+    pos,
+    t1,
+    t2,
+    t3,
+    t4,
+    fwd,
+    g,
+    e1,
+    wi,
+    wg,
+    q,
+    inq,
+    journal,
     state,
 ):
     """Exchanges 2.. of a sequential move after the first, (t1 t2)(t4 t3) -> (t2 t3)(t4 t1).
@@ -390,8 +406,26 @@ def improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, wi, wg, q, inq, jour
                 continue
             # deeper exchanges in the virtual tour where t2..t4 is reversed (t4 follows t1)
             gain = _sequential(
-                x, y, neigh, k2max, maxrev, tour, pos, t1, t2, t3, t4, fwd, g1 + d34,
-                seglen + 1, wi, wg, q, inq, journal, state,
+                x,
+                y,
+                neigh,
+                k2max,
+                maxrev,
+                tour,
+                pos,
+                t1,
+                t2,
+                t3,
+                t4,
+                fwd,
+                g1 + d34,
+                seglen + 1,
+                wi,
+                wg,
+                q,
+                inq,
+                journal,
+                state,
             )
             if gain > 0.0:
                 return gain

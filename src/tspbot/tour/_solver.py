@@ -25,7 +25,7 @@ from tspbot.tour import _local_search as ls
 __all__ = ["TourResult", "path_length", "solve_native", "tour_length_float", "warm_up"]
 
 _JOURNAL_CAP = 1 << 15
-_SECOND_LEVEL = 5  # breadth of the second exchange of the sequential 3-opt move
+_SECOND_LEVEL = 5  # breadth of the second exchange of a sequential move
 _UNTANGLE_ROUNDS = 200
 _WALK = 0  # random-walk steps between kick cut points (0: window kicks only)
 _MINSEG = 1  # shortest segment a kick moves
@@ -34,7 +34,13 @@ _TRIES = 1  # random kicks sampled per kick; the least lengthening one is applie
 _OR3_MIN = 5_000  # points from which the or-3opt move is used
 _THREADS = 2  # disjoint tour ranges kicked in parallel (fixed, for determinism)
 _PARALLEL_MIN = 5_000  # points from which the ranges run in parallel
-# edges exchanged per sequential move during the kicks, by threshold schedule (see below)
+# edges exchanged per sequential move during the kicks, by threshold schedule (see below). Depth 6
+# against 3, 10 s, medians of seeds 1-3 (same-run pairs): mona-lisa100K +0.176 % against +0.235 %
+# (depth 5 +0.168 %, 8 +0.190 %), d18512 +0.207 % against +0.246 % (5: +0.219 %, 8: +0.206 %),
+# ml10k +0.182 % against +0.204 %, ml1k at 2 s +0.022 % against +0.236 %, although the deeper
+# search makes 25-45 % fewer kicks. Plateau sets keep depth 3: pla85900 at 6 kpn, depth 5 gave
+# +0.885 % against +0.706 % with their threshold of 4.0 (better only with a lower one, and at 30 s
+# depth 6 with 2.0 gave +0.464 % against +0.514 %, within those sets' noise).
 _LK_DEPTH = {"small": 6, "large": 6, "plateau": 3}
 # breadths of the third, fourth and every later exchange (the second has _SECOND_LEVEL)
 _BREADTH3 = 3
@@ -64,6 +70,9 @@ _BREADTH5 = 1
 #   here); at 30 s the top of 4.0 gave +0.462 % against +0.689 %
 #   with the mean-edge rule (seed 0), pla33810 +0.312 % against +0.487 %: such sets have wide
 #   plateaus of equally long tours for the search to cross.
+# The schedules were tuned with depth 3; at depth 6, a small-set top of 1.5 against 1.0 gave ml10k
+# +0.127 / 0.122 / 0.131 / 0.146 % against +0.122 / 0.156 / 0.150 / 0.148 % and d18512 +0.140 /
+# 0.153 % against +0.140 / 0.143 % (30 s, seeds 1-4 and 1-2): not clearly better, so 1.0 stays.
 _ACCEPT = 1.0  # scales every schedule's floor and top (0: pure descent)
 _SCHEDULES = {  # kind: (floor, top, kicks per node from which tau grows from floor to top, full)
     "small": (0.5, 1.0, 8.0, 25.0),
