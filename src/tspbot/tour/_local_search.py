@@ -272,8 +272,9 @@ def _sequential(
     Depth-first up to ``state[_DEPTH]`` exchanged edges, with breadth ``k2max`` for the second
     exchange, ``state[_K3]``, ``state[_K4]`` for the next two and ``state[_K5]`` later; the first
     closing with a gain is applied and its gain returned (0: none). ``wi`` (L, 4) and ``wg`` (L,)
-    are scratch: per level its last node, chosen (c, d), next candidate index; its reflection end
-    and partial gain.
+    are scratch; row j of ``wi`` holds level j's ``last``, the end of the reflection that level
+    adds, the candidate ``c`` whose cut made ``last``, and the next candidate index to try; ``wg[j]``
+    is the level's partial gain.
     """
     n = tour.shape[0]
     levels = min(state[_DEPTH] - 2, wi.shape[0])
@@ -282,7 +283,7 @@ def _sequential(
     wi[0, 0] = t4
     wi[0, 3] = 0
     wg[0] = g
-    ends = wi[:, 1]  # reflection ends live in column 1 of the level after the one that made them
+    ends = wi[:, 1]  # ends[j]: the reflection in effect from level j on
     ends[0] = e1
     cut = t3  # the node ``last`` was cut from: re-adding that edge is never useful
     while lv >= 0:
