@@ -8,13 +8,13 @@ tsplib : read/write TSPLIB instances and tours, TSPLIB tour lengths.
 
 The native engine (numba) builds candidate lists (Delaunay + nearest neighbours), a greedy-edge
 tour, improves it with 2-opt, Or-opt, or-3opt and sequential (Lin-Kernighan) moves of up to 6
-exchanged edges (3 on grid-like sets; neighbour lists, don't-look queue) on an array tour, then runs an iterated local
-search with local double-bridge kicks until the time budget is spent (from 5,000 points on two
-disjoint tour ranges in parallel, deterministically), and finally removes every crossing by 2-opt.
-Early kicks may lengthen the tour by a little against the local point spacing (threshold accepting,
-falling to zero; the threshold's schedule depends on the size of the set, on whether it is grid-like
-and on the kicks per point the budget allows), which lets the search leave the basin of its first
-local optimum; the shortest tour seen is kept.
+exchanged edges (3 on grid-like sets; neighbour lists, don't-look queue) on an array tour, then runs
+an iterated local search with local double-bridge kicks until the time budget is spent (from 5,000
+points on two disjoint tour ranges in parallel, deterministically), and finally removes every
+crossing by 2-opt. Early kicks may lengthen the tour by a little against the local point spacing
+(threshold accepting, falling to zero; the threshold's schedule depends on the size of the set, on
+whether it is grid-like and on the kicks per point the budget allows), which lets the search leave
+the basin of its first local optimum; the shortest tour seen is kept.
 """
 
 from __future__ import annotations
