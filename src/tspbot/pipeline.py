@@ -54,9 +54,9 @@ class ArtOptions:
         work, ``tsp_kicks_per_point`` kicks per point, so the same seed gives the same tour on any
         machine; a time budget gives a tour that depends on the machine's speed.
     tsp_kicks_per_point : float
-        Search work of the default (deterministic) TSP budget. 6 with the depth-6 moves gave
-        Starry Night's tours (81,273 points, seed 1) 130.048 m in 14.2 s, against 130.000 m in
-        22.6 s with 10 (and 130.100 m in 15.4 s with 10 at the earlier depth 3).
+        Search work of the default (deterministic) TSP budget. Starry Night's tours (81,273
+        points, seed 1): 4 gave 130.057 m in 14.9-17.2 s (5: 130.027 m in 19.0 s); the earlier
+        engine (depth 3) needed 10 for 130.100 m in 15.4 s.
     d_eps : float
         RDP simplification tolerance in mm on the canvas.
     kappa_eps : float
@@ -75,7 +75,7 @@ class ArtOptions:
     canvas_mm: tuple[float, float] | None = None
     seed: int = 0
     tsp_time: float | None = None
-    tsp_kicks_per_point: float = 6.0
+    tsp_kicks_per_point: float = 4.0
     d_eps: float = 0.5
     kappa_eps: float = 2.0
     closed: bool = True

@@ -42,10 +42,15 @@ _PARALLEL_MIN = 5_000  # points from which the ranges run in parallel
 # +0.885 % against +0.706 % with their threshold of 4.0 (better only with a lower one, and at 30 s
 # depth 6 with 2.0 gave +0.464 % against +0.514 %, within those sets' noise).
 _LK_DEPTH = {"small": 6, "large": 6, "plateau": 3}
-# breadths of the third, fourth and every later exchange (the second has _SECOND_LEVEL)
-_BREADTH3 = 3
-_BREADTH4 = 2
-_BREADTH5 = 1
+# breadths of the third, fourth and every later exchange (the second has _SECOND_LEVEL). (5, 3, 2)
+# against (3, 2, 1), same-run pairs (seeds 1-3 unless said): mona-lisa100K at 10 s +0.159 / 0.156 /
+# 0.155 % against +0.164 / 0.172 / 0.163 %, at 30 s +0.097 / 0.102 % against +0.110 / 0.108 %
+# (seeds 1-2); d18512 at 30 s +0.144 / 0.127 / 0.127 % against +0.170 / 0.135 / 0.151 % ((2, 2, 1):
+# +0.145 / 0.132 / 0.125 %); ml10k at 10 s +0.207 / 0.183 / 0.121 % against +0.192 / 0.255 / 0.208 %.
+# A kick costs about 1.5 times as much, so the search makes fewer of them in the same time.
+_BREADTH3 = 5
+_BREADTH4 = 3
+_BREADTH5 = 2
 # threshold accepting: a kick is kept when it lengthens the tour by less than tau times the mean
 # length of the four edges it removed (the local spacing), tau falling linearly to 0 at _ACCEPT_END
 # of the kick phase (the end is pure descent). tau starts at a schedule's floor and grows to its top
