@@ -139,8 +139,9 @@ def _converge(x, y, neigh, maxrev, tour, pos, q, inq, journal, state):
     raise AssertionError("local search did not converge")
 
 
+@pytest.mark.parametrize("breadths", [(3, 2, 1), (5, 3, 2)])
 @pytest.mark.parametrize("pts", [random_points(1500, 11), clustered_points(1200, 12)])
-def test_deeper_sequential_moves_are_exact_and_improve_a_3opt_optimum(pts):
+def test_deeper_sequential_moves_are_exact_and_improve_a_3opt_optimum(pts, breadths):
     # the moves of depth 4-6 are searched in a virtual tour (reflections of offsets), then applied
     # as 2-opt moves: a wrong virtual neighbour would break the gain bookkeeping or the permutation
     n = pts.shape[0]
@@ -155,7 +156,7 @@ def test_deeper_sequential_moves_are_exact_and_improve_a_3opt_optimum(pts):
     _converge(x, y, neigh, n, tour, pos, q, inq, journal, state)
     before = tour_length_float(x, y, tour)
     state[ls._DEPTH] = 6
-    state[ls._K3], state[ls._K4], state[ls._K5] = 3, 2, 1
+    state[ls._K3], state[ls._K4], state[ls._K5] = breadths
     state[ls._J_ON] = 1  # record every reversal: none may be longer than maxrev
     maxrev = 200
     gain = _converge(x, y, neigh, maxrev, tour, pos, q, inq, journal, state)
