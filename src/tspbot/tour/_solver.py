@@ -35,12 +35,12 @@ _OR3_MIN = 5_000  # points from which the or-3opt move is used
 _THREADS = 2  # disjoint tour ranges kicked in parallel (fixed, for determinism)
 _PARALLEL_MIN = 5_000  # points from which the ranges run in parallel
 # edges exchanged per sequential move during the kicks, by threshold schedule (see below). Depth 6
-# against 3 (breadths 3, 2, 1), 10 s, medians of seeds 1-3 (same-run pairs): mona-lisa100K +0.176 % against +0.235 %
-# (depth 5 +0.168 %, 8 +0.190 %), d18512 +0.207 % against +0.246 % (5: +0.219 %, 8: +0.206 %),
-# ml10k +0.182 % against +0.204 %, ml1k at 2 s +0.022 % against +0.236 %, although the deeper
-# search makes 25-45 % fewer kicks. Plateau sets keep depth 3: pla85900 at 6 kpn, depth 5 gave
-# +0.885 % against +0.706 % with their threshold of 4.0 (better only with a lower one, and at 30 s
-# depth 6 with 2.0 gave +0.464 % against +0.514 %, within those sets' noise).
+# against 3 (breadths 3, 2, 1), 10 s, medians of seeds 1-3 (same-run pairs): mona-lisa100K +0.176 %
+# against +0.235 % (depth 5 +0.168 %, 8 +0.190 %), d18512 +0.207 % against +0.246 % (5: +0.219 %, 8:
+# +0.206 %), ml10k +0.182 % against +0.204 %, ml1k at 2 s +0.022 % against +0.236 %, although the
+# deeper search makes 25-45 % fewer kicks. Plateau sets keep depth 3: pla85900 at 6 kpn, depth 5
+# gave +0.885 % against +0.706 % with their threshold of 4.0 (better only with a lower one, and at
+# 30 s depth 6 with 2.0 gave +0.464 % against +0.514 %, within those sets' noise).
 _LK_DEPTH = {"small": 6, "large": 6, "plateau": 3}
 # breadths of the third, fourth and every later exchange (the second has _SECOND_LEVEL). (5, 3, 2)
 # against (3, 2, 1), same-run pairs (seeds 1-3 unless said): mona-lisa100K at 10 s +0.159 / 0.156 /
