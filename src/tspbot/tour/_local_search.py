@@ -230,7 +230,7 @@ def _refl(v, e):
 
 @njit(cache=True, inline="always")
 def _roff(pos, p1, fwd, n, a):
-    """Offset of node ``a`` from position ``p1`` in the reading direction."""
+    """Offset of node ``a`` from position ``p1`` (any base) in the reading direction."""
     return (pos[a] - p1) % n if fwd else (p1 - pos[a]) % n
 
 
@@ -272,12 +272,12 @@ def _sequential(
     Depth-first up to ``state[_DEPTH]`` exchanged edges, with breadth ``k2max`` for the second
     exchange, ``state[_K3]``, ``state[_K4]`` for the next two and ``state[_K5]`` later; the first
     closing with a gain is applied and its gain returned (0: none). ``wi`` (L, 4) and ``wg`` (L,)
-    are scratch; row j of ``wi`` holds level j's ``last``, the end of the reflection that level
-    adds, the candidate ``c`` whose cut made ``last``, and the next candidate index to try; ``wg[j]``
-    is the level's partial gain.
+    are scratch; row j of ``wi`` holds level j's ``last``, the end of the reflection the step into
+    level j made, the candidate ``c`` whose cut made ``last``, and the next candidate index to try;
+    ``wg[j]`` is the level's partial gain.
     """
     n = tour.shape[0]
-    levels = min(state[_DEPTH] - 2, wi.shape[0])
+    levels = min(state[_DEPTH] - 2, wi.shape[0] - 1)  # a closing writes the row after the last
     p1 = pos[t1]
     lv = 0
     wi[0, 0] = t4
@@ -285,8 +285,8 @@ def _sequential(
     wg[0] = g
     ends = wi[:, 1]  # ends[j]: the reflection in effect from level j on
     ends[0] = e1
-    cut = t3  # the node ``last`` was cut from: re-adding that edge is never useful
     while lv >= 0:
+        cut = t3 if lv == 0 else wi[lv, 2]  # ``last`` was cut from it: never re-add that edge
         if lv == 0:
             breadth = k2max
         else:
@@ -347,7 +347,7 @@ def _sequential(
                     _push(q, inq, state, cj)
                     _push(q, inq, state, dj)
                 return gain
-            if lv + 1 < levels and lv + 2 < wi.shape[0]:
+            if lv + 1 < levels:
                 found = True
                 wi[lv, 3] = k
                 wi[lv + 1, 0] = d
@@ -355,13 +355,10 @@ def _sequential(
                 wi[lv + 1, 3] = 0
                 ends[lv + 1] = e
                 wg[lv + 1] = gd
-                cut = c
                 lv += 1
                 break
         if not found:
             lv -= 1
-            if lv >= 0:
-                cut = t3 if lv == 0 else wi[lv, 2]
     return 0.0
 
 
@@ -393,7 +390,7 @@ def improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, wi, wg, q, inq, jour
             d34 = _dist(x, y, t3, t4)
             gain = g1 + d34 - _dist(x, y, t4, t1)
             p2 = pos[t2]
-            seglen = (pos[t4] - p2) % n if fwd else (p2 - pos[t4]) % n
+            seglen = _roff(pos, p2, fwd, n, t4)
             if min(seglen + 1, n - seglen - 1) > maxrev:
                 continue  # too long a reversal for this phase
             if gain > EPS:
@@ -444,7 +441,7 @@ def improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, wi, wg, q, inq, jour
                 g2 = gu - _dist(x, y, u4, t5)
                 if g2 <= EPS:
                     break
-                off5 = (pos[t5] - p2) % n if fwd else (p2 - pos[t5]) % n
+                off5 = _roff(pos, p2, fwd, n, t5)
                 if off5 > off3 or not _ok(pos, state, t5):
                     continue  # t5 must lie in t2..t3
                 for side in range(2):
@@ -504,7 +501,7 @@ def improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, wi, wg, q, inq, jour
                 dcs = _dist(x, y, c, sf)
                 if dcs >= g0 - EPS:
                     break
-                offc = (pos[c] - ps) % n if fwd else (ps - pos[c]) % n
+                offc = _roff(pos, ps, fwd, n, c)
                 if offc < seg or not _ok(pos, state, c):
                     continue  # inside the segment (or outside the range)
                 if min(offc, n - offc) > maxrev:
@@ -513,7 +510,7 @@ def improve_node(x, y, neigh, k2max, maxrev, tour, pos, t1, wi, wg, q, inq, jour
                     e = _succ(tour, pos, c) if side == 0 else _pred(tour, pos, c)
                     if not _ok(pos, state, e):
                         continue
-                    offe = (pos[e] - ps) % n if fwd else (ps - pos[e]) % n
+                    offe = _roff(pos, ps, fwd, n, e)
                     if offe < seg:
                         continue
                     if (c == a and e == b) or (c == b and e == a):
