@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-STAGES = ["colour", "stipple", "tour", "path", "robot", "cell", "motion", "export", "table1"]
+STAGES = ["colour", "stipple", "tour", "path", "robot", "cell", "motion", "collision", "export", "table1"]
 
 
 def _load(stage: str):

@@ -349,11 +349,13 @@ def cell() -> None:
 @cell.command("show")
 @click.argument("name")
 def cell_show(name):
-    """Print the cell NAME (a preset or a CELL.toml) and its drawable canvas."""
+    """Print the cell NAME (a preset or a CELL.toml), its drawable canvas and its collision model."""
     from tspbot.cell import load_cell
+    from tspbot.collision import collision_model
 
     c = load_cell(name)
     click.echo(c.describe())
+    click.echo("\n".join("  " + line for line in collision_model(c).describe()))
 
 
 @cell.command("list")

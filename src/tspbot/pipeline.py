@@ -593,9 +593,12 @@ def plan_drawing(
         f"{t_motion:.2f} s")
     robots = {a.name: robot_mod.load(a.model, tcp=a.tcp_m) for a in placement.arms}
     t0 = time.perf_counter()
-    val = validate(motion, robots)
+    val = validate(motion, robots, cell=c)
     t_val = time.perf_counter() - t0
-    say(f"validate  ok ({t_val:.2f} s)")
+    coll = val.collision or {}
+    mins = ", ".join(f"{k} {v['min_mm']:.0f} mm" for k, v in (coll.get("classes") or {}).items() if v)
+    say(f"validate  ok: limits, path, contact; collision margin {coll.get('margin_mm', 0):g} mm kept "
+        f"(closest: {mins}) ({t_val:.2f} s)")
     sim = None
     t_sim = 0.0
     if simulate:
@@ -629,7 +632,8 @@ def plan_drawing(
         "layers": layers,
         "order": [list(o) for o in motion.order],
         "motion": dict(motion.stats),
-        "validation": {"ok": bool(val.ok), "arms": val.arms, "tolerances": val.tolerances},
+        "validation": {"ok": bool(val.ok), "arms": val.arms, "tolerances": val.tolerances,
+                       "collision": val.collision},
         "simulation": sim.stats if sim is not None else None,
         "totals": {
             "drawing_min": round(float(motion.total_min), 3),

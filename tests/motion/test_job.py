@@ -61,12 +61,20 @@ def test_arms_take_turns(dual):
         moving = np.zeros(len(arm.t) - 1, bool)
         moving |= np.abs(np.diff(arm.q, axis=0)).max(axis=1) > 0
         for s in arm.segments:
-            if s.kind != "park" or np.any(moving[s.i0 : s.i1]):
+            if s.kind not in ("park", "wait") or np.any(moving[s.i0 : s.i1]):
                 busy.append((s.t0, s.t1, arm.arm))
     busy.sort()
     for (a0, a1, x), (b0, b1, y) in itertools.pairwise(busy):
         if x != y:
             assert b0 >= a1 - 1e-9, "two arms work on the shared canvas at the same time"
+    # the hand-overs are interlocks: every wait ends at a sync point that waits for the other arm
+    for arm in plan.arms.values():
+        waits = [s for s in arm.segments if s.kind == "wait"]
+        at = {round(p.t, 9): p for p in arm.syncs}
+        for w in waits:
+            p = at[round(w.t1, 9)]
+            assert p.wait_for >= 1 and p.other != arm.arm
+        assert [p.index for p in arm.syncs] == list(range(1, len(arm.syncs) + 1))
 
 
 def test_tool_changes_and_gripper(dual):

@@ -49,7 +49,7 @@ def test_robot_files_from_a_real_plan(real_plan, tmp_path):
     from tspbot.export import read_rosbag, write_rosbag, write_urscript
 
     _d, _cell, _pl, plan = real_plan
-    scripts = write_urscript(plan, tmp_path)
+    scripts = [p for p in write_urscript(plan, tmp_path) if p.suffix == ".script"]
     assert sorted(p.name for p in scripts) == ["left.script", "right.script"]
     text = scripts[0].read_text()
     assert text.startswith("def tspbot_left():") and text.count("tspbot_s([") > 100

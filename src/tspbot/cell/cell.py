@@ -24,6 +24,7 @@ __all__ = [
     "Cell",
     "DockGeometry",
     "MobileBase",
+    "Obstacle",
     "PenDock",
     "RobotSpec",
     "Tool",
@@ -134,10 +135,35 @@ class DockGeometry:
 
 @dataclass(frozen=True)
 class Tool:
-    """Pen tool: default pen-tip length (m) and gripper kind (``"robotiq-3f"`` or ``"fixed"``)."""
+    """Pen tool: default pen-tip length (m), gripper kind (``"robotiq-3f"`` or ``"fixed"``), the pens.
+
+    ``pen_length_m`` and ``pen_diameter_m`` size the pen's collision capsule (from its tip up the tool
+    axis); ``holder_size_m`` is the outer size (x, y, z) of a pen dock's holder below its seated tip.
+    """
 
     tcp_m: float = 0.20
     gripper: str = "fixed"
+    pen_length_m: float = 0.14
+    pen_diameter_m: float = 0.012
+    holder_size_m: tuple[float, float, float] = (0.04, 0.04, 0.05)
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A fixed box in the cell (table, wall, fixture) for the collision check.
+
+    Attributes
+    ----------
+    name : str
+    pose : ndarray, shape (4, 4)
+        Box centre and axes in the world (m).
+    size_m : ndarray, shape (3,)
+        Full extents along the box axes (m).
+    """
+
+    name: str
+    pose: np.ndarray
+    size_m: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -156,6 +182,10 @@ class MobileBase:
         Where the base may go in the world (m), for the arm base position.
     vmax_m_s : float
         Base speed used to estimate move times (m/s).
+    body_size_m : ndarray, shape (3,)
+        Full extents of the base's body box (m), in the frame of the arm base it carries.
+    body_offset_m : ndarray, shape (3,)
+        Centre of that box in the arm base frame (m).
     """
 
     type: str
@@ -164,6 +194,8 @@ class MobileBase:
     x_limits_m: tuple[float, float]
     y_limits_m: tuple[float, float]
     vmax_m_s: float = 0.3
+    body_size_m: np.ndarray = field(default_factory=lambda: np.array([0.80, 0.96, 0.36]))
+    body_offset_m: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -0.18]))
 
 
 @dataclass(frozen=True)
@@ -189,6 +221,10 @@ class Cell:
     source : str
         Preset name or file it came from.
     description : str
+    obstacles : list of Obstacle
+        Fixed boxes (table, wall, fixtures) the collision check keeps every body away from.
+    safety_margin_mm : float
+        Smallest distance (mm) any two bodies that may not touch keep in an exported plan.
     """
 
     name: str
@@ -204,6 +240,8 @@ class Cell:
     source: str = ""
     description: str = ""
     reach_options: dict[str, float] = field(default_factory=dict)
+    obstacles: list[Obstacle] = field(default_factory=list)
+    safety_margin_mm: float = 10.0
 
     def robot(self, name: str) -> RobotSpec:
         """The arm called ``name``."""
@@ -248,7 +286,16 @@ class Cell:
         if self.mobile_base is not None:
             b = self.mobile_base
             lines.append(f"  mobile base: {b.type}{' (omnidirectional)' if b.omnidirectional else ''}, "
-                         f"standoff {b.standoff_m:.3f} m, x {b.x_limits_m} m, y {b.y_limits_m} m")
+                         f"standoff {b.standoff_m:.3f} m, x {b.x_limits_m} m, y {b.y_limits_m} m, body "
+                         f"{' x '.join(f'{v:.2f}' for v in b.body_size_m)} m")
+        t = self.tool
+        lines.append(f"  collision: safety margin {self.safety_margin_mm:g} mm; pens "
+                     f"{t.pen_length_m * 1000:.0f} mm long, {t.pen_diameter_m * 1000:.0f} mm thick; dock "
+                     f"holders {' x '.join(f'{v * 1000:.0f}' for v in t.holder_size_m)} mm")
+        for o in self.obstacles:
+            c = o.pose[:3, 3]
+            lines.append(f"  obstacle {o.name}: box {' x '.join(f'{v:.3f}' for v in o.size_m)} m centred at "
+                         f"({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m")
         if drawable:
             from tspbot.cell.canvas import _mobile_reach, drawable_canvas, movable_axes
 
@@ -377,7 +424,7 @@ class _Parser:
     def cell(self) -> Cell:
         doc = self.doc
         known = {"name", "description", "speed_scale", "tool", "heights", "canvas", "robots", "docks",
-                 "dock_geometry", "mobile_base", "reach"}
+                 "dock_geometry", "mobile_base", "reach", "obstacles", "safety_margin_mm"}
         extra = sorted(set(doc) - known)
         if extra:
             raise InputError(f"{self.src}: unknown key(s) {', '.join(extra)}; expected "
@@ -385,8 +432,17 @@ class _Parser:
         name = self.string(doc, "name", "cell")
         speed = self.number(doc, "speed_scale", "cell", 0.2, positive=True, hi=1.0)
         tsec = self.section("tool", required=False) or {}
+        holder = self.vec(tsec, "holder_size_mm", "tool", 3, [40.0, 40.0, 50.0])
+        if np.any(holder <= 0):
+            raise self.err("tool.holder_size_mm", f"sizes must be positive, got {holder.tolist()}")
         tool = Tool(tcp_m=self.number(tsec, "tcp", "tool", 0.20, positive=True, hi=1.0),
-                    gripper=self.string(tsec, "gripper", "tool", "fixed", GRIPPERS))
+                    gripper=self.string(tsec, "gripper", "tool", "fixed", GRIPPERS),
+                    pen_length_m=self.number(tsec, "pen_length_mm", "tool", 140.0, positive=True,
+                                             hi=500.0) * 1e-3,
+                    pen_diameter_m=self.number(tsec, "pen_diameter_mm", "tool", 12.0, positive=True,
+                                               hi=100.0) * 1e-3,
+                    holder_size_m=tuple(float(v) * 1e-3 for v in holder))
+        margin = self.number(doc, "safety_margin_mm", "cell", 10.0, nonneg=True, hi=500.0)
         hsec = self.section("heights", required=False) or {}
         lift = self.number(hsec, "lift_mm", "heights", 10.0, positive=True)
         travel = self.number(hsec, "travel_mm", "heights", 30.0, positive=True)
@@ -445,7 +501,12 @@ class _Parser:
             for key, lim in (("x_limits_m", xl), ("y_limits_m", yl)):
                 if lim[0] > lim[1]:
                     raise self.err(f"mobile_base.{key}", f"lower limit above upper: {lim.tolist()}")
+            body = self.vec(msec, "body_size_m", "mobile_base", 3, [0.80, 0.96, 0.36])
+            if np.any(body <= 0):
+                raise self.err("mobile_base.body_size_m", f"sizes must be positive, got {body.tolist()}")
             mobile = MobileBase(
+                body_size_m=body,
+                body_offset_m=self.vec(msec, "body_offset_m", "mobile_base", 3, [0.0, 0.0, -0.18]),
                 type=self.string(msec, "type", "mobile_base", choices=BASE_TYPES),
                 omnidirectional=bool(msec.get("omnidirectional", True)),
                 standoff_m=self.number(msec, "standoff_m", "mobile_base", positive=True),
@@ -474,7 +535,27 @@ class _Parser:
         if "singularity_margin_rad" in rsec:
             reach_opts["singularity_margin"] = self.number(rsec, "singularity_margin_rad", "reach",
                                                            nonneg=True, hi=1.0)
+        obstacles = []
+        olist = doc.get("obstacles", []) or []
+        if not isinstance(olist, list):
+            raise InputError(f"{self.src}: [[obstacles]] must be a list of tables")
+        for i, od in enumerate(olist):
+            w = f"obstacles[{i}]"
+            if not isinstance(od, dict):
+                raise InputError(f"{self.src}: {w} must be a table")
+            extra = sorted(set(od) - {"name", "xyz", "rpy_deg", "size_m"})
+            if extra:
+                raise InputError(f"{self.src}: {w} has unknown key(s) {', '.join(extra)}; expected name, "
+                                 "xyz, rpy_deg, size_m")
+            size_o = self.vec(od, "size_m", w, 3)
+            if np.any(size_o <= 0):
+                raise self.err(f"{w}.size_m", f"sizes must be positive, got {size_o.tolist()}")
+            obstacles.append(Obstacle(self.string(od, "name", w), self.pose(od, w), size_o))
+        onames = [o.name for o in obstacles]
+        dup = sorted({n for n in onames if onames.count(n) > 1})
+        if dup:
+            raise self.err("obstacles.name", f"duplicate obstacle name(s) {', '.join(dup)}")
         return Cell(name=name, robots=robots, canvas=canvas, docks=docks, dock_geometry=g, tool=tool,
                     speed_scale=speed, lift_mm=lift, travel_mm=travel, mobile_base=mobile,
                     source=self.src, description=str(doc.get("description", "")),
-                    reach_options=reach_opts)
+                    reach_options=reach_opts, obstacles=obstacles, safety_margin_mm=margin)

@@ -12,7 +12,7 @@ from tspbot.errors import IKError
 
 from . import toolchange as tc
 from .timing import TimedPath, ptp, time_path
-from .trajectory import Event, GripperEvent, Segment
+from .trajectory import Event, GripperEvent, Segment, SyncPoint
 
 
 @numba.njit(cache=True, nogil=True)
@@ -92,6 +92,13 @@ class Timeline:
         self.events: list[Event] = []
         self.layer_s: dict[str, float] = {}
         self.other_s = 0.0
+        self.syncs: list[SyncPoint] = []
+
+    def sync(self, other: str, wait_for: int, reason: str) -> int:
+        """Add an interlock at the current end (the arm is at rest here); returns its index (from 1)."""
+        index = len(self.syncs) + 1
+        self.syncs.append(SyncPoint(self.t_end, self.n - 1, index, other, int(wait_for), reason))
+        return index
 
     def _account(self, layer: str | None, dur: float) -> None:
         if layer is None:
@@ -208,12 +215,29 @@ def split_at_corners(q: np.ndarray, poses: np.ndarray) -> list[np.ndarray]:
     return [q[a : b + 1] for a, b in itertools.pairwise(cuts) if b > a]
 
 
-def follow_any(robot, poses: np.ndarray, q0: np.ndarray, *, what: str) -> np.ndarray:
-    """Follow ``poses`` near ``q0``; if that branch cannot, let the robot pick the best branch."""
+def follow_any(robot, poses: np.ndarray, q0: np.ndarray, *, what: str, clear: Clearance | None = None) -> np.ndarray:
+    """Follow ``poses`` near ``q0``; if that branch cannot (or comes too close to something), start from
+    the IK solutions of the first pose that keep the margin, then let the robot pick the best branch."""
+    first: IKError | None = None
     try:
-        return follow(robot, poses, q0, free_yaw=True, what=what)
-    except IKError:
+        q = follow(robot, poses, q0, free_yaw=True, what=what)
+        if clear is None or clear.ok(q):
+            return q
+    except IKError as exc:
+        first = exc
+    for seed in clear_seeds(robot, poses[0], clear, q0)[:4] if clear is not None else []:
+        try:
+            q = follow(robot, poses, seed, free_yaw=True, what=what)
+        except IKError:
+            continue
+        if clear.ok(q):
+            return q
+    try:
         return follow(robot, poses, None, free_yaw=True, what=what)
+    except IKError:
+        if first is not None:
+            raise first from None
+        raise
 
 
 def unwrap_to(q: np.ndarray, ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -244,19 +268,72 @@ def wrap_centre(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarr
     return q
 
 
-def _ik_near(robot, pose: np.ndarray, seed: np.ndarray, what: str) -> np.ndarray:
+class Clearance:
+    """Distance of one arm's bodies to itself, the cell and (held still) other arms, for planning.
+
+    ``state`` is what the arm carries: ``holding`` a pen, ``fingers`` open (0) or closed (1), and the
+    ``dock`` whose holder and pen the tool may touch (-1: none). Planning uses it to choose IK branches
+    and to accept moves; the gate checks the finished plan again (:mod:`tspbot.collision`).
+    """
+
+    def __init__(self, model, robot, arm: str, base: np.ndarray, *, gripper: str) -> None:
+        self.model, self.robot, self.arm = model, robot, arm
+        self.base = np.asarray(base, float)
+        self.margin = float(model.margin_m)
+        self.fixed = gripper == "fixed"
+        self.holding = self.fixed
+        self.fingers = 1 if self.fixed else 0
+        self.dock = -1
+        self.others: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def __call__(self, q: np.ndarray, *, path: bool = True) -> np.ndarray:
+        """Distances (m) at joint samples ``q (N, dof)``: a motion (``path``) or independent candidates."""
+        from tspbot.collision import clearance
+
+        q = np.asarray(q, float).reshape(-1, int(self.robot.dof))
+        return clearance(self.model, self.robot, self.arm, q, base=self.base, pen=self.holding,
+                         fingers=self.fingers, dock=self.dock, others=self.others, path=path)
+
+    def ok(self, q: np.ndarray) -> bool:
+        return bool(np.min(self(q)) >= self.margin)
+
+    def grip(self, command: str) -> None:
+        if self.fixed:
+            return
+        self.holding = command in ("half", "closed")
+        self.fingers = 1 if command == "closed" else 0
+
+
+def _ik_near(robot, pose: np.ndarray, seed: np.ndarray, what: str, clear: Clearance | None = None) -> np.ndarray:
+    """The IK solution nearest ``seed`` among those that keep the safety margin (if any do)."""
     sols = np.asarray(robot.ik(pose, seed), float).reshape(-1, int(robot.dof))
     if len(sols) == 0:
         raise IKError(f"{what}: pose at {np.round(pose[:3, 3], 3).tolist()} m is out of reach")
-    return sols[0]
+    if clear is None or len(sols) == 1:
+        return sols[0]
+    d = clear(sols, path=False)
+    good = np.flatnonzero(d >= clear.margin)
+    return sols[good[0]] if len(good) else sols[int(np.argmax(d))]
+
+
+def clear_seeds(robot, pose: np.ndarray, clear: Clearance | None, near: np.ndarray | None = None) -> list[np.ndarray]:
+    """IK solutions of ``pose`` that keep the margin, nearest ``near`` first (then the rest by clearance)."""
+    sols = np.asarray(robot.ik(pose, near), float).reshape(-1, int(robot.dof))
+    if clear is None or not len(sols):
+        return list(sols)
+    d = clear(sols, path=False)
+    good = [sols[i] for i in np.flatnonzero(d >= clear.margin)]
+    rest = [sols[i] for i in np.argsort(-d) if d[i] < clear.margin]
+    return good + rest
 
 
 class ArmPlanner:
     """Builds the motion of one arm: tool changes, strokes, travel, parking."""
 
     def __init__(self, robot, name: str, timeline: Timeline, opts: Options, canvas: np.ndarray,
-                 canvas_size_mm: tuple[float, float] | None = None) -> None:
+                 canvas_size_mm: tuple[float, float] | None = None, clear: Clearance | None = None) -> None:
         self.robot = robot
+        self.clear = clear
         self.name = name
         self.tl = timeline
         self.o = opts
@@ -291,20 +368,31 @@ class ArmPlanner:
         return np.asarray(self.robot.fk(np.asarray(q, float)), float)
 
     # --- tool changes -------------------------------------------------------------------------
-    def toolchange(self, dock: np.ndarray, ops: list[tc.ToolOp], pen: str, *, first_to_ready: bool) -> None:
+    def ok(self, q: np.ndarray) -> bool:
+        """Whether joint samples ``q`` keep the safety margin (always, without a collision model)."""
+        return self.clear is None or self.clear.ok(q)
+
+    def toolchange(self, dock: np.ndarray, ops: list[tc.ToolOp], pen: str, *, first_to_ready: bool,
+                   dock_index: int = -1) -> None:
         h = self.o.heights
         if first_to_ready:
             ready = tc.stage_pose(dock, h["ready"])
-            self.clear_ptp(_ik_near(self.robot, ready, self.tl.q_end, f"tool change {pen!r}, ready pose"),
-                           self.tl.region, "toolchange", layer=pen)
+            self.clear_ptp(_ik_near(self.robot, ready, self.tl.q_end, f"tool change {pen!r}, ready pose",
+                                    self.clear), self.tl.region, "toolchange", layer=pen)
+        if self.clear is not None:
+            self.clear.dock = dock_index
         for op in ops:
             if op.kind == "grip":
                 self.tl.gripper.append(GripperEvent(self.tl.t_end, op.command, pen, op.stage))
+                if self.clear is not None:
+                    self.clear.grip(op.command)
                 self.tl.hold(self.o.gripper_s, "toolchange", layer=pen)
                 continue
             poses = tc.line_poses(dock, op.h0, op.h1, self.o.step_m)
             q = follow(self.robot, poses, self.tl.q_end, free_yaw=False, what=f"tool change {pen!r}, {op.stage}")
             self.move_path(q, "toolchange", layer=pen)
+        if self.clear is not None:
+            self.clear.dock = -1
 
     # --- drawing --------------------------------------------------------------------------------
     def verified_pieces(self, q: np.ndarray, poses: np.ndarray) -> list[TimedPath]:
@@ -350,7 +438,7 @@ class ArmPlanner:
     def clear_ptp(self, q1: np.ndarray, region: int, kind: str, *, layer: str | None) -> None:
         """Joint move to ``q1`` that stays clear of the canvas: via a high point when the line dips."""
         tp = ptp(self.tl.q_end, q1, self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale, dt=self.o.dt)
-        if self.min_height(tp.q, region) >= 0.5 * self.o.lift_m:
+        if self.min_height(tp.q, region) >= 0.5 * self.o.lift_m and self.ok(tp.q):
             self.tl.add(tp, kind, layer=layer)
             return
         C = self.canvas[region]
@@ -364,7 +452,8 @@ class ArmPlanner:
             except IKError:
                 continue
             mid = ptp(qa[-1], qb[-1], self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale, dt=self.o.dt)
-            if self.min_height(mid.q, region) >= 0.5 * self.o.lift_m:
+            if self.min_height(mid.q, region) >= 0.5 * self.o.lift_m and self.ok(mid.q) and self.ok(qa) \
+                    and self.ok(qb):
                 qa[0], qb[0] = self.tl.q_end, q1
                 self.move_path(qa, kind, layer=layer)
                 self.tl.add(mid, kind, layer=layer)
@@ -385,14 +474,19 @@ class ArmPlanner:
                 sols = np.asarray(self.robot.ik(hub, seed), float).reshape(-1, int(self.robot.dof))
                 if not len(sols):
                     continue
-                legs = [ptp(self.tl.q_end, sols[0], self.robot, self.o.speed_scale,
-                            accel_scale=self.o.accel_scale, dt=self.o.dt)]
-                legs.append(ptp(sols[0], q1, self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale,
-                                dt=self.o.dt))
-                if all(self.min_height(leg.q, region) >= 0.5 * self.o.lift_m for leg in legs):
-                    for leg in legs:
-                        self.tl.add(leg, kind, layer=layer)
-                    return
+                for sol in sols[:1] if self.clear is None else sols[:4]:
+                    legs = [ptp(self.tl.q_end, sol, self.robot, self.o.speed_scale,
+                                accel_scale=self.o.accel_scale, dt=self.o.dt)]
+                    legs.append(ptp(sol, q1, self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale,
+                                    dt=self.o.dt))
+                    if all(self.min_height(leg.q, region) >= 0.5 * self.o.lift_m and self.ok(leg.q) for leg in legs):
+                        for leg in legs:
+                            self.tl.add(leg, kind, layer=layer)
+                        return
+        if self.clear is not None:
+            # nothing kept the margin: take the direct move and let the collision gate say where it fails
+            self.tl.add(tp, kind, layer=layer)
+            return
         raise IKError(f"arm {self.name}: no joint move between {np.round(a[:3, 3], 3).tolist()} and "
                       f"{np.round(b[:3, 3], 3).tolist()} m keeps the pen off the canvas")
 
@@ -428,11 +522,14 @@ class ArmPlanner:
                                                    self.o.step_m), q_t[-1], free_yaw=True, what="")
                     q_s = follow(self.robot, poses, q_d[-1], free_yaw=True, what="")
                     chain = (q_t, q_d, q_s)
+                    if not (self.ok(q_t) and self.ok(q_s)):
+                        chain = None
                 except IKError:
                     chain = None
             if chain is None:
                 # stroke first (any branch), descent built upwards from it, joint move to its top
-                q_s = follow_any(self.robot, poses, self.tl.q_end, what=f"pen {pen!r}, stroke {sid}")
+                q_s = follow_any(self.robot, poses, self.tl.q_end, what=f"pen {pen!r}, stroke {sid}",
+                                 clear=self.clear)
                 q_s = unwrap_to(q_s, self.tl.q_end, np.asarray(self.robot.lower), np.asarray(self.robot.upper))
                 contact = self.fk(q_s[0])
                 q_up = follow(self.robot, _line(contact, _translate(contact, h * n_up), self.o.step_m), q_s[0],

@@ -31,7 +31,7 @@ import numpy as np
 from tspbot.errors import IKError, ParameterError
 
 from . import toolchange as tc
-from ._job import ArmPlanner, Options, Timeline, _ik_near, _translate, wrap_centre
+from ._job import ArmPlanner, Clearance, Options, Timeline, _ik_near, _translate, follow_any, wrap_centre
 from .trajectory import ArmTrajectory, Event, MotionPlan
 
 __all__ = ["ArmTask", "PenTask", "assign_pens", "plan_motion", "plan_tasks", "tasks_from_placement"]
@@ -55,6 +55,9 @@ class PenTask:
         Seated pen-tip pose of the pen's dock in the arm's base frame (m), z up; None for a fixed tool.
     canvas_mm : list of ndarray, shape (N, 2), optional
         Canvas points (mm) of each stroke.
+    dock_index : int
+        Index of the dock in the cell (its holder and pen may touch the tool during this pen's tool
+        changes); -1 when unknown.
     """
 
     pen: str
@@ -63,6 +66,7 @@ class PenTask:
     regions: list[int] = field(default_factory=list)
     dock: np.ndarray | None = None
     canvas_mm: list[np.ndarray] | None = None
+    dock_index: int = -1
 
     def __post_init__(self) -> None:
         self.strokes = [np.asarray(s, float) for s in self.strokes if len(s)]
@@ -200,7 +204,7 @@ def _options(speed_scale, accel_scale, grid_factor, lift_mm, travel_mm, hop_mm, 
                    float(base_settle_s), float(dt), tc.check_heights(heights), float(path_tol_mm) * 1e-3)
 
 
-def _park_q(task: ArmTask, opts: Options) -> np.ndarray:
+def _park_q(task: ArmTask, opts: Options, clear: Clearance | None = None) -> np.ndarray:
     if task.park_q is not None:
         q = np.asarray(task.park_q, float)
         if q.shape != (int(task.robot.dof),):
@@ -214,13 +218,19 @@ def _park_q(task: ArmTask, opts: Options) -> np.ndarray:
         seed = None
         first = next((p.strokes[0] for p in task.pens if p.strokes), None)
         if first is not None:
+            head = first[: min(len(first), 2000)]
             try:
-                seed = np.asarray(task.robot.follow(first[: min(len(first), 2000)], None, free_yaw=True).q[0])
+                if clear is not None:
+                    # the branch that keeps the most clearance (elbow up over a table), not the one
+                    # with the widest singularity margins
+                    seed = np.asarray(follow_any(task.robot, head, None, what="", clear=clear)[0])
+                else:
+                    seed = np.asarray(task.robot.follow(head, None, free_yaw=True).q[0])
                 seed = wrap_centre(seed, lo, hi)
             except IKError:
                 seed = None
         q = _ik_near(task.robot, tc.stage_pose(docks[0], opts.heights["ready"]), seed,
-                     f"arm {task.arm}: park pose above its first dock")
+                     f"arm {task.arm}: park pose above its first dock", clear)
         return q if seed is not None else wrap_centre(q, lo, hi)
     for p in task.pens:
         if p.strokes:
@@ -233,7 +243,7 @@ def _park_q(task: ArmTask, opts: Options) -> np.ndarray:
                 for T in (s[len(s) // 2], s[0], s[-1]):
                     try:
                         q = _ik_near(task.robot, _translate(T.copy(), (opts.travel_m + extra) * n_up), None,
-                                     f"arm {task.arm}: park pose above the canvas")
+                                     f"arm {task.arm}: park pose above the canvas", clear)
                     except IKError as exc:
                         last = exc
                         continue
@@ -270,6 +280,8 @@ def plan_tasks(
     dt: float = 0.01,
     keep_layer_order: bool = False,
     path_tol_mm: float = 0.05,
+    collision: Any = None,
+    gripper: str = "robotiq-3f",
 ) -> MotionPlan:
     """Plan and time the complete job of one or more arms.
 
@@ -304,6 +316,11 @@ def plan_tasks(
         How far (mm) the pen tip may stray from the planned polyline between waypoints while drawing;
         pieces that stray further are cut at a waypoint (a stop) and timed again. Half the validator's
         default tolerance.
+    collision : tspbot.collision.CollisionModel, optional
+        With it, IK branches, park poses and joint moves are chosen to keep the cell's safety margin
+        from the arm itself and the environment (the collision gate still checks the whole plan).
+    gripper : str
+        The cell's gripper (``"fixed"``: the pen is always held), for the collision bodies.
 
     Returns
     -------
@@ -343,17 +360,31 @@ def plan_tasks(
     tls: dict[str, Timeline] = {}
     planners: dict[str, ArmPlanner] = {}
     parks: dict[str, np.ndarray] = {}
+    clears: dict[str, Clearance | None] = {}
     for t in tasks:
-        parks[t.arm] = _park_q(t, opts)
+        clears[t.arm] = None
+        if collision is not None and t.arm in collision.arms:
+            clears[t.arm] = Clearance(collision, t.robot, t.arm, t.base_poses[0], gripper=gripper)
+        parks[t.arm] = _park_q(t, opts, clears[t.arm])
         tls[t.arm] = Timeline(parks[t.arm], 0)
-        planners[t.arm] = ArmPlanner(t.robot, t.arm, tls[t.arm], opts, t.canvas_in_base, canvas_size_mm)
+        planners[t.arm] = ArmPlanner(t.robot, t.arm, tls[t.arm], opts, t.canvas_in_base, canvas_size_mm,
+                                     clears[t.arm])
     clock = 0.0
     tool_changes = pauses = base_moves = 0
+    # Interlocks (two arms): an arm leaves its park pose only after the other has signalled that it is
+    # back at its own; the hold before that is a "wait" (the programs wait on the signal, not the clock).
+    passed: dict[str, int] = {a: 0 for a in names}
     for k, (arm, pen) in enumerate(order):
         tl, pl, p = tls[arm], planners[arm], pen_of[(arm, pen)]
-        tl.hold(clock - tl.t_end, "park", layer=None, account=False)
+        other = next((a for a in names if a != arm), None) if len(names) == 2 else None
+        run_start = k == 0 or order[k - 1][0] != arm
+        if run_start and other is not None and k > 0:
+            tl.hold(clock - tl.t_end, "wait", layer=None, account=False)
+            passed[arm] = tl.sync(other, passed[other], f"{other} back at its park pose; start {pen}")
+        else:
+            tl.hold(clock - tl.t_end, "park", layer=None, account=False)
         if p.dock is not None:
-            pl.toolchange(p.dock, tc.pick_ops(opts.heights), pen, first_to_ready=True)
+            pl.toolchange(p.dock, tc.pick_ops(opts.heights), pen, first_to_ready=True, dock_index=p.dock_index)
             tool_changes += 1
         else:
             tl.events.append(Event(tl.t_end, tl.t_end + opts.pause_s, "pause", f"change pen to {pen}", tl.region))
@@ -377,10 +408,12 @@ def plan_tasks(
             pl.draw_strokes(groups[r], pen, r, from_far=far)
             far = False
         if p.dock is not None:
-            pl.toolchange(p.dock, tc.place_ops(opts.heights), pen, first_to_ready=True)
+            pl.toolchange(p.dock, tc.place_ops(opts.heights), pen, first_to_ready=True, dock_index=p.dock_index)
         last_of_arm = k + 1 == len(order) or order[k + 1][0] != arm
         if last_of_arm:
             pl.clear_ptp(parks[arm], tl.region, "park", layer=None)
+            if other is not None:
+                passed[arm] = tl.sync(other, 0, f"at the park pose after {pen}: {other} may go")
         clock = tl.t_end
     arms: dict[str, ArmTrajectory] = {}
     drawing_s: dict[str, float] = {}
@@ -400,9 +433,11 @@ def plan_tasks(
             base_pose_index=base, base_poses=t.base_poses, canvas_in_base=t.canvas_in_base,
             canvas_size_mm=None if canvas_size_mm is None else (float(canvas_size_mm[0]), float(canvas_size_mm[1])),
             planned=planners[t.arm].planned, speed_scale=opts.speed_scale,
-            accel_scale=opts.accel_scale)
+            accel_scale=opts.accel_scale, docks={p.pen: p.dock_index for p in t.pens if p.dock_index >= 0},
+            syncs=list(tl.syncs))
     drawing_min = {p: drawing_s.get(p, 0.0) / 60.0 for p in layer_order if p in drawing_s}
     stats = {"seconds": time.process_time() - start, "tool_changes": tool_changes, "pauses": pauses,
+             "sync_points": int(sum(len(tl.syncs) for tl in tls.values())),
              "base_moves": base_moves, "samples": n_samples,
              "strokes": int(sum(pl.n_strokes for pl in planners.values()))}
     return MotionPlan(arms=arms, order=order, drawing_min=drawing_min, other_min=other_s / 60.0,
@@ -430,11 +465,17 @@ def tasks_from_placement(placement, cell) -> tuple[list[ArmTask], list[str], tup
         pens = []
         for pw in aw.pens:
             layer_of[pw.pen.name] = pw.layer
+            dock_index = -1
+            if pw.dock_pose is not None:
+                world = np.asarray(aw.base) @ np.asarray(pw.dock_pose)
+                for k, d in enumerate(cell.docks):
+                    if d.arm == aw.name and np.allclose(np.asarray(d.pose), world, atol=1e-6):
+                        dock_index = k
             pens.append(PenTask(
                 pen=pw.pen.name, layer=pw.layer, strokes=[s.poses for s in pw.strokes],
                 regions=[int(s.region) for s in pw.strokes],
                 dock=None if pw.dock_pose is None or cell.tool.gripper == "fixed" else np.asarray(pw.dock_pose),
-                canvas_mm=[s.canvas_mm for s in pw.strokes]))
+                canvas_mm=[s.canvas_mm for s in pw.strokes], dock_index=dock_index))
         tasks.append(ArmTask(arm=aw.name, robot=robot, pens=pens, canvas_in_base=np.stack(aw.canvas_in_base),
                              base_poses=np.stack(aw.region_bases)))
     order = sorted(layer_of, key=layer_of.get)
@@ -462,6 +503,8 @@ def plan_motion(placement, cell, *, speed_scale: float | None = None, **options:
     -------
     MotionPlan
     """
+    from tspbot.collision import collision_model
+
     tasks, order, size = tasks_from_placement(placement, cell)
     g = cell.dock_geometry
     kw: dict[str, Any] = {
@@ -471,6 +514,8 @@ def plan_motion(placement, cell, *, speed_scale: float | None = None, **options:
     }
     if cell.mobile_base is not None:
         kw["base_speed_m_s"] = float(cell.mobile_base.vmax_m_s)
+    kw["collision"] = collision_model(cell, {t.arm: t.robot for t in tasks})
+    kw["gripper"] = cell.tool.gripper
     kw.update(options)
     s = float(cell.speed_scale) if speed_scale is None else float(speed_scale)
     return plan_tasks(tasks, layer_order=order, canvas_size_mm=size, speed_scale=s, **kw)

@@ -14,10 +14,10 @@ from scipy.interpolate import CubicHermiteSpline
 
 from tspbot.errors import ParameterError
 
-__all__ = ["SEGMENT_KINDS", "ArmTrajectory", "Event", "GripperEvent", "MotionPlan", "Segment"]
+__all__ = ["SEGMENT_KINDS", "ArmTrajectory", "Event", "GripperEvent", "MotionPlan", "Segment", "SyncPoint"]
 
 #: Kinds of trajectory segment.
-SEGMENT_KINDS = ("draw", "travel", "approach", "lift", "toolchange", "park", "base_move", "pause")
+SEGMENT_KINDS = ("draw", "travel", "approach", "lift", "toolchange", "park", "base_move", "pause", "wait")
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,23 @@ class Event:
     region: int = 0
 
 
+@dataclass(frozen=True)
+class SyncPoint:
+    """An interlock between two arms at a rest point of this arm's trajectory.
+
+    Before going on at time ``t`` (s, nominal) from sample ``i``, the arm waits until ``other`` has
+    passed ``wait_for`` of its own sync points, then counts this one (``index``, from 1) as passed and
+    says so to ``other``. ``t`` is when the nominal plan gets there; a late arm simply waits longer.
+    """
+
+    t: float
+    i: int
+    index: int
+    other: str
+    wait_for: int
+    reason: str = ""
+
+
 @dataclass(eq=False)
 class ArmTrajectory:
     """Everything one arm does, sampled.
@@ -111,6 +128,11 @@ class ArmTrajectory:
         Pen-tip path of each stroke as planned (m, in the base frame of its region).
     speed_scale, accel_scale : float
         Fractions of the joint velocity and acceleration limits the trajectory was planned for.
+    docks : dict of str to int
+        Per pen, the index of the cell dock this arm picks it from (tool-change contacts are allowed
+        with that dock only).
+    syncs : list of SyncPoint
+        Where this arm waits for the other arm and signals it (dual-arm interlocks), in time order.
     """
 
     arm: str
@@ -130,6 +152,8 @@ class ArmTrajectory:
     planned: list[np.ndarray] = field(default_factory=list)
     speed_scale: float = 0.2
     accel_scale: float = 1.0
+    docks: dict[str, int] = field(default_factory=dict)
+    syncs: list[SyncPoint] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if self.base_pose_index is None:

@@ -13,7 +13,9 @@ Checks, per arm, on the trajectory's own samples:
   planned curve of its stroke;
 - **contact**: outside pen-down segments the pen tip is never at or below the canvas surface (within
   ``tolerance_mm``) over the canvas; approach and lift segments, which end at contact, may come down to
-  the surface but not below it.
+  the surface but not below it;
+- **collision** (given the ``cell``): every link, tool and pen keeps the cell's safety margin from the
+  arm itself, the other arms and the environment over the whole timeline (:mod:`tspbot.collision`).
 """
 
 from __future__ import annotations
@@ -48,12 +50,16 @@ class ValidationReport:
         One line per violated check, saying where (arm, time, sample, joint, value vs limit).
     tolerances : dict
         The tolerances used.
+    collision : dict or None
+        :meth:`tspbot.collision.CollisionReport.to_dict` when the cell was given: per pair class the
+        minimum distance and where it occurs.
     """
 
     ok: bool
     arms: dict[str, dict[str, Any]] = field(default_factory=dict)
     violations: list[str] = field(default_factory=list)
     tolerances: dict[str, float] = field(default_factory=dict)
+    collision: dict[str, Any] | None = None
 
 
 def polyline_distance(points: np.ndarray, curve: np.ndarray, *, k: int = 4) -> np.ndarray:
@@ -259,6 +265,8 @@ def validate(
     limit_tol: float = 0.05,
     max_step_rad: float = 0.05,
     raise_on_error: bool = True,
+    cell: Any = None,
+    collision_model: Any = None,
 ) -> ValidationReport:
     """Check a motion plan; raise :class:`~tspbot.errors.ValidationError` saying where it fails.
 
@@ -278,6 +286,10 @@ def validate(
         Largest joint change between consecutive samples (rad).
     raise_on_error : bool
         Raise on any violation (default); otherwise return the report with ``ok=False``.
+    cell : tspbot.cell.Cell, optional
+        Also run the collision gate in this cell (its ``safety_margin_mm``).
+    collision_model : tspbot.collision.CollisionModel, optional
+        The cell's collision model, if already built.
 
     Returns
     -------
@@ -299,6 +311,14 @@ def validate(
         info, errs = _check_arm(arm, robot, curves, tolerance_mm, limit_tol, max_step_rad)
         rep.arms[name] = info
         rep.violations += errs
+    if cell is not None:
+        from tspbot.collision import check_plan
+
+        robots_map = {name: _robot_for(robots, name) for name in plan.arms}
+        coll = check_plan(plan, cell, robots_map, model=collision_model)
+        rep.collision = coll.to_dict()
+        rep.tolerances["safety_margin_mm"] = coll.margin_mm
+        rep.violations += ["collision " + v for v in coll.violations]
     rep.ok = not rep.violations
     if not rep.ok and raise_on_error:
         more = f" (and {len(rep.violations) - 3} more)" if len(rep.violations) > 3 else ""
