@@ -35,3 +35,4 @@ class ArmTraj:
     pen: np.ndarray
     segments: list = field(default_factory=list)
     gripper: list = field(default_factory=list)
+    syncs: list = field(default_factory=list)  # SyncPoint-shaped (t, index, other, wait_for, ...)

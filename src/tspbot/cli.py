@@ -286,8 +286,11 @@ def _plan_cmd_impl(drawing_dir: Path, cell: str, out_dir: Path, *, speed: float,
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), required=True)
 @click.option("--speed", type=float, default=0.2, show_default=True,
               help="Share of the maximum joint speed (the paper drew at 0.2).")
-@click.option("--mode", type=click.Choice(["shared", "split"]), default="shared", show_default=True,
-              help="Two arms: a canvas inside both reaches (the paper), or split between their reaches.")
+@click.option("--mode", type=click.Choice(["shared", "split", "concurrent"]), default="shared",
+              show_default=True,
+              help="Two arms: one at a time on a canvas inside both reaches (the paper), one at a time on "
+                   "a canvas split between their reaches, or both drawing at once (each its side of the "
+                   "canvas, every pen from its own docks, waiting only where they would come too close).")
 @click.option("--canvas", "canvas", default="drawing", show_default=True,
               help="Physical canvas: 'drawing' (the drawing's own size), 'max' (the largest the cell "
                    "reaches, same aspect) or a size such as 400x300mm.")

@@ -545,8 +545,9 @@ def plan_drawing(
         A preset name (``dual-ur5e``, ``mobile-iiwa``), a cell TOML path or a loaded cell.
     speed_scale : float
         Share of each joint's maximum speed (the paper drew at 0.2).
-    mode : {"shared", "split"}
-        Dual-arm canvas: inside both arms' reach (the paper) or split between them.
+    mode : {"shared", "split", "concurrent"}
+        Dual-arm canvas: inside both arms' reach (the paper), split between them, or both arms
+        drawing at once (see :func:`tspbot.cell.place` and :func:`tspbot.motion.coordinate.coordinate`).
     canvas : "drawing", "max" or (w, h) mm
         Physical canvas size: the drawing's own size (default), the largest canvas of the drawing's
         aspect that the cell reaches (``"max"``; mobile cells: the drawing's size), or a given size.

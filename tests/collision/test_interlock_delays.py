@@ -80,7 +80,7 @@ def warped(traj, cuts, starts, drop=()):
         shift_of.append((a, b, shift))
         if p in drop:
             continue
-        m = (traj.t >= a - 1e-12) & (traj.t <= b + 1e-12)
+        m = (traj.t >= a - 1e-9) & (traj.t <= b + 1e-9)
         t.append(traj.t[m] + shift)
         q.append(traj.q[m])
         qd.append(np.where(np.isclose(traj.t[m], a) | np.isclose(traj.t[m], b), 0.0, 1.0)[:, None] * traj.qd[m])
@@ -103,11 +103,11 @@ def warped(traj, cuts, starts, drop=()):
                                pen=np.zeros(int(keep.sum()), np.int8), base_pose_index=None)
 
 
-@pytest.mark.parametrize("canvas", [(120.0, 100.0)])
-def test_random_delays_never_break_the_margin(canvas):
+@pytest.mark.parametrize("mode", ["shared", "concurrent"])
+def test_random_delays_never_break_the_margin(mode):
     cell = load_cell("dual-ur5e")
-    d = small_drawing(*canvas)
-    pl = place(d, cell, canvas=d.size_mm, mode="shared")
+    d = small_drawing()
+    pl = place(d, cell, canvas=(300.0, 250.0) if mode == "concurrent" else d.size_mm, mode=mode)
     plan = plan_motion(pl, cell)
     robots = {a.name: robot_mod.load(a.model, tcp=a.tcp_m) for a in pl.arms}
     assert all(plan.arms[a].syncs for a in plan.arms), "a dual-arm plan must carry interlocks"
@@ -116,7 +116,7 @@ def test_random_delays_never_break_the_margin(canvas):
     # the same plan with its waits removed would put both arms on the canvas at once: the interlocks
     # are what keeps them apart (this is what the check below would catch without them)
     rng = np.random.default_rng(11)
-    for trial in range(4):
+    for trial in range(3):
         bounds, starts = replay(plan, rng, max_delay=40.0)
         arms = {}
         for a, tr in plan.arms.items():

@@ -228,11 +228,13 @@ def sample_stroke(stroke: Stroke, step_mm: float, *, max_turn_rad: float = MAX_T
     return _densify(np.asarray(stroke.polyline(), dtype=np.float64), step_mm)
 
 
-def _dock_for(cell: Cell, layer: int, pen: Pen) -> PenDock | None:
-    for d in cell.docks:
+def _dock_for(cell: Cell, layer: int, pen: Pen, arm: str | None = None) -> PenDock | None:
+    """The dock of a pen (by name, then by layer slot); with ``arm``, only that arm's docks."""
+    docks = [d for d in cell.docks if arm is None or d.arm == arm]
+    for d in docks:
         if isinstance(d.pen, str) and d.pen == pen.name:
             return d
-    for d in cell.docks:
+    for d in docks:
         if isinstance(d.pen, int) and d.pen == layer:
             return d
     return None
@@ -268,6 +270,10 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
         dock (else round robin), as in the paper. ``"split"``: the canvas may use the union of the
         reaches; each stroke goes to its pen's arm where that arm reaches it and is handed over to
         another arm where it does not (cut at a point both reach when there is one).
+        ``"concurrent"`` (two arms, drawing at once): the canvas may use the union of the reaches;
+        every pen is drawn by both arms, each on its side of a vertical line across the canvas that
+        shares the pen-down length equally (strokes are cut exactly on it), with the pen from its own
+        dock where it has one.
     step_mm : float
         Sampling step along the strokes on the canvas (mm): consecutive poses are at most about this
         far apart (Bézier chains are sampled by arc length, straight segments subdivided).
@@ -289,8 +295,11 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
     ReachabilityError
         The requested canvas, or a pose on it, is out of reach; the message gives the largest canvas.
     """
-    if mode not in ("shared", "split"):
-        raise ParameterError(f"mode must be 'shared' or 'split', got {mode!r}")
+    if mode not in MODES:
+        raise ParameterError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if mode == "concurrent" and (len(cell.robots) != 2 or cell.is_mobile):
+        raise ParameterError(f"mode 'concurrent' needs a cell with two fixed arms; {cell.name} has "
+                             f"{len(cell.robots)} arm(s){' on a mobile base' if cell.is_mobile else ''}")
     if not np.isfinite(step_mm) or step_mm <= 0:
         raise ParameterError(f"step_mm must be a positive number of mm, got {step_mm!r}")
     dw, dh = drawing.size_mm
@@ -324,7 +333,8 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
                               origin_mm=rm.origin_mm)
         area = rm.area_m2()
     else:
-        info = drawable_canvas(cell, mode=mode, resolution_m=resolution_m, margin_mm=margin, reach=reach)
+        reach_mode = "split" if mode == "concurrent" else mode
+        info = drawable_canvas(cell, mode=reach_mode, resolution_m=resolution_m, margin_mm=margin, reach=reach)
         rm = info["reach"]
         m = rm.mask if mode == "shared" else rm.union
         best = info["rect"]
@@ -372,7 +382,7 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
     def penwork(arm: str, li: int, pen: Pen) -> PenWork:
         key = (arm, li)
         if key not in pen_of:
-            dock = _dock_for(cell, li, pen)
+            dock = _dock_for(cell, li, pen, arm if mode == "concurrent" else None)
             if dock is not None and dock.arm != arm:
                 stats["pens_duplicated"].append({"pen": pen.name, "arm": arm})
                 dock = None
@@ -381,17 +391,36 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
             works[arm].pens.append(pen_of[key])
         return pen_of[key]
 
+    all_polys = [[off + scale * sample_stroke(s, step_mm / scale if scale > 0 else step_mm)
+                  for s in layer.strokes] for layer in drawing.layers]
+    if mode == "concurrent":
+        # the arm whose base lies further to the canvas's left (canvas x) takes the left side
+        cx = {r.name: float(np.dot(r.base[:3, 3] - cell.canvas.pose[:3, 3], cell.canvas.pose[:3, 0]))
+              for r in arms}
+        sides = sorted(names, key=cx.get)
+        split_at = [_balanced_split([p]) for p in all_polys]  # per pen: both arms finish it together
+        stats["split_x_mm"] = [float(x) for x in split_at]
     for li, layer in enumerate(drawing.layers):
         dock = _dock_for(cell, li, layer.pen)
         home = dock.arm if dock is not None and dock.arm in names else names[li % len(names)]
-        polys = [off + scale * sample_stroke(s, step_mm / scale if scale > 0 else step_mm)
-                 for s in layer.strokes]
+        polys = all_polys[li]
         pieces = clip_strokes_to_regions(polys, regions)
         for si, plist in enumerate(pieces):
             for k, (reg, pts) in enumerate(plist):
                 if mode == "split" and len(names) > 1 and not mobile:
                     assigned = _split_between_arms(pts, home, names, works, robots, stats,
                                                    cell.reach_options, lift_m=cell.travel_mm * 1e-3)
+                elif mode == "concurrent":
+                    assigned = _split_at_x(pts, split_at[li], sides)
+                    stats["handovers"] += len(assigned) - 1
+                    # and where each side's run crosses the edge of the band along the line, so
+                    # that a stroke lies either near the other arm's side or clear of it
+                    more = []
+                    for arm_i, (arm, run) in enumerate(assigned):
+                        side = sides.index(arm)
+                        edge = split_at[li] + (CONCURRENT_NEAR_MM if side == 1 else -CONCURRENT_NEAR_MM)
+                        more += [(arm, r) for _lab, r in _split_at_x(run, edge, ["a", "b"])]
+                    assigned = more
                 else:
                     assigned = [(home, pts)]
                 for arm, q in assigned:
@@ -399,6 +428,10 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
                     penwork(arm, li, layer.pen).strokes.append(
                         PlacedStroke(poses, q, reg, li, si, k))
                     stats["pieces"] += 1
+    if mode == "concurrent":
+        for arm_i, arm in enumerate(sides):
+            for pw in works[arm].pens:
+                pw.strokes = _zone_order(pw.strokes, split_at[pw.layer], near_first=arm_i == 0)
     # Every pose must pass the robot's own check (the grid only samples cell centres).
     n_poses = 0
     for w in works.values():
@@ -429,6 +462,66 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
     }
     return Placement(cell.name, mode, target, float(scale), regions, list(works.values()),
                      cell.lift_mm, cell.travel_mm, float(step_mm), report)
+
+
+MODES = ("shared", "split", "concurrent")
+
+
+def _balanced_split(polys: list[list[np.ndarray]]) -> float:
+    """Canvas x (mm) with half of all pen-down length on either side (segments by their midpoints)."""
+    xs, ws = [], []
+    for layer in polys:
+        for p in layer:
+            if len(p) > 1:
+                xs.append(0.5 * (p[1:, 0] + p[:-1, 0]))
+                ws.append(np.hypot(*np.diff(p, axis=0).T))
+    if not xs:
+        return 0.0
+    x, w = np.concatenate(xs), np.concatenate(ws)
+    o = np.argsort(x, kind="stable")
+    c = np.cumsum(w[o])
+    return float(x[o][min(int(np.searchsorted(c, 0.5 * c[-1])), len(x) - 1)])
+
+
+#: Width (mm) of the band along the split line in which one arm's gripper can reach the other's:
+#: two Robotiq 3F palms (140 mm across) plus the 10 mm margin plus room for the motion bound.
+CONCURRENT_NEAR_MM = 200.0
+
+
+def _zone_order(strokes: list[PlacedStroke], split_x: float, *, near_first: bool) -> list[PlacedStroke]:
+    """Strokes near the split line (within :data:`CONCURRENT_NEAR_MM`) first or last, in drawing order.
+
+    The left arm draws its near strokes first while the right arm draws its far ones, then the other
+    way round: an arm near the line then always has the other arm at least the band's width away.
+    """
+    near = [s for s in strokes if np.abs(s.canvas_mm.mean(axis=0)[0] - split_x) < CONCURRENT_NEAR_MM]
+    far = [s for s in strokes if np.abs(s.canvas_mm.mean(axis=0)[0] - split_x) >= CONCURRENT_NEAR_MM]
+    return near + far if near_first else far + near
+
+
+def _split_at_x(pts: np.ndarray, split_x: float, sides: list[str]) -> list[tuple[str, np.ndarray]]:
+    """Cut a canvas polyline where it crosses ``x = split_x``: runs left of it go to ``sides[0]``.
+
+    The crossing point ends one run and starts the next, so the two arms' lines meet exactly.
+    """
+    right = pts[:, 0] >= split_x
+    if right.all() or not right.any():
+        return [(sides[int(right[0])], pts)]
+    out: list[tuple[str, np.ndarray]] = []
+    start, start_pt = 0, pts[0]
+    for i in np.flatnonzero(right[1:] != right[:-1]):  # a crossing between samples i and i + 1
+        a, b = pts[i], pts[i + 1]
+        cross = a + (split_x - a[0]) / (b[0] - a[0]) * (b - a)
+        out.append((sides[int(right[i])], np.vstack([start_pt[None], pts[start + 1: i + 1], cross[None]])))
+        start, start_pt = i, cross
+    out.append((sides[int(right[-1])], np.vstack([start_pt[None], pts[start + 1:]])))
+    clean = []
+    for arm, run in out:
+        keep = np.concatenate([[True], np.hypot(*np.diff(run, axis=0).T) > 1e-9])
+        run = run[keep]
+        if len(run) >= 2:
+            clean.append((arm, run))
+    return clean
 
 
 def _rect_probe(r: Rect, res: float) -> np.ndarray:

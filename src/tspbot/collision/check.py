@@ -195,11 +195,14 @@ def arm_timeline(traj: Any, robot: Any, bodies: ArmBodies, model: CollisionModel
     # tool changes: which dock (the one of the segment's pen, of this arm)
     context = np.full(len(t), -1, np.int64)
     docks = getattr(traj, "docks", {}) or {}
+    ctx = -1
     for k, s in enumerate(traj.segments):
         if s.kind == "toolchange" and s.layer is not None:
-            di = docks.get(s.layer, _dock_index(cell_docks, traj.arm, s.layer))
-            if di >= 0:
-                context[seg_idx == k] = di
+            ctx = docks.get(s.layer, _dock_index(cell_docks, traj.arm, s.layer))
+        elif s.kind != "wait":  # a wait inside a tool change stays where it is, gripper and all
+            ctx = -1
+        if ctx >= 0:
+            context[seg_idx == k] = ctx
     return ArmTimeline(traj.arm, bodies, t, pts, infl, context, local_pts)
 
 

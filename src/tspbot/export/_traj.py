@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from tspbot.errors import ParameterError, ValidationError
+from tspbot.errors import InputError, ParameterError, ValidationError
 from tspbot.export import _plan
 
 UR_JOINTS = (
@@ -40,6 +40,8 @@ class Track:
     qd: np.ndarray | None = None  # (T, dof) rad/s when the plan has them
     segments: list[dict[str, Any]] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
+    # dual-arm interlocks: t (s), index, other, wait_for, reason; by time, not by sample index
+    syncs: list[dict[str, Any]] = field(default_factory=list)
 
 
 def _model_name(traj: Any) -> str:
@@ -63,6 +65,27 @@ def _seg_dict(seg: Any, t: np.ndarray) -> dict[str, Any]:
     if p is not None:
         d["pen"] = p if isinstance(p, (int, str)) else str(p)
     return d
+
+
+def _sync_dict(sp: Any) -> dict[str, Any]:
+    """A sync point (``tspbot.motion.SyncPoint`` or any object of that shape) as a plain dict.
+
+    The sample index ``i`` is left out: it refers to the planner's samples, and the exporters
+    resample, so the time ``t`` places the sync point.
+    """
+    d = _plan._as_dict(sp)
+    try:
+        return {
+            "t": float(d["t"]),
+            "index": int(d["index"]),
+            "other": str(d.get("other", "") or ""),
+            "wait_for": int(d.get("wait_for", 0) or 0),
+            "reason": str(d.get("reason", "") or ""),
+        }
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(
+            f"sync point {sp!r} needs a time t, an integer index and an integer wait_for"
+        ) from exc
 
 
 def track(traj: Any) -> Track:
@@ -101,6 +124,7 @@ def track(traj: Any) -> Track:
         qd,
         segs,
         _plan.gripper_events(traj),
+        [_sync_dict(sp) for sp in (getattr(traj, "syncs", None) or [])],
     )
 
 
@@ -128,6 +152,8 @@ def prepare(traj: Any, dt: float | None) -> Track:
         return tr
     if hasattr(traj, "resample") and callable(traj.resample):
         rs = track(traj.resample(dt))
+        if tr.syncs and not rs.syncs:  # a resample() that drops them must not lose interlocks
+            rs.syncs = [dict(sp) for sp in tr.syncs]
         return rs
     return resample(tr, dt)
 
@@ -161,6 +187,7 @@ def resample(tr: Track, dt: float) -> Track:
         qdn,
         [dict(s) for s in tr.segments],
         [dict(e) for e in tr.events],
+        [dict(sp) for sp in tr.syncs],
     )
     for s in out.segments:
         s["i0"] = int(np.searchsorted(tn, s["t0"] - 1e-9))

@@ -7,6 +7,12 @@ run of equal targets held) at a fixed step ``dt`` (the trajectory is resampled o
 that grid), split into sub-functions of ``chunk`` commands so that no function body grows huge. Gripper
 events (the Robotiq 3F pen-change stages) are inserted at their time, as a blocking ``popup`` for the
 operator, a line sent over a socket to a gripper bridge, or a comment only.
+
+Dual-arm plans synchronise on events, not on time: at each sync point of its trajectory an arm
+stops, waits until the other arm has passed a given number of its own sync points, then counts this
+one as passed. The count goes from controller to controller over digital I/O wired between them
+(this arm's DO0..DO7 to the other's DI0..DI7), mod 256 in Gray code so that a reader never sees a
+half-changed number; ``write_urscript`` also writes ``interlocks.txt`` with the table and wiring.
 """
 
 from __future__ import annotations
@@ -23,9 +29,44 @@ from tspbot.export import _plan
 from tspbot.export._numfmt import compact
 from tspbot.export._traj import Track, check_limits, prepare, reorder_ur, track, uniform_dt
 
-__all__ = ["program_name", "trajectory_to_urscript", "write_urscript"]
+__all__ = [
+    "count_reached",
+    "gray",
+    "gray_decode",
+    "program_name",
+    "trajectory_to_urscript",
+    "write_urscript",
+]
 
 GRIPPER_MODES = ("popup", "socket", "comment")
+INTERLOCK_MODES = ("io", "none")
+
+
+def gray(n: int) -> int:
+    """The 8-bit Gray code of ``n mod 256``: what ``tspbot_signal(n)`` puts on DO0..DO7 (bit b: DOb).
+
+    Consecutive counts differ in one bit, so while the outputs change one at a time a reader sees
+    the old count or the new one, never a third.
+    """
+    m = int(n) % 256
+    return m ^ (m >> 1)
+
+
+def gray_decode(g: int) -> int:
+    """The count 0..255 whose 8-bit Gray code is ``g`` (what ``tspbot_count()`` reads on DI0..DI7)."""
+    g, c = int(g) & 0xFF, 0
+    while g:
+        c ^= g
+        g >>= 1
+    return c
+
+
+def count_reached(c: int, k: int) -> bool:
+    """Whether a count ``c`` read mod 256 is at or past ``k``, given that leads stay below 128.
+
+    This is ``tspbot_wait_for(k)``'s test: it goes on when ``(c - k) mod 256 < 128``.
+    """
+    return (int(c) - int(k)) % 256 < 128
 
 
 def program_name(arm: str) -> str:
@@ -90,6 +131,7 @@ def trajectory_to_urscript(
     move_accel: float = 0.8,
     decimals: int = 5,
     check: bool = True,
+    interlock: str = "io",
 ) -> str:
     """The URScript program of one UR arm's joint trajectory.
 
@@ -116,6 +158,13 @@ def trajectory_to_urscript(
         Digits of the joint values (rad); 5 is 10 µm at 1 m from the joint.
     check : bool
         Check joint limits and speeds first (raises :class:`~tspbot.errors.ValidationError`).
+    interlock : {"io", "none"}
+        How the trajectory's sync points (``traj.syncs``, dual-arm interlocks) are kept: ``"io"``
+        over digital I/O wired between the two controllers (see the module docstring); ``"none"``
+        for trajectories without sync points only (a :class:`~tspbot.errors.ParameterError`
+        otherwise, since dropping interlocks would let the arms collide). The streamed samples of
+        a ``"wait"`` segment that ends at a sync point with something to wait for are left out but
+        for a short settle of ``lookahead_time``: the arm waits for the event instead of the time.
 
     Returns
     -------
@@ -132,7 +181,17 @@ def trajectory_to_urscript(
         raise ParameterError(f"chunk must be a positive integer, got {chunk!r}")
     if not isinstance(decimals, int) or not 3 <= decimals <= 9:
         raise ParameterError(f"decimals must be an integer in 3..9, got {decimals!r}")
+    if interlock not in INTERLOCK_MODES:
+        raise ParameterError(
+            f"interlock must be one of {', '.join(INTERLOCK_MODES)}, got {interlock!r}"
+        )
     tr = track(traj)
+    if tr.syncs and interlock == "none":
+        raise ParameterError(
+            f"arm {tr.arm}: the trajectory has {len(tr.syncs)} sync points (a dual-arm plan with "
+            'interlocks): it needs interlock="io"; interlock="none" would drop them'
+        )
+    _check_syncs(tr)
     if tr.q.shape[1] != 6:
         raise InputError(
             f"arm {tr.arm}: URScript needs a 6-joint UR trajectory, got {tr.q.shape[1]} joints"
@@ -156,6 +215,152 @@ def trajectory_to_urscript(
         move_accel,
         decimals,
     )
+
+
+def _check_syncs(tr: Track) -> None:
+    """Raise :class:`InputError` unless the sync points count 1, 2, ... in time order, one peer."""
+    if not tr.syncs:
+        return
+    others = sorted({sp["other"] for sp in tr.syncs})
+    if len(others) != 1 or not others[0] or others[0] == tr.arm:
+        raise InputError(
+            f"arm {tr.arm}: its sync points name the other arms {others}; the digital I/O "
+            "interlock links this arm with exactly one other arm"
+        )
+    for j, sp in enumerate(tr.syncs, 1):
+        if sp["index"] != j:
+            raise InputError(
+                f"arm {tr.arm}: sync points must count 1, 2, 3, ... in time order; number {j} "
+                f"has index {sp['index']}"
+            )
+        if sp["wait_for"] < 0 or not np.isfinite(sp["t"]):
+            raise InputError(f"arm {tr.arm}: sync point {j} has wait_for < 0 or no finite time")
+        if j > 1 and sp["t"] < tr.syncs[j - 2]["t"]:
+            raise InputError(f"arm {tr.arm}: sync point {j} comes before sync point {j - 1}")
+
+
+def _sync_samples(
+    tr: Track, rows: list[str], dt: float, la: float
+) -> tuple[np.ndarray, dict[int, list[dict[str, Any]]]]:
+    """Which samples to stream, and after which sample each sync point goes.
+
+    A sync point goes after the last sample at or before its time: the arm is at rest there and
+    has started nothing of what must wait. The rest samples of a ``"wait"`` segment ending at a sync
+    point that waits are not streamed (the event replaces the nominal wait), except the last
+    ``ceil(lookahead_time / dt)``: ``servoj`` lags its targets by about the look-ahead, and the arm
+    should have settled on the rest pose before the stream stops.
+    """
+    n = len(tr.t)
+    keep = np.ones(n, bool)
+    after: dict[int, list[dict[str, Any]]] = {}
+    eps = 1e-6 * dt + 1e-9
+    settle = max(1, int(np.ceil(la / dt - 1e-9)))
+    prev = -1
+    for sp in tr.syncs:
+        k = int(np.clip(np.searchsorted(tr.t, sp["t"] + eps, side="right") - 1, 0, n - 1))
+        after.setdefault(k, []).append(sp)
+        if sp["wait_for"] > 0:
+            for s in tr.segments:
+                if not (
+                    s["kind"] == "wait"
+                    and s["t0"] <= sp["t"] + eps
+                    and abs(s["t1"] - sp["t"]) <= dt + eps
+                ):
+                    continue
+                lo, p = max(s["i0"], prev + 1), k
+                while p > lo and rows[p - 1] == rows[k]:  # only samples at the rest pose itself
+                    p -= 1
+                stop = k - settle + 1
+                if stop > p:
+                    keep[p:stop] = False
+        prev = k
+    return keep, after
+
+
+def _sync_lines(sp: dict[str, Any], indent: str) -> list[str]:
+    reason = _clean(sp["reason"], 80)
+    lines = [
+        f"{indent}# sync {sp['index']}: wait for {_clean(sp['other'], 40)} >= {sp['wait_for']}"
+        + (f" ({reason})" if reason else "")
+    ]
+    if sp["wait_for"] > 0:
+        lines.append(f"{indent}tspbot_wait_for({sp['wait_for']})")
+    lines.append(f"{indent}tspbot_signal({sp['index']})")
+    return lines
+
+
+def _interlock_head(tr: Track, name: str) -> list[str]:
+    """Header comments and helper functions of a program with sync points."""
+    other = _clean(tr.syncs[0]["other"], 40)
+    return [
+        f"  # interlock: {len(tr.syncs)} sync points with arm {other}, over digital I/O",
+        "  #   (events, no timing between the arms): this arm's DO0-7 -> the other's DI0-7,",
+        "  #   the other's DO0-7 -> this arm's DI0-7, 0 V joined. DO0-7 carry the count of",
+        "  #   sync points this arm has passed, mod 256 in Gray code (one bit changes per",
+        "  #   count). Assumes the planner keeps either arm's lead below 128 sync points.",
+        "  # operator: before starting, reset DO0-7 of both controllers to off (each program",
+        "  #   also does it when it starts), then start both programs.",
+        "  def tspbot_bit(n, d):",
+        "    # the bit of value d (a power of 2) of n >= 0; with floor, int and float division",
+        "    # give the same",
+        "    return floor(n / d) - 2 * floor(n / (2 * d))",
+        "  end",
+        "  def tspbot_signal(n):",
+        "    # the passed count n mod 256 in Gray code on DO0-7: from one count to the next",
+        "    # one bit changes, so the other controller never reads a half-written count",
+        "    m = n - 256 * floor(n / 256)",
+        "    d = 1",
+        "    i = 0",
+        "    while i < 8:",
+        "      set_standard_digital_out(i, tspbot_bit(m, d) != tspbot_bit(m, 2 * d))",
+        "      d = 2 * d",
+        "      i = i + 1",
+        "    end",
+        "    sync()",
+        "  end",
+        "  def tspbot_count():",
+        "    # the other arm's passed count mod 256, Gray-decoded from DI7 down to DI0",
+        "    c = 0",
+        "    b = False",
+        "    d = 128",
+        "    i = 7",
+        "    while i >= 0:",
+        "      b = b != get_standard_digital_in(i)",
+        "      if b:",
+        "        c = c + d",
+        "      end",
+        "      d = floor(d / 2)",
+        "      i = i - 1",
+        "    end",
+        "    return c",
+        "  end",
+        "  def tspbot_wait_for(k):",
+        "    # go on once the other's count is at or past k mod 256 (leads stay below 128),",
+        "    # as read in two control cycles in a row",
+        "    m = k - 256 * floor(k / 256)",
+        "    ok = 0",
+        "    waited = False",
+        "    while ok < 2:",
+        "      d = tspbot_count() - m",
+        "      if d < 0:",
+        "        d = d + 256",
+        "      end",
+        "      if d < 128:",
+        "        ok = ok + 1",
+        "      else:",
+        "        ok = 0",
+        "        if not waited:",
+        f'          textmsg("tspbot: {name} waits for {other} to pass sync ", k)',
+        "          waited = True",
+        "        end",
+        "      end",
+        "      sync()",
+        "    end",
+        "    if waited:",
+        f'      textmsg("tspbot: {name} goes on, {other} passed sync ", k)',
+        "    end",
+        "  end",
+    ]
 
 
 def _program(
@@ -216,7 +421,26 @@ def _program(
         "  end",
     ]
     rows = _rows(tr.q, decimals)
-    marks = set(ev_at) | set(seg_at)
+    keep, sync_after = np.ones(n, bool), {}
+    if tr.syncs:
+        head += _interlock_head(tr, name)
+        keep, sync_after = _sync_samples(tr, rows, dt, la)
+    # the lines that go before sample i (i = n: after the last); a sample left out passes its
+    # lines on to the next sample streamed
+    pre: dict[int, list[str]] = {}
+    for k, sps in sync_after.items():
+        for sp in sps:
+            pre.setdefault(k + 1, []).extend(_sync_lines(sp, "    "))
+    for i in range(n):
+        for s in seg_at.get(i, []):
+            pen = f" pen {s['pen']}" if "pen" in s else ""
+            pre.setdefault(i, []).append(f"    # {s['kind']}{pen} from t = {s['t0']:.3f} s")
+        for ev in ev_at.get(i, []):
+            pre.setdefault(i, []).extend(_event_lines(ev, mode, "    "))
+    kept = np.flatnonzero(keep).tolist()
+    marked = np.zeros(n + 2, np.int64)
+    marked[[m + 1 for m in pre]] = 1
+    marked = np.cumsum(marked)  # marked[m + 1]: lines before some sample <= m
     body: list[str] = []
     calls: list[str] = []
     lines: list[str] = []
@@ -228,26 +452,33 @@ def _program(
             body.extend([f"  def {fn}():", *lines, "  end"])
             lines.clear()
 
-    i = 0
+    pos = 0
+    prev = -1  # the last sample streamed
     n_cmd = 0
-    while i < n:
-        for s in seg_at.get(i, []):
-            pen = f" pen {s['pen']}" if "pen" in s else ""
-            lines.append(f"    # {s['kind']}{pen} from t = {s['t0']:.3f} s")
-        for ev in ev_at.get(i, []):
-            lines += _event_lines(ev, mode, "    ")
-        j = i + 1
-        while j < n and rows[j] == rows[i] and j not in marks:
-            j += 1
-        if j - i >= 3:
-            lines.append(f"    tspbot_hold({rows[i]}, {j - i})")
+    while pos < len(kept):
+        i = kept[pos]
+        for m in range(prev + 1, i + 1):
+            lines.extend(pre.get(m, ()))
+        q = pos + 1
+        # a run of equal targets, up to the next sample with lines before it (a sync, an event)
+        while (
+            q < len(kept)
+            and rows[kept[q]] == rows[i]
+            and marked[kept[q] + 1] == marked[kept[q - 1] + 1]
+        ):
+            q += 1
+        run = [kept[r] for r in range(pos, q)]
+        if len(run) >= 3:
+            lines.append(f"    tspbot_hold({rows[i]}, {len(run)})")
         else:
-            lines.extend(f"    tspbot_s({rows[k]})" for k in range(i, j))
-        n_cmd += 1 if j - i >= 3 else j - i
-        i = j
+            lines.extend(f"    tspbot_s({rows[r]})" for r in run)
+        n_cmd += 1 if len(run) >= 3 else len(run)
+        prev, pos = run[-1], q
         if n_cmd >= chunk:
             flush()
             n_cmd = 0
+    for m in range(prev + 1, n + 1):
+        lines.extend(pre.get(m, ()))
     flush()
     tail = [
         f"  movej({_list(tr.q[0], decimals)}, a={a:g}, v={v:g})",
@@ -257,21 +488,129 @@ def _program(
         "end",
         "",
     ]
+    if tr.syncs:
+        tail.insert(0, "  tspbot_signal(0)  # count 0 before the first motion")
     return "\n".join(head + body + tail)
+
+
+def _check_interlocks(syncs: dict[str, list[dict[str, Any]]], arms: list[str]) -> None:
+    """Raise :class:`InputError` unless the arms' sync points fit together.
+
+    Each arm's peer must be an arm of the plan that names it back; the waits must not deadlock
+    (played out as events, in any timing); and while an arm waits for ``k`` the other's count must
+    lie within ``[k - 128, k + 127]``, the range that the 8-bit count tells apart.
+    """
+    for arm, ss in syncs.items():
+        other = ss[0]["other"]
+        if other not in arms:
+            raise InputError(f"arm {arm} has sync points with {other!r}, an arm not in the plan")
+        back = syncs.get(other, [])
+        if back and back[0]["other"] != arm:
+            raise InputError(
+                f"arm {arm} syncs with {other}, but {other} syncs with {back[0]['other']}"
+            )
+        need = max(sp["wait_for"] for sp in ss)
+        if need > len(back):
+            raise InputError(
+                f"arm {arm} waits for {other} >= {need}, but {other} has {len(back)} sync points"
+            )
+    for arm, ss in syncs.items():
+        other = ss[0]["other"]
+        back = syncs.get(other, [])
+        if arm < other and back:
+            ca = cb = 0
+            while ca < len(ss) or cb < len(back):
+                a_on = ca < len(ss) and ss[ca]["wait_for"] <= cb
+                b_on = cb < len(back) and back[cb]["wait_for"] <= ca
+                if not (a_on or b_on):
+                    raise InputError(
+                        f"the interlocks deadlock: {arm} waits at sync {ca + 1} for {other} >= "
+                        f"{ss[ca]['wait_for'] if ca < len(ss) else '-'} while {other} waits at "
+                        f"sync {cb + 1} for {arm} >= "
+                        f"{back[cb]['wait_for'] if cb < len(back) else '-'}"
+                    )
+                ca, cb = ca + a_on, cb + b_on
+        low = 0  # the other's count is at least every wait_for already passed
+        for j, sp in enumerate(ss, 1):
+            k = sp["wait_for"]
+            if k > 0:
+                # the other stops at its first sync point that waits for more than j - 1
+                high = next((i - 1 for i, b in enumerate(back, 1) if b["wait_for"] > j - 1), None)
+                high = len(back) if high is None else high
+                if k - low > 128 or high - k > 127:
+                    raise InputError(
+                        f"arm {arm} waits at sync {j} for {other} >= {k} while {other} may have "
+                        f"passed anything from {low} to {high} sync points: the 8-bit count "
+                        "tells apart leads below 128 only"
+                    )
+            low = max(low, k)
+
+
+def _line(s: Any) -> str:
+    """``s`` on one line (a name or reason with line breaks must not break the table)."""
+    return " ".join(str(s).split())
+
+
+def _interlock_table(syncs: dict[str, list[dict[str, Any]]], arms: list[str]) -> str:
+    rows = sorted(
+        ((sp["t"], arms.index(arm), arm, sp) for arm, ss in syncs.items() for sp in ss),
+        key=lambda r: r[:2] + (r[3]["index"],),
+    )
+    pairs = sorted({tuple(sorted((arm, ss[0]["other"]))) for arm, ss in syncs.items()})
+    out = [
+        "tspbot dual-arm interlocks: the arms synchronise on events, over digital I/O",
+        "",
+        "Wiring (8 lines each way, and the controllers' 0 V joined):",
+    ]
+    for a, b in pairs:
+        a, b = _line(a), _line(b)
+        out += [
+            f"  {a} DO0..DO7 -> {b} DI0..DI7 (DOn to DIn)",
+            f"  {b} DO0..DO7 -> {a} DI0..DI7 (DOn to DIn)",
+        ]
+    out += [
+        "The control box's standard outputs give 24 V when on and its inputs read 24 V as on",
+        "(both PNP), so each DOn wires straight to the other's DIn, with a 0 V (GND) wire joining",
+        "the two controllers. DO0..DO7 and DI0..DI7 are reserved for the interlock.",
+        "",
+        "Each program shows on DO0..DO7 how many of its sync points it has passed, mod 256 in Gray",
+        "code, and at a sync point first waits until the other arm's count (read on DI0..DI7) has",
+        "reached the number below. Leads between the arms stay below 128 sync points (checked).",
+        "",
+        "Before starting: reset DO0..DO7 of both controllers to off (each program also does it",
+        "when it starts), then start both programs.",
+        "",
+        f"{'arm':<16} {'index':>5} {'nominal t (s)':>13}  {'waits for':<24} reason",
+    ]
+    for t, _, arm, sp in rows:
+        wait = f"{_line(sp['other'])} >= {sp['wait_for']}" if sp["wait_for"] > 0 else "-"
+        row = f"{_line(arm):<16} {sp['index']:>5} {t:>13.3f}  {wait:<24} {_line(sp['reason'])}"
+        out.append(row.rstrip())
+    return "\n".join(out) + "\n"
 
 
 def write_urscript(plan: Any, out_dir: str | Path, **options: Any) -> list[Path]:
     """Write ``<arm>.script`` for every UR arm of ``plan`` into ``out_dir`` (atomically).
 
     Arms whose model is not a UR (e.g. the iiwa) are skipped. Options are those of
-    :func:`trajectory_to_urscript`. Returns the paths written.
+    :func:`trajectory_to_urscript`. When an arm has sync points (dual-arm interlocks), they are
+    checked against each other (peers, deadlock, leads below 128) and ``interlocks.txt`` (their
+    table and the wiring) is written as well. Returns the paths written.
     """
-    out = []
-    for traj in _plan.arm_trajectories(plan):
-        tr_model = track(traj).model_name.lower()
+    trajs = _plan.arm_trajectories(plan)
+    tracks = [track(traj) for traj in trajs]
+    syncs = {tr.arm: tr.syncs for tr in tracks if tr.syncs}
+    if syncs:
+        for tr in tracks:
+            _check_syncs(tr)
+        _check_interlocks(syncs, [tr.arm for tr in tracks])
+    texts = []
+    for traj, tr in zip(trajs, tracks):
+        tr_model = tr.model_name.lower()
         if tr_model and not tr_model.startswith("ur"):
             continue
-        text = trajectory_to_urscript(traj, **options)
         arm = re.sub(r"[^A-Za-z0-9_.-]", "_", str(getattr(traj, "arm", "arm")))
-        out.append(fsutil.write_text(Path(out_dir) / f"{arm}.script", text))
-    return out
+        texts.append((f"{arm}.script", trajectory_to_urscript(traj, **options)))
+    if syncs:
+        texts.append(("interlocks.txt", _interlock_table(syncs, [tr.arm for tr in tracks])))
+    return [fsutil.write_text(Path(out_dir) / fn, text) for fn, text in texts]

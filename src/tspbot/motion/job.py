@@ -282,6 +282,8 @@ def plan_tasks(
     path_tol_mm: float = 0.05,
     collision: Any = None,
     gripper: str = "robotiq-3f",
+    concurrent: bool = False,
+    cell: Any = None,
 ) -> MotionPlan:
     """Plan and time the complete job of one or more arms.
 
@@ -321,6 +323,11 @@ def plan_tasks(
         from the arm itself and the environment (the collision gate still checks the whole plan).
     gripper : str
         The cell's gripper (``"fixed"``: the pen is always held), for the collision bodies.
+    concurrent : bool
+        Two arms drawing at once: each arm plans all its pens (layer order) as if alone, then
+        :func:`tspbot.motion.coordinate.coordinate` puts them on one clock, the second arm waiting
+        wherever their swept volumes would come within the margin, with interlocks at every block
+        boundary. Needs ``collision`` and ``cell``.
 
     Returns
     -------
@@ -349,7 +356,12 @@ def plan_tasks(
     costs: dict[str, dict[str, float]] = {}
     for (arm, pen), p in pen_of.items():
         costs.setdefault(pen, {})[arm] = p.length_m / 0.03 + 1.0
-    order = assign_pens(costs, layer_order, names, keep_layer_order=keep_layer_order)
+    if concurrent:
+        if len(tasks) != 2 or collision is None or cell is None:
+            raise ParameterError("concurrent planning needs two arms, the collision model and the cell")
+        order = [(t.arm, pen) for t in tasks for pen in layer_order if (t.arm, pen) in pen_of]
+    else:
+        order = assign_pens(costs, layer_order, names, keep_layer_order=keep_layer_order)
     # A pen whose strokes are split between arms (placement mode "split") is drawn by every arm that
     # holds some of them: the other arms follow right after the chosen one, with their own pen.
     for arm_pen in pen_of:
@@ -376,9 +388,11 @@ def plan_tasks(
     passed: dict[str, int] = {a: 0 for a in names}
     for k, (arm, pen) in enumerate(order):
         tl, pl, p = tls[arm], planners[arm], pen_of[(arm, pen)]
-        other = next((a for a in names if a != arm), None) if len(names) == 2 else None
+        other = next((a for a in names if a != arm), None) if len(names) == 2 and not concurrent else None
         run_start = k == 0 or order[k - 1][0] != arm
-        if run_start and other is not None and k > 0:
+        if concurrent:
+            pass  # each arm on its own clock; coordinate() adds the waits
+        elif run_start and other is not None and k > 0:
             tl.hold(clock - tl.t_end, "wait", layer=None, account=False)
             passed[arm] = tl.sync(other, passed[other], f"{other} back at its park pose; start {pen}")
         else:
@@ -421,7 +435,8 @@ def plan_tasks(
     n_samples = 0
     for t in tasks:
         tl = tls[t.arm]
-        tl.hold(clock - tl.t_end, "park", layer=None, account=False)
+        if not concurrent:
+            tl.hold(clock - tl.t_end, "park", layer=None, account=False)
         tt, q, qd, pen_arr, base = tl.arrays()
         n_samples += len(tt)
         for name, s in tl.layer_s.items():
@@ -435,11 +450,21 @@ def plan_tasks(
             planned=planners[t.arm].planned, speed_scale=opts.speed_scale,
             accel_scale=opts.accel_scale, docks={p.pen: p.dock_index for p in t.pens if p.dock_index >= 0},
             syncs=list(tl.syncs))
+    coord = None
+    if concurrent:
+        from .coordinate import coordinate
+
+        arms, coord = coordinate(arms, {t.arm: t.robot for t in tasks}, collision, cell, dt=0.01)
+        clock = max(a.duration for a in arms.values())
+        other_s = 0.0
     drawing_min = {p: drawing_s.get(p, 0.0) / 60.0 for p in layer_order if p in drawing_s}
     stats = {"seconds": time.process_time() - start, "tool_changes": tool_changes, "pauses": pauses,
              "sync_points": int(sum(len(tl.syncs) for tl in tls.values())),
              "base_moves": base_moves, "samples": n_samples,
              "strokes": int(sum(pl.n_strokes for pl in planners.values()))}
+    if coord is not None:
+        stats["concurrent"] = coord.to_dict()
+        stats["sync_points"] = int(sum(len(a.syncs) for a in arms.values()))
     return MotionPlan(arms=arms, order=order, drawing_min=drawing_min, other_min=other_s / 60.0,
                       total_min=clock / 60.0, speed_scale=opts.speed_scale, stats=stats)
 
@@ -516,6 +541,8 @@ def plan_motion(placement, cell, *, speed_scale: float | None = None, **options:
         kw["base_speed_m_s"] = float(cell.mobile_base.vmax_m_s)
     kw["collision"] = collision_model(cell, {t.arm: t.robot for t in tasks})
     kw["gripper"] = cell.tool.gripper
+    kw["concurrent"] = getattr(placement, "mode", "shared") == "concurrent"
+    kw["cell"] = cell
     kw.update(options)
     s = float(cell.speed_scale) if speed_scale is None else float(speed_scale)
     return plan_tasks(tasks, layer_order=order, canvas_size_mm=size, speed_scale=s, **kw)
