@@ -100,6 +100,9 @@ def run_row(row: Row, *, tsp_time: float | None, plan: bool) -> dict[str, Any]:
             out["drawing_min"] = pr.report["totals"]["drawing_min"]
             out["validator"] = pr.report.get("validation", {}).get("ok", False)
             out["regions"] = pr.report.get("regions_count", 1)
+            coll = pr.report.get("validation", {}).get("collision") or {}
+            out["collision_min_mm"] = {k: (v or {}).get("min_mm") for k, v in (coll.get("classes") or {}).items()}
+            out["collision_cpu_s"] = coll.get("cpu_s")
         except Exception as exc:
             out["plan_error"] = f"{type(exc).__name__}: {exc}"
     return out
@@ -115,7 +118,8 @@ def _fmt(v: Any, spec: str = "") -> str:
 
 def print_table(rows: list[dict[str, Any]]) -> None:
     hdr = ["drawing", "canvas mm", "points", "stipple s", "TSP s", "drawing min", "paper (pts / st s / TSP s / min)",
-           "ΔE sep", "crossings", "max κ /mm", "valid", "art CPU s", "plan CPU s"]
+           "ΔE sep", "crossings", "max κ /mm", "valid", "closest mm (self / env / arm-arm)", "art CPU s",
+           "plan CPU s"]
     print(" | ".join(hdr))
     for r in rows:
         p = PAPER.get(r.get("paper_row") or "", None)
@@ -125,6 +129,7 @@ def print_table(rows: list[dict[str, Any]]) -> None:
             _fmt(r["stipple_s"], ".1f"), _fmt(r["tsp_s"], ".1f"), _fmt(r.get("drawing_min"), ".1f"), pstr,
             _fmt(r.get("delta_e_separation"), ".1f"), _fmt(r.get("crossings")),
             _fmt(r.get("max_curvature_per_mm"), ".2f"), _fmt(r.get("validator", r.get("plan_error"))),
+            " / ".join(_fmt(v, ".1f") for v in (r.get("collision_min_mm") or {}).values()) or "–",
             _fmt(r["art_cpu_s"], ".1f"), _fmt(r.get("plan_cpu_s"), ".1f"),
         ]))
 

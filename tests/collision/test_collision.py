@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from collision_fixtures import small_drawing
 
 from tspbot import robot as robot_mod
 from tspbot.cell import Obstacle, load_cell, parse_cell, place
@@ -14,8 +15,6 @@ from tspbot.collision import capsule_points, check_plan, clearance, collision_mo
 from tspbot.collision.check import motion_bound
 from tspbot.errors import InputError, ParameterError, ValidationError
 from tspbot.motion import plan_motion, validate
-
-from collision_fixtures import small_drawing
 
 
 def _robots(placement):
@@ -99,11 +98,20 @@ def test_arm_arm_distance_agrees_with_brute_force(dual):
     Pb = capsule_points(rob, tb, qb, model.bases["right"])
     t = np.arange(n) * 1.0
     zeros_a, zeros_b = np.zeros((n, len(ta.capsules))), np.zeros((n, len(tb.capsules)))
-    rep = check_timelines(model, [ArmTimeline("left", ta, t, Pa, zeros_a, np.full(n, -1)),
-                                  ArmTimeline("right", tb, t, Pb, zeros_b, np.full(n, -1))])
+    rep = check_timelines(
+        model,
+        [
+            ArmTimeline("left", ta, t, Pa, zeros_a, np.full(n, -1)),
+            ArmTimeline("right", tb, t, Pb, zeros_b, np.full(n, -1)),
+        ],
+    )
     got = rep.classes["arm-arm"]["min_mm"] / 1000.0
-    want = min(_brute_distance(Pa[i, x], ta.radius[x], Pb[i, y], tb.radius[y])
-               for i in range(n) for x in range(len(ta.capsules)) for y in range(len(tb.capsules)))
+    want = min(
+        _brute_distance(Pa[i, x], ta.radius[x], Pb[i, y], tb.radius[y])
+        for i in range(n)
+        for x in range(len(ta.capsules))
+        for y in range(len(tb.capsules))
+    )
     assert got == pytest.approx(want, abs=2e-3)  # the sampled reference overestimates by < 1 mm
 
 
@@ -142,7 +150,9 @@ def test_box_across_the_strokes_is_refused(dual, dual_plan):
     # a bar 40 mm above the canvas, across the drawing: the gripper passes through it
     rect = pl.canvas
     centre = dual.canvas.to_world(np.array([[rect.x + rect.w / 2, rect.y + rect.h / 2]]))[0]
-    bar = Obstacle("bar", pose_from_xyz_rpy(centre + [0, 0, 0.06], [0, 0, 0]), np.array([0.6, 0.02, 0.02]))
+    bar = Obstacle(
+        "bar", pose_from_xyz_rpy(centre + [0, 0, 0.06], [0, 0, 0]), np.array([0.6, 0.02, 0.02])
+    )
     blocked = dataclasses.replace(dual, obstacles=[*dual.obstacles, bar])
     with pytest.raises(ValidationError) as exc:
         validate(plan, _robots(pl), cell=blocked)
@@ -151,8 +161,11 @@ def test_box_across_the_strokes_is_refused(dual, dual_plan):
 
 
 def test_bases_too_close_are_refused(dual):
-    text = load_cell_text("dual-ur5e").replace("xyz = [-0.45, 0.0, 0.0]", "xyz = [-0.10, 0.0, 0.0]") \
+    text = (
+        load_cell_text("dual-ur5e")
+        .replace("xyz = [-0.45, 0.0, 0.0]", "xyz = [-0.10, 0.0, 0.0]")
         .replace("xyz = [0.45, 0.0, 0.0]", "xyz = [0.10, 0.0, 0.0]")
+    )
     near = parse_cell(text, source="near")
     pl, plan = _plan(near)
     rep = check_plan(plan, near, _robots(pl))
@@ -172,7 +185,9 @@ def test_park_pose_in_the_other_arms_path_is_refused(dual, dual_plan):
 
     pose = canvas_poses(dual.canvas_in_base("right"), centre, height_m=0.08)[0]
     q = robots["right"].ik(pose)[0]
-    blocked = dataclasses.replace(right, q=np.repeat(q[None], len(right.t), 0), qd=np.zeros_like(right.qd))
+    blocked = dataclasses.replace(
+        right, q=np.repeat(q[None], len(right.t), 0), qd=np.zeros_like(right.qd)
+    )
     plan2 = dataclasses.replace(plan, arms={"left": plan.arms["left"], "right": blocked})
     rep = check_plan(plan2, dual, robots)
     assert not rep.ok
@@ -187,7 +202,9 @@ def test_clearance_prefers_elbow_up_over_the_table(dual):
     pose = canvas_poses(dual.canvas_in_base("left"), np.array([[400.0, 200.0]]))[0]
     sols = rob.ik(pose)
     d = clearance(model, rob, "left", sols, path=False)
-    elbow_z = (model.bases["left"] @ rob.fk_links(sols)[:, 3])[:, 2, 3]  # forearm frame = elbow joint
+    elbow_z = (model.bases["left"] @ rob.fk_links(sols)[:, 3])[
+        :, 2, 3
+    ]  # forearm frame = elbow joint
     assert (d[elbow_z < 0] < 0).all() and (d[elbow_z > 0.1] >= 0.01).any()
 
 
@@ -200,10 +217,15 @@ def test_cell_obstacles_parse_and_list():
     assert any("holder" in x for x in lines) and any("dock_pen" in x for x in lines)
     base = load_cell_text("dual-ur5e")
     with pytest.raises(ParameterError, match="obstacles\\[1\\].size_m"):
-        parse_cell(base + '\n[[obstacles]]\nname = "x"\nxyz = [0, 0, 0]\nrpy_deg = [0, 0, 0]\nsize_m = [1, 0, 1]\n')
+        parse_cell(
+            base
+            + '\n[[obstacles]]\nname = "x"\nxyz = [0, 0, 0]\nrpy_deg = [0, 0, 0]\nsize_m = [1, 0, 1]\n'
+        )
     with pytest.raises(InputError, match="unknown key"):
-        parse_cell(base + '\n[[obstacles]]\nname = "x"\nxyz = [0, 0, 0]\nrpy_deg = [0, 0, 0]\n'
-                          'size_m = [1, 1, 1]\ncolour = "red"\n')
+        parse_cell(
+            base + '\n[[obstacles]]\nname = "x"\nxyz = [0, 0, 0]\nrpy_deg = [0, 0, 0]\n'
+            'size_m = [1, 1, 1]\ncolour = "red"\n'
+        )
 
 
 def test_mobile_iiwa_plan_passes_the_gate():

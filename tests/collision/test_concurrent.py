@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from collision_fixtures import small_drawing
 
 from tspbot import robot as robot_mod
 from tspbot.cell import load_cell, place
@@ -12,8 +13,6 @@ from tspbot.collision import check_plan
 from tspbot.errors import ParameterError
 from tspbot.motion import plan_motion
 from tspbot.motion.coordinate import rest_blocks
-
-from collision_fixtures import small_drawing
 
 
 def test_split_at_x_cuts_exactly_on_the_line():
@@ -43,7 +42,9 @@ def test_every_pen_is_drawn_by_both_arms_from_their_own_docks(concurrent_plan):
     for aw in pl.arms:
         assert sorted(p.pen.name for p in aw.pens) == ["cyan", "magenta"]
         for pw in aw.pens:
-            assert pw.dock_pose is not None  # no manual pen change: the arm has a dock for every pen
+            assert (
+                pw.dock_pose is not None
+            )  # no manual pen change: the arm has a dock for every pen
     assert set(plan.order) == {(a, p) for a in ("left", "right") for p in ("cyan", "magenta")}
 
 
@@ -53,7 +54,10 @@ def test_waits_only_at_pen_up_rest_points(concurrent_plan):
         kinds = [s.kind for s in arm.segments]
         for k, s in enumerate(arm.segments):
             if s.kind == "wait":
-                assert kinds[k - 1] not in ("draw", "approach") and kinds[k + 1] not in ("draw", "lift")
+                assert kinds[k - 1] not in ("draw", "approach") and kinds[k + 1] not in (
+                    "draw",
+                    "lift",
+                )
                 assert np.allclose(arm.q[s.i0], arm.q[s.i1])
         for a, b, i0, i1 in rest_blocks(arm):
             assert i1 > i0 and b > a
@@ -73,7 +77,9 @@ def test_concurrent_plan_passes_the_gate_and_reports_both_arms(concurrent_plan):
     for a in ("left", "right"):
         assert c["busy_min"][a] > 0
         assert c["busy_min"][a] + c["waiting_min"][a] <= c["makespan_min"] + 1e-3
-    assert len({round(a.duration, 6) for a in plan.arms.values()}) == 1  # one clock, ending together
+    assert (
+        len({round(a.duration, 6) for a in plan.arms.values()}) == 1
+    )  # one clock, ending together
 
 
 def test_concurrent_needs_two_fixed_arms():

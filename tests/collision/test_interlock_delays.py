@@ -12,13 +12,12 @@ import dataclasses
 
 import numpy as np
 import pytest
+from collision_fixtures import small_drawing
 
 from tspbot import robot as robot_mod
 from tspbot.cell import load_cell, place
 from tspbot.collision import check_plan
 from tspbot.motion import plan_motion
-
-from collision_fixtures import small_drawing
 
 
 def _pieces(traj):
@@ -83,7 +82,10 @@ def warped(traj, cuts, starts, drop=()):
         m = (traj.t >= a - 1e-9) & (traj.t <= b + 1e-9)
         t.append(traj.t[m] + shift)
         q.append(traj.q[m])
-        qd.append(np.where(np.isclose(traj.t[m], a) | np.isclose(traj.t[m], b), 0.0, 1.0)[:, None] * traj.qd[m])
+        qd.append(
+            np.where(np.isclose(traj.t[m], a) | np.isclose(traj.t[m], b), 0.0, 1.0)[:, None]
+            * traj.qd[m]
+        )
     tt, qq, qqd = np.concatenate(t), np.concatenate(q), np.concatenate(qd)
 
     def move(x, *, end=False):
@@ -99,8 +101,27 @@ def warped(traj, cuts, starts, drop=()):
         grips.append(dataclasses.replace(g, t=move(g.t)))
     # one sample per time: the joint values at a cut are the same on both sides
     keep = np.concatenate([[True], np.diff(tt) > 1e-12])
-    return dataclasses.replace(traj, t=tt[keep], q=qq[keep], qd=qqd[keep], segments=segs, gripper=grips,
-                               pen=np.zeros(int(keep.sum()), np.int8), base_pose_index=None)
+    return dataclasses.replace(
+        traj,
+        t=tt[keep],
+        q=qq[keep],
+        qd=qqd[keep],
+        segments=segs,
+        gripper=grips,
+        pen=np.zeros(int(keep.sum()), np.int8),
+        base_pose_index=None,
+    )
+
+
+def _end_together(arms):
+    """Both arms on one clock to the end: the one that finishes first holds its last pose."""
+    T = max(x.t[-1] for x in arms.values())
+    out = {}
+    for a, x in arms.items():
+        out[a] = x if x.t[-1] >= T else dataclasses.replace(
+            x, t=np.append(x.t, T), q=np.vstack([x.q, x.q[-1]]), qd=np.vstack([x.qd, 0 * x.qd[-1]]),
+            pen=np.append(x.pen, 0).astype(np.int8), base_pose_index=None)
+    return out
 
 
 @pytest.mark.parametrize("mode", ["shared", "concurrent"])
@@ -121,13 +142,7 @@ def test_random_delays_never_break_the_margin(mode):
         arms = {}
         for a, tr in plan.arms.items():
             arms[a] = warped(tr, bounds[a][0], starts[a])
-        T = max(x.t[-1] for x in arms.values())
-        for a, x in arms.items():  # both on one clock to the end: hold the last pose
-            if x.t[-1] < T:
-                arms[a] = dataclasses.replace(x, t=np.append(x.t, T), q=np.vstack([x.q, x.q[-1]]),
-                                              qd=np.vstack([x.qd, 0 * x.qd[-1]]),
-                                              pen=np.append(x.pen, 0).astype(np.int8), base_pose_index=None)
-        delayed = dataclasses.replace(plan, arms=arms)
+        delayed = dataclasses.replace(plan, arms=_end_together(arms))
         rep = check_plan(delayed, cell, robots)
         assert rep.ok, (trial, rep.violations[:3])
         assert rep.classes["arm-arm"]["min_mm"] >= 10.0
@@ -151,11 +166,5 @@ def test_without_interlocks_a_delay_can_crash():
         w = waits[0]
         cut = [0.0, w.t0, w.t1, tr.duration]
         arms[a] = warped(tr, cut, [0.0, w.t0, w.t0], drop=(1,))  # skip the first wait entirely
-    T = max(x.t[-1] for x in arms.values())
-    for a, x in arms.items():
-        if x.t[-1] < T:
-            arms[a] = dataclasses.replace(x, t=np.append(x.t, T), q=np.vstack([x.q, x.q[-1]]),
-                                          qd=np.vstack([x.qd, 0 * x.qd[-1]]),
-                                          pen=np.append(x.pen, 0).astype(np.int8), base_pose_index=None)
-    rep = check_plan(dataclasses.replace(plan, arms=arms), cell, robots)
+    rep = check_plan(dataclasses.replace(plan, arms=_end_together(arms)), cell, robots)
     assert not rep.ok and rep.classes["arm-arm"]["min_mm"] < 10.0

@@ -32,7 +32,15 @@ from .check import (
     clearance,
     plan_timelines,
 )
-from .geometry import PEN_TIP_M, ArmBodies, Box, Capsule, CollisionModel, collision_model, load_arm_bodies
+from .geometry import (
+    PEN_TIP_M,
+    ArmBodies,
+    Box,
+    Capsule,
+    CollisionModel,
+    collision_model,
+    load_arm_bodies,
+)
 
 __all__ = [
     "PAIR_CLASSES",

@@ -67,16 +67,24 @@ def capsule_points(q, pre, axes, tip, base, base_idx, frames, local):
             P = F[dof]
             for r in range(3):
                 for c in range(4):
-                    F[dof + 1, r, c] = (P[r, 0] * tip[0, c] + P[r, 1] * tip[1, c] + P[r, 2] * tip[2, c]
-                                        + (P[r, 3] if c == 3 else 0.0))
+                    F[dof + 1, r, c] = (
+                        P[r, 0] * tip[0, c]
+                        + P[r, 1] * tip[1, c]
+                        + P[r, 2] * tip[2, c]
+                        + (P[r, 3] if c == 3 else 0.0)
+                    )
             for li in range(nl):
                 f = frames[li]
                 if f < 0:
                     f = dof + 1
                 for e in range(2):
                     for r in range(3):
-                        out[i, li, e, r] = (F[f, r, 0] * local[li, e, 0] + F[f, r, 1] * local[li, e, 1]
-                                            + F[f, r, 2] * local[li, e, 2] + F[f, r, 3])
+                        out[i, li, e, r] = (
+                            F[f, r, 0] * local[li, e, 0]
+                            + F[f, r, 1] * local[li, e, 1]
+                            + F[f, r, 2] * local[li, e, 2]
+                            + F[f, r, 3]
+                        )
     return out
 
 

@@ -24,7 +24,14 @@ import numpy as np
 from . import _fk, _kernels
 from .geometry import CLOSED, OPEN, ArmBodies, CollisionModel
 
-__all__ = ["ArmTimeline", "CollisionReport", "arm_timeline", "check_plan", "clearance", "PAIR_CLASSES"]
+__all__ = [
+    "ArmTimeline",
+    "CollisionReport",
+    "arm_timeline",
+    "check_plan",
+    "clearance",
+    "PAIR_CLASSES",
+]
 
 PAIR_CLASSES = ("self", "environment", "arm-arm")
 _OFF = -1e9  # inflation that switches a capsule off (its distance becomes huge)
@@ -88,10 +95,17 @@ class CollisionReport:
     wall_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
-        return {"ok": self.ok, "margin_mm": self.margin_mm, "classes": self.classes,
-                "violations": self.violations[:20], "n_violations": len(self.violations),
-                "samples": self.samples, "dt_s": self.dt, "cpu_s": round(self.cpu_s, 3),
-                "wall_s": round(self.wall_s, 3)}
+        return {
+            "ok": self.ok,
+            "margin_mm": self.margin_mm,
+            "classes": self.classes,
+            "violations": self.violations[:20],
+            "n_violations": len(self.violations),
+            "samples": self.samples,
+            "dt_s": self.dt,
+            "cpu_s": round(self.cpu_s, 3),
+            "wall_s": round(self.wall_s, 3),
+        }
 
 
 # ------------------------------------------------------------------------------------------- kinematics
@@ -113,18 +127,33 @@ def _chain_arrays(robot: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return out
 
 
-def capsule_points(robot: Any, bodies: ArmBodies, q: np.ndarray, base: np.ndarray,
-                   base_idx: np.ndarray | None = None) -> np.ndarray:
+def capsule_points(
+    robot: Any,
+    bodies: ArmBodies,
+    q: np.ndarray,
+    base: np.ndarray,
+    base_idx: np.ndarray | None = None,
+) -> np.ndarray:
     """Capsule end points ``(T, L, 2, 3)`` in the world for joint samples ``q (T, dof)``.
 
     ``base`` is one (4, 4) base pose or (R, 4, 4) with ``base_idx (T,)`` choosing one per sample.
     """
     q = np.ascontiguousarray(np.asarray(q, float).reshape(-1, robot.dof))
     B = np.asarray(base, float).reshape(-1, 4, 4)
-    idx = np.zeros(len(q), np.int64) if base_idx is None else np.ascontiguousarray(base_idx, np.int64)
+    idx = (
+        np.zeros(len(q), np.int64) if base_idx is None else np.ascontiguousarray(base_idx, np.int64)
+    )
     pre, axes, tip = _chain_arrays(robot)
-    return _fk.capsule_points(q, pre, axes, tip, np.ascontiguousarray(B), idx, bodies.frames.astype(np.int64),
-                              np.ascontiguousarray(bodies.local))
+    return _fk.capsule_points(
+        q,
+        pre,
+        axes,
+        tip,
+        np.ascontiguousarray(B),
+        idx,
+        bodies.frames.astype(np.int64),
+        np.ascontiguousarray(bodies.local),
+    )
 
 
 def _states(traj: Any, t: np.ndarray, gripper: str) -> tuple[np.ndarray, np.ndarray]:
@@ -140,8 +169,17 @@ def _states(traj: Any, t: np.ndarray, gripper: str) -> tuple[np.ndarray, np.ndar
     return fingers, pen
 
 
-def arm_timeline(traj: Any, robot: Any, bodies: ArmBodies, model: CollisionModel, cell_docks: list[Any],
-                 t: np.ndarray, *, gripper: str, base_world: np.ndarray) -> ArmTimeline:
+def arm_timeline(
+    traj: Any,
+    robot: Any,
+    bodies: ArmBodies,
+    model: CollisionModel,
+    cell_docks: list[Any],
+    t: np.ndarray,
+    *,
+    gripper: str,
+    base_world: np.ndarray,
+) -> ArmTimeline:
     """Sample one :class:`~tspbot.motion.ArmTrajectory` at times ``t`` and build its capsule timeline."""
     dt = float(t[1] - t[0]) if len(t) > 1 else DEFAULT_DT
     T_end = traj.duration
@@ -161,14 +199,16 @@ def arm_timeline(traj: Any, robot: Any, bodies: ArmBodies, model: CollisionModel
     for k, s in enumerate(traj.segments):
         if s.kind == "base_move" and s.t1 > s.t0:
             m = seg_idx == k
-            later = [x.region for x in traj.segments[k + 1:] if x.region != s.region]
+            later = [x.region for x in traj.segments[k + 1 :] if x.region != s.region]
             if later:
                 nxt[m] = later[0]
                 frac[m] = np.clip((tt[m] - s.t0) / (s.t1 - s.t0), 0.0, 1.0)
     moving = frac > 0
     if moving.any():
         B1 = bp[np.minimum(nxt[moving], len(bp) - 1)]
-        bases[moving, :3, 3] = (1 - frac[moving, None]) * bases[moving, :3, 3] + frac[moving, None] * B1[:, :3, 3]
+        bases[moving, :3, 3] = (1 - frac[moving, None]) * bases[moving, :3, 3] + frac[
+            moving, None
+        ] * B1[:, :3, 3]
     bases = np.ascontiguousarray(bases)
     idx = np.arange(len(t), dtype=np.int64)
     pre, axes, tip = _chain_arrays(robot)
@@ -177,8 +217,9 @@ def arm_timeline(traj: Any, robot: Any, bodies: ArmBodies, model: CollisionModel
     pts = _fk.capsule_points(q, pre, axes, tip, bases, idx, frames, local)
     local_pts = None
     if any(b.kind == "mobile_base" and b.arm == bodies.arm for b in model.boxes):
-        local_pts = _fk.capsule_points(q, pre, axes, tip, np.eye(4)[None].copy(), np.zeros(len(t), np.int64),
-                                       frames, local)
+        local_pts = _fk.capsule_points(
+            q, pre, axes, tip, np.eye(4)[None].copy(), np.zeros(len(t), np.int64), frames, local
+        )
     # the plan keeps |q''| within accel_scale * amax (the validator checks it, 5 % tolerance): between
     # grid samples its curve strays from the chord by at most |q''| dt^2 / 8 per joint
     amax = np.asarray(robot.amax, float) * float(getattr(traj, "accel_scale", 1.0)) * 1.05
@@ -214,13 +255,22 @@ def _dock_index(docks: list[Any], arm: str, pen: str) -> int:
     return -1
 
 
-def motion_bound(bodies: ArmBodies, pts: np.ndarray, q: np.ndarray, cushion: np.ndarray | None = None
-                 ) -> np.ndarray:
+def motion_bound(
+    bodies: ArmBodies, pts: np.ndarray, q: np.ndarray, cushion: np.ndarray | None = None
+) -> np.ndarray:
     """Inflation ``(T, L)`` (m) covering each capsule's motion until the next sample (see ``_fk``)."""
-    n_j = np.where(bodies.frames >= 0, np.minimum(bodies.frames, q.shape[1]), q.shape[1]).astype(np.int64)
+    n_j = np.where(bodies.frames >= 0, np.minimum(bodies.frames, q.shape[1]), q.shape[1]).astype(
+        np.int64
+    )
     cush = np.zeros(len(bodies.capsules)) if cushion is None else np.asarray(cushion, float)
-    return _fk.motion_bound(pts, np.ascontiguousarray(q, dtype=float), bodies.radius, n_j,
-                            bodies.lever.max(axis=0), cush)
+    return _fk.motion_bound(
+        pts,
+        np.ascontiguousarray(q, dtype=float),
+        bodies.radius,
+        n_j,
+        bodies.lever.max(axis=0),
+        cush,
+    )
 
 
 def _hermite(traj: Any, t: np.ndarray) -> np.ndarray:
@@ -251,7 +301,9 @@ def _box_arrays(boxes: list[Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.ascontiguousarray(C), np.ascontiguousarray(R), np.ascontiguousarray(H)
 
 
-def env_pairs(model: CollisionModel, bodies: ArmBodies, boxes: list[Any], *, dock: int = -1) -> np.ndarray:
+def env_pairs(
+    model: CollisionModel, bodies: ArmBodies, boxes: list[Any], *, dock: int = -1
+) -> np.ndarray:
     """(capsule, box) pairs of one arm against ``boxes``, without the allowed contacts.
 
     The base link (joint 0) may touch what its arm is mounted on; during a tool change at ``dock`` the
@@ -310,18 +362,25 @@ def _runs(bad: np.ndarray) -> list[np.ndarray]:
     return np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
 
 
-def check_timelines(model: CollisionModel, timelines: list[ArmTimeline], *, margin_m: float | None = None
-                    ) -> CollisionReport:
+def check_timelines(
+    model: CollisionModel, timelines: list[ArmTimeline], *, margin_m: float | None = None
+) -> CollisionReport:
     """Collision check of arm timelines sampled on one grid (see :func:`check_plan`)."""
     w0, c0 = time.perf_counter(), time.process_time()
     margin = model.margin_m if margin_m is None else float(margin_m)
-    rep = CollisionReport(ok=True, margin_mm=margin * 1000.0,
-                          samples=len(timelines[0].t) if timelines else 0,
-                          dt=float(timelines[0].t[1] - timelines[0].t[0]) if timelines and len(timelines[0].t) > 1
-                          else DEFAULT_DT)
+    rep = CollisionReport(
+        ok=True,
+        margin_mm=margin * 1000.0,
+        samples=len(timelines[0].t) if timelines else 0,
+        dt=float(timelines[0].t[1] - timelines[0].t[0])
+        if timelines and len(timelines[0].t) > 1
+        else DEFAULT_DT,
+    )
     found: dict[str, list[tuple[float, float, str, str, str]]] = {c: [] for c in PAIR_CLASSES}
 
-    def record(cls: str, d: np.ndarray, t: np.ndarray, arms: str, names: list[tuple[str, str]]) -> None:
+    def record(
+        cls: str, d: np.ndarray, t: np.ndarray, arms: str, names: list[tuple[str, str]]
+    ) -> None:
         if len(d) == 0:
             return
         k = int(np.argmin(d))
@@ -329,35 +388,61 @@ def check_timelines(model: CollisionModel, timelines: list[ArmTimeline], *, marg
         for run in _runs(d < margin):
             j = run[int(np.argmin(d[run]))]
             a, b = names[j]
-            rep.violations.append(f"t = {t[j]:.2f} s: {arms}: {a} and {b} are {d[j] * 1000:.1f} mm apart "
-                                  f"(safety margin {margin * 1000:g} mm)")
+            rep.violations.append(
+                f"t = {t[j]:.2f} s: {arms}: {a} and {b} are {d[j] * 1000:.1f} mm apart "
+                f"(safety margin {margin * 1000:g} mm)"
+            )
 
     for tl in timelines:
         b = tl.bodies
         if len(b.self_pairs):
-            d, k = _kernels.pairs_min(tl.points, b.radius, tl.inflation, tl.points, b.radius, tl.inflation,
-                                      b.self_pairs)
-            names = [(b.capsules[b.self_pairs[i, 0]].name, b.capsules[b.self_pairs[i, 1]].name) for i in k]
+            d, k = _kernels.pairs_min(
+                tl.points, b.radius, tl.inflation, tl.points, b.radius, tl.inflation, b.self_pairs
+            )
+            names = [
+                (b.capsules[b.self_pairs[i, 0]].name, b.capsules[b.self_pairs[i, 1]].name)
+                for i in k
+            ]
             record("self", d, tl.t, f"arm {tl.arm}", names)
         d, ck, boxes = _env_min(model, tl)
         ok = np.isfinite(d)
         if ok.any():
-            names = [(b.capsules[c].name if c >= 0 else "-", boxes[x].name if x >= 0 else "-") for c, x in ck]
+            names = [
+                (b.capsules[c].name if c >= 0 else "-", boxes[x].name if x >= 0 else "-")
+                for c, x in ck
+            ]
             record("environment", np.where(ok, d, np.inf), tl.t, f"arm {tl.arm}", names)
     for i in range(len(timelines)):
         for j in range(i + 1, len(timelines)):
             A, B = timelines[i], timelines[j]
             la, lb = len(A.bodies.capsules), len(B.bodies.capsules)
             pairs = np.array([(x, y) for x in range(la) for y in range(lb)], np.int64)
-            d, k = _kernels.pairs_min(A.points, A.bodies.radius, A.inflation, B.points, B.bodies.radius,
-                                      B.inflation, pairs)
-            names = [(f"{A.arm} {A.bodies.capsules[pairs[x, 0]].name}", f"{B.arm} {B.bodies.capsules[pairs[x, 1]].name}")
-                     for x in k]
+            d, k = _kernels.pairs_min(
+                A.points,
+                A.bodies.radius,
+                A.inflation,
+                B.points,
+                B.bodies.radius,
+                B.inflation,
+                pairs,
+            )
+            names = [
+                (
+                    f"{A.arm} {A.bodies.capsules[pairs[x, 0]].name}",
+                    f"{B.arm} {B.bodies.capsules[pairs[x, 1]].name}",
+                )
+                for x in k
+            ]
             record("arm-arm", d, A.t, f"arms {A.arm} and {B.arm}", names)
     for cls in PAIR_CLASSES:
         if found[cls]:
             d, t, arms, a, b = min(found[cls])
-            rep.classes[cls] = {"min_mm": round(d * 1000.0, 2), "t": round(t, 3), "arms": arms, "bodies": [a, b]}
+            rep.classes[cls] = {
+                "min_mm": round(d * 1000.0, 2),
+                "t": round(t, 3),
+                "arms": arms,
+                "bodies": [a, b],
+            }
         else:
             rep.classes[cls] = None
     rep.violations.sort(key=lambda s: float(s.split()[2]))
@@ -367,21 +452,39 @@ def check_timelines(model: CollisionModel, timelines: list[ArmTimeline], *, marg
     return rep
 
 
-def plan_timelines(plan: Any, cell: Any, robots: dict[str, Any], model: CollisionModel, *,
-                   dt: float = DEFAULT_DT) -> list[ArmTimeline]:
+def plan_timelines(
+    plan: Any, cell: Any, robots: dict[str, Any], model: CollisionModel, *, dt: float = DEFAULT_DT
+) -> list[ArmTimeline]:
     """Every arm of ``plan`` on one time grid of step ``dt`` (s)."""
     T = plan.duration
     n = max(int(np.ceil(T / dt)), 1)
     t = np.arange(n + 1) * dt
     out = []
     for name, traj in plan.arms.items():
-        out.append(arm_timeline(traj, robots[name], model.arms[name], model, list(cell.docks), t,
-                                gripper=cell.tool.gripper, base_world=model.bases[name]))
+        out.append(
+            arm_timeline(
+                traj,
+                robots[name],
+                model.arms[name],
+                model,
+                list(cell.docks),
+                t,
+                gripper=cell.tool.gripper,
+                base_world=model.bases[name],
+            )
+        )
     return out
 
 
-def check_plan(plan: Any, cell: Any, robots: dict[str, Any], *, model: CollisionModel | None = None,
-               dt: float = DEFAULT_DT, margin_mm: float | None = None) -> CollisionReport:
+def check_plan(
+    plan: Any,
+    cell: Any,
+    robots: dict[str, Any],
+    *,
+    model: CollisionModel | None = None,
+    dt: float = DEFAULT_DT,
+    margin_mm: float | None = None,
+) -> CollisionReport:
     """Minimum distances of a :class:`~tspbot.motion.MotionPlan` in its cell, against the safety margin.
 
     Parameters
@@ -403,9 +506,19 @@ def check_plan(plan: Any, cell: Any, robots: dict[str, Any], *, model: Collision
     return check_timelines(model, tls, margin_m=None if margin_mm is None else margin_mm * 1e-3)
 
 
-def clearance(model: CollisionModel, robot: Any, arm: str, q: np.ndarray, *, base: np.ndarray | None = None,
-              pen: bool = True, fingers: int = CLOSED, dock: int = -1,
-              others: list[tuple[np.ndarray, np.ndarray]] | None = None, path: bool = True) -> np.ndarray:
+def clearance(
+    model: CollisionModel,
+    robot: Any,
+    arm: str,
+    q: np.ndarray,
+    *,
+    base: np.ndarray | None = None,
+    pen: bool = True,
+    fingers: int = CLOSED,
+    dock: int = -1,
+    others: list[tuple[np.ndarray, np.ndarray]] | None = None,
+    path: bool = True,
+) -> np.ndarray:
     """Smallest distance (m) of one arm to itself and the environment at each of ``q (N, dof)``.
 
     For planning: ranks IK branches and checks moves before they go into a plan (the gate checks the
@@ -421,12 +534,20 @@ def clearance(model: CollisionModel, robot: Any, arm: str, q: np.ndarray, *, bas
     if path and len(q) > 1:
         infl = motion_bound(bodies, pts, np.asarray(q, float))
     for li, st in enumerate(bodies.states):
-        if (st == "open" and fingers != OPEN) or (st == "closed" and fingers != CLOSED) or (st == "pen" and not pen):
+        if (
+            (st == "open" and fingers != OPEN)
+            or (st == "closed" and fingers != CLOSED)
+            or (st == "pen" and not pen)
+        ):
             infl[:, li] = _OFF
     d = np.full(n, np.inf)
     if len(bodies.self_pairs):
-        d = np.minimum(d, _kernels.pairs_min(pts, bodies.radius, infl, pts, bodies.radius, infl,
-                                             bodies.self_pairs)[0])
+        d = np.minimum(
+            d,
+            _kernels.pairs_min(
+                pts, bodies.radius, infl, pts, bodies.radius, infl, bodies.self_pairs
+            )[0],
+        )
     world = [b for b in model.boxes if b.kind != "mobile_base"]
     pairs = env_pairs(model, bodies, world, dock=dock)
     if len(pairs):
@@ -434,7 +555,19 @@ def clearance(model: CollisionModel, robot: Any, arm: str, q: np.ndarray, *, bas
         d = np.minimum(d, _kernels.boxes_min(pts, bodies.radius, infl, C, R, H, pairs)[0])
     for other, radii in others or []:
         o = np.ascontiguousarray(np.broadcast_to(other, (n,) + other.shape))
-        pairs = np.array([(x, y) for x in range(len(bodies.capsules)) for y in range(other.shape[0])], np.int64)
-        d = np.minimum(d, _kernels.pairs_min(pts, bodies.radius, infl, o, np.asarray(radii, float),
-                                             np.zeros((n, other.shape[0])), pairs)[0])
+        pairs = np.array(
+            [(x, y) for x in range(len(bodies.capsules)) for y in range(other.shape[0])], np.int64
+        )
+        d = np.minimum(
+            d,
+            _kernels.pairs_min(
+                pts,
+                bodies.radius,
+                infl,
+                o,
+                np.asarray(radii, float),
+                np.zeros((n, other.shape[0])),
+                pairs,
+            )[0],
+        )
     return d

@@ -26,9 +26,19 @@ import numpy as np
 
 from tspbot.errors import InputError, ParameterError
 
-__all__ = ["PEN_TIP_M", "ArmBodies", "Box", "Capsule", "CollisionModel", "collision_model", "load_arm_bodies"]
+__all__ = [
+    "PEN_TIP_M",
+    "ArmBodies",
+    "Box",
+    "Capsule",
+    "CollisionModel",
+    "collision_model",
+    "load_arm_bodies",
+]
 
-PEN_TIP_M = 0.02  # the pen tip (this much from the tcp) is in allowed contact; the rest is a capsule
+PEN_TIP_M = (
+    0.02  # the pen tip (this much from the tcp) is in allowed contact; the rest is a capsule
+)
 
 #: Tool states of a gripper along a trajectory.
 OPEN, CLOSED = 0, 1
@@ -110,7 +120,9 @@ def _collision_data() -> dict[str, Any]:
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, tomllib.TOMLDecodeError) as exc:  # pragma: no cover - broken installation
-        raise InputError(f"robot collision data {path} is missing or broken: reinstall tspbot ({exc})") from None
+        raise InputError(
+            f"robot collision data {path} is missing or broken: reinstall tspbot ({exc})"
+        ) from None
 
 
 def _chain_lengths(robot: Any) -> np.ndarray:
@@ -119,8 +131,9 @@ def _chain_lengths(robot: Any) -> np.ndarray:
     return np.linalg.norm(np.diff(L[:, :3, 3], axis=0), axis=1)
 
 
-def load_arm_bodies(robot: Any, arm: str, *, gripper: str, tcp_m: float, pen_length_m: float,
-                    pen_diameter_m: float) -> ArmBodies:
+def load_arm_bodies(
+    robot: Any, arm: str, *, gripper: str, tcp_m: float, pen_length_m: float, pen_diameter_m: float
+) -> ArmBodies:
     """Capsules of ``robot`` (a :class:`tspbot.robot.RobotModel`) with the named gripper and a pen.
 
     Parameters
@@ -140,21 +153,52 @@ def load_arm_bodies(robot: Any, arm: str, *, gripper: str, tcp_m: float, pen_len
     rd = data[robot.name]
     tools = data.get("tools", {})
     if gripper not in tools:
-        raise ParameterError(f"no collision geometry for gripper {gripper!r}; known: {', '.join(tools)}")
+        raise ParameterError(
+            f"no collision geometry for gripper {gripper!r}; known: {', '.join(tools)}"
+        )
     links = list(robot.link_names)
     caps: list[Capsule] = []
     for c, j in zip(rd["capsules"], rd["joints"]):
-        caps.append(Capsule(c["name"], links.index(c["link"]), np.array(c["p0"], float),
-                            np.array(c["p1"], float), float(c["radius"]), "always", int(j)))
+        caps.append(
+            Capsule(
+                c["name"],
+                links.index(c["link"]),
+                np.array(c["p0"], float),
+                np.array(c["p1"], float),
+                float(c["radius"]),
+                "always",
+                int(j),
+            )
+        )
     for c in tools[gripper]["capsules"]:
-        caps.append(Capsule(c["name"], -1, np.array(c["p0"], float), np.array(c["p1"], float),
-                            float(c["radius"]), c.get("state", "always"), robot.dof, True))
+        caps.append(
+            Capsule(
+                c["name"],
+                -1,
+                np.array(c["p0"], float),
+                np.array(c["p1"], float),
+                float(c["radius"]),
+                c.get("state", "always"),
+                robot.dof,
+                True,
+            )
+        )
     r_pen = 0.5 * float(pen_diameter_m)
     top = max(float(tcp_m) - float(pen_length_m), 0.0) + r_pen
     bottom = float(tcp_m) - PEN_TIP_M - r_pen
     if bottom > top:
-        caps.append(Capsule("pen", -1, np.array([0.0, 0.0, top]), np.array([0.0, 0.0, bottom]), r_pen,
-                            "pen", robot.dof, True))
+        caps.append(
+            Capsule(
+                "pen",
+                -1,
+                np.array([0.0, 0.0, top]),
+                np.array([0.0, 0.0, bottom]),
+                r_pen,
+                "pen",
+                robot.dof,
+                True,
+            )
+        )
     n = len(caps)
     gap = int(rd.get("self_pairs_min_gap", 3))
     tgap = int(rd.get("tool_min_gap", 3))
@@ -172,19 +216,33 @@ def load_arm_bodies(robot: Any, arm: str, *, gripper: str, tcp_m: float, pen_len
     seg = _chain_lengths(robot)  # seg[i]: link frame i -> i + 1
     frames = np.array([c.frame for c in caps], np.int64)  # -1: the flange
     lever = np.zeros((robot.dof, n))
-    tip_len = float(np.linalg.norm(np.linalg.inv(robot.fk_links(np.zeros(robot.dof))[-1])
-                                   @ robot.fk_flange(np.zeros(robot.dof)) @ [0, 0, 0, 1] - [0, 0, 0, 1]))
+    tip_len = float(
+        np.linalg.norm(
+            np.linalg.inv(robot.fk_links(np.zeros(robot.dof))[-1])
+            @ robot.fk_flange(np.zeros(robot.dof))
+            @ [0, 0, 0, 1]
+            - [0, 0, 0, 1]
+        )
+    )
     for li, c in enumerate(caps):
         k = frames[li] if frames[li] >= 0 else len(links) - 1  # frame k moves with joints 1..k
         local = max(np.linalg.norm(c.p0), np.linalg.norm(c.p1)) + c.radius
         if c.frame < 0:
             local += tip_len
         for j in range(min(k, robot.dof)):
-            lever[j, li] = seg[j + 1: k].sum() + local if j + 1 <= k else 0.0
+            lever[j, li] = seg[j + 1 : k].sum() + local if j + 1 <= k else 0.0
     local = np.stack([np.stack([c.p0, c.p1]) for c in caps])
-    return ArmBodies(arm=arm, model=robot.name, capsules=tuple(caps), radius=np.array([c.radius for c in caps]),
-                     self_pairs=np.array(pairs, np.int64).reshape(-1, 2), lever=lever, frames=frames,
-                     local=local, states=tuple(c.state for c in caps))
+    return ArmBodies(
+        arm=arm,
+        model=robot.name,
+        capsules=tuple(caps),
+        radius=np.array([c.radius for c in caps]),
+        self_pairs=np.array(pairs, np.int64).reshape(-1, 2),
+        lever=lever,
+        frames=frames,
+        local=local,
+        states=tuple(c.state for c in caps),
+    )
 
 
 def _box(name: str, pose: np.ndarray, size: Any, **kw: Any) -> Box:
@@ -220,13 +278,17 @@ class CollisionModel:
         out = [f"collision model: safety margin {self.margin_m * 1000:g} mm"]
         for a in self.arms.values():
             caps = ", ".join(f"{c.name} r{c.radius * 1000:.0f}" for c in a.capsules)
-            out.append(f"  arm {a.arm} ({a.model}): capsules (radius mm) {caps}; "
-                       f"{len(a.self_pairs)} self pairs")
+            out.append(
+                f"  arm {a.arm} ({a.model}): capsules (radius mm) {caps}; "
+                f"{len(a.self_pairs)} self pairs"
+            )
         for b in self.boxes:
             c = b.pose[:3, 3]
             size = " x ".join(f"{2 * v * 1000:.0f}" for v in b.half)
             where = f"on arm {b.arm}'s base" if b.arm else "in the world"
-            out.append(f"  {b.kind} {b.name}: box {size} mm at ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m {where}")
+            out.append(
+                f"  {b.kind} {b.name}: box {size} mm at ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m {where}"
+            )
         return out
 
 
@@ -246,8 +308,14 @@ def collision_model(cell: Any, robots: dict[str, Any] | None = None) -> Collisio
     bases: dict[str, np.ndarray] = {}
     for spec in cell.robots:
         rob = (robots or {}).get(spec.name) or robot_mod.load(spec.model, tcp=spec.tcp_m)
-        arms[spec.name] = load_arm_bodies(rob, spec.name, gripper=t.gripper, tcp_m=spec.tcp_m,
-                                          pen_length_m=t.pen_length_m, pen_diameter_m=t.pen_diameter_m)
+        arms[spec.name] = load_arm_bodies(
+            rob,
+            spec.name,
+            gripper=t.gripper,
+            tcp_m=spec.tcp_m,
+            pen_length_m=t.pen_length_m,
+            pen_diameter_m=t.pen_diameter_m,
+        )
         bases[spec.name] = np.asarray(spec.base, float)
     boxes = [_box(o.name, o.pose, o.size_m) for o in cell.obstacles]
     hx, hy, hz = t.holder_size_m
@@ -259,15 +327,24 @@ def collision_model(cell: Any, robots: dict[str, Any] | None = None) -> Collisio
         boxes.append(_box(f"dock {d.pen} holder", hp, (hx, hy, hz), kind="holder", dock=k))
         pp = P.copy()
         pp[:3, 3] = P[:3, 3] + P[:3, :3] @ [0.0, 0.0, 0.5 * t.pen_length_m]
-        boxes.append(_box(f"dock {d.pen} pen", pp, (t.pen_diameter_m, t.pen_diameter_m, t.pen_length_m),
-                          kind="dock_pen", dock=k))
+        boxes.append(
+            _box(
+                f"dock {d.pen} pen",
+                pp,
+                (t.pen_diameter_m, t.pen_diameter_m, t.pen_length_m),
+                kind="dock_pen",
+                dock=k,
+            )
+        )
     mounted: dict[str, set[str]] = {a: set() for a in arms}
     mb = cell.mobile_base
     for spec in cell.robots:
         if spec.mobile and mb is not None:
             pose = np.eye(4)
             pose[:3, 3] = mb.body_offset_m
-            boxes.append(_box(f"{mb.type} body", pose, mb.body_size_m, kind="mobile_base", arm=spec.name))
+            boxes.append(
+                _box(f"{mb.type} body", pose, mb.body_size_m, kind="mobile_base", arm=spec.name)
+            )
             mounted[spec.name].add(f"{mb.type} body")
         # a fixed arm stands on whatever box its base origin lies on
         for b in boxes:
@@ -275,5 +352,10 @@ def collision_model(cell: Any, robots: dict[str, Any] | None = None) -> Collisio
                 rel = np.linalg.inv(b.pose) @ np.append(spec.base[:3, 3], 1.0)
                 if np.all(np.abs(rel[:3]) <= b.half + 1e-6):
                     mounted[spec.name].add(b.name)
-    return CollisionModel(arms=arms, bases=bases, boxes=boxes, margin_m=float(cell.safety_margin_mm) * 1e-3,
-                          mounted=mounted)
+    return CollisionModel(
+        arms=arms,
+        bases=bases,
+        boxes=boxes,
+        margin_m=float(cell.safety_margin_mm) * 1e-3,
+        mounted=mounted,
+    )

@@ -54,11 +54,18 @@ class CoordinationStats:
     backtracks: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        return {"first": self.first, "second": self.second, "makespan_min": round(self.makespan_s / 60, 3),
-                "busy_min": {a: round(v / 60, 3) for a, v in self.busy_s.items()},
-                "waiting_min": {a: round(v / 60, 3) for a, v in self.waiting_s.items()},
-                "blocks": self.blocks, "waits": self.waits, "pair_checks": self.pair_checks,
-                "backtracks": self.backtracks, "seconds": round(self.seconds, 3)}
+        return {
+            "first": self.first,
+            "second": self.second,
+            "makespan_min": round(self.makespan_s / 60, 3),
+            "busy_min": {a: round(v / 60, 3) for a, v in self.busy_s.items()},
+            "waiting_min": {a: round(v / 60, 3) for a, v in self.waiting_s.items()},
+            "blocks": self.blocks,
+            "waits": self.waits,
+            "pair_checks": self.pair_checks,
+            "backtracks": self.backtracks,
+            "seconds": round(self.seconds, 3),
+        }
 
 
 def rest_blocks(traj: ArmTrajectory) -> list[tuple[float, float, int, int]]:
@@ -86,17 +93,24 @@ class _Swept:
     def __init__(self, tl: Any, blocks: list[tuple[float, float]], dt: float) -> None:
         self.tl, self.dt = tl, dt
         n = len(tl.t)
-        self.idx = [(min(int(np.floor(a / dt + 1e-9)), n - 1), min(int(np.ceil(b / dt - 1e-9)), n - 1))
-                    for a, b, _i0, _i1 in blocks]
+        self.idx = [
+            (min(int(np.floor(a / dt + 1e-9)), n - 1), min(int(np.ceil(b / dt - 1e-9)), n - 1))
+            for a, b, _i0, _i1 in blocks
+        ]
         r = tl.bodies.radius[None, :] + np.maximum(tl.inflation, 0.0)
         live = tl.inflation > -1.0
         lo = np.where(live[..., None], tl.points.min(axis=2) - r[..., None], np.inf).min(axis=1)
         hi = np.where(live[..., None], tl.points.max(axis=2) + r[..., None], -np.inf).max(axis=1)
-        self.box = np.array([[lo[i0:i1 + 1].min(axis=0), hi[i0:i1 + 1].max(axis=0)] for i0, i1 in self.idx])
+        self.box = np.array(
+            [[lo[i0 : i1 + 1].min(axis=0), hi[i0 : i1 + 1].max(axis=0)] for i0, i1 in self.idx]
+        )
         self.pose_box = np.stack([lo, hi], axis=1)
 
     def pts(self, i0: int, i1: int) -> tuple[np.ndarray, np.ndarray]:
-        return (np.ascontiguousarray(self.tl.points[i0:i1 + 1]), np.ascontiguousarray(self.tl.inflation[i0:i1 + 1]))
+        return (
+            np.ascontiguousarray(self.tl.points[i0 : i1 + 1]),
+            np.ascontiguousarray(self.tl.inflation[i0 : i1 + 1]),
+        )
 
 
 def _gap(a: np.ndarray, b: np.ndarray) -> float:
@@ -104,8 +118,14 @@ def _gap(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt((d * d).sum()))
 
 
-def coordinate(arms: dict[str, ArmTrajectory], robots: dict[str, Any], model: Any, cell: Any, *,
-               dt: float = 0.01) -> tuple[dict[str, ArmTrajectory], CoordinationStats]:
+def coordinate(
+    arms: dict[str, ArmTrajectory],
+    robots: dict[str, Any],
+    model: Any,
+    cell: Any,
+    *,
+    dt: float = 0.01,
+) -> tuple[dict[str, ArmTrajectory], CoordinationStats]:
     """Put two independently planned arm trajectories on one clock without collisions; add interlocks.
 
     Parameters
@@ -143,12 +163,26 @@ def coordinate(arms: dict[str, ArmTrajectory], robots: dict[str, Any], model: An
     for a, tr in arms.items():
         n = max(int(np.ceil(tr.duration / dt)), 1)
         t = np.arange(n + 1) * dt
-        tl = collision.arm_timeline(tr, robots[a], model.arms[a], model, list(cell.docks), t,
-                                    gripper=cell.tool.gripper, base_world=model.bases[a])
+        tl = collision.arm_timeline(
+            tr,
+            robots[a],
+            model.arms[a],
+            model,
+            list(cell.docks),
+            t,
+            gripper=cell.tool.gripper,
+            base_world=model.bases[a],
+        )
         sw[a] = _Swept(tl, blocks[a], dt)
     X, Y = sw[first], sw[second]
-    pairs = np.array([(i, j) for i in range(len(Y.tl.bodies.capsules)) for j in range(len(X.tl.bodies.capsules))],
-                     np.int64)
+    pairs = np.array(
+        [
+            (i, j)
+            for i in range(len(Y.tl.bodies.capsules))
+            for j in range(len(X.tl.bodies.capsules))
+        ],
+        np.int64,
+    )
     rY, rX = Y.tl.bodies.radius, X.tl.bodies.radius
     n_checks = 0
     cache: dict[tuple[int, int], bool] = {}
@@ -206,7 +240,9 @@ def coordinate(arms: dict[str, ArmTrajectory], robots: dict[str, Any], model: An
     while j < nY:
         guard += 1
         if guard > 200 * (nY + nX) + 1000:
-            raise ValidationError(f"arm {second} cannot be scheduled clear of arm {first} (no progress)")
+            raise ValidationError(
+                f"arm {second} cannot be scheduled clear of arm {first} (no progress)"
+            )
         i0, i1 = Y.idx[j]
         s_prev = sig[j - 1] if j else 0
         arrive = Y.idx[j - 1][1] + s_prev if j else 0  # grid index where the arm comes to this rest
@@ -215,8 +251,11 @@ def coordinate(arms: dict[str, ArmTrajectory], robots: dict[str, Any], model: An
         while True:
             if s_j > s_prev:
                 u, v = arrive, i0 + s_j
-                bad_rest = [i for i in overlapping(u, v) if x_span(i)[1] > u and x_span(i)[0] < v
-                            and rest_hits(j, i)]
+                bad_rest = [
+                    i
+                    for i in overlapping(u, v)
+                    if x_span(i)[1] > u and x_span(i)[0] < v and rest_hits(j, i)
+                ]
             else:
                 bad_rest = []
             if bad_rest:
@@ -228,7 +267,8 @@ def coordinate(arms: dict[str, ArmTrajectory], robots: dict[str, Any], model: An
                         f"arm {second} cannot wait clear of arm {first} before its block {j} (from "
                         f"t = {blocks[second][j][0]:.1f} s of its own plan): its pose there is within the "
                         f"safety margin of arm {first}'s motion from t = {x_span(i)[0] * dt:.1f} s; "
-                        "nothing was exported — move the park poses or docks, or use --mode shared")
+                        "nothing was exported — move the park poses or docks, or use --mode shared"
+                    )
                 earliest[j - 1] = max(earliest[j - 1], need - Y.idx[j - 1][1])
                 sig.pop()
                 j -= 1
@@ -247,9 +287,16 @@ def coordinate(arms: dict[str, ArmTrajectory], robots: dict[str, Any], model: An
     return out, stats
 
 
-def _assemble(arms: dict[str, ArmTrajectory], first: str, second: str, blocks: dict[str, list],
-              sig: list[int], dt: float, n_checks: int, c0: float
-              ) -> tuple[dict[str, ArmTrajectory], CoordinationStats]:
+def _assemble(
+    arms: dict[str, ArmTrajectory],
+    first: str,
+    second: str,
+    blocks: dict[str, list],
+    sig: list[int],
+    dt: float,
+    n_checks: int,
+    c0: float,
+) -> tuple[dict[str, ArmTrajectory], CoordinationStats]:
     """Shift the second arm's blocks to their starts, add the waits, end both together, add syncs."""
     tr = arms[second]
     bl = blocks[second]
@@ -265,9 +312,9 @@ def _assemble(arms: dict[str, ArmTrajectory], first: str, second: str, blocks: d
     for j, (a, b, k0, k1) in enumerate(bl):
         off = start[j] - a
         if j == 0:
-            t_parts.append(tr.t[k0:k1 + 1] + off)
-            q_parts.append(tr.q[k0:k1 + 1])
-            qd_parts.append(tr.qd[k0:k1 + 1])
+            t_parts.append(tr.t[k0 : k1 + 1] + off)
+            q_parts.append(tr.q[k0 : k1 + 1])
+            qd_parts.append(tr.qd[k0 : k1 + 1])
             base = 0
         else:
             prev_end = start[j - 1] + (bl[j - 1][1] - bl[j - 1][0])
@@ -276,18 +323,22 @@ def _assemble(arms: dict[str, ArmTrajectory], first: str, second: str, blocks: d
                 region = next((x.region for x in tr.segments if x.i0 >= k0), 0)
                 segs.append(Segment("wait", prev_end, start[j], 0, -1, n - 1, n, None, region))
                 t_parts.append(np.array([start[j]]))
-                q_parts.append(tr.q[k0:k0 + 1])
+                q_parts.append(tr.q[k0 : k0 + 1])
                 qd_parts.append(np.zeros((1, tr.q.shape[1])))
                 n += 1
                 waits += 1
             base = n - 1  # sample k0 is the one just appended (or the previous block's last)
-            t_parts.append(tr.t[k0 + 1:k1 + 1] + off)
-            q_parts.append(tr.q[k0 + 1:k1 + 1])
-            qd_parts.append(tr.qd[k0 + 1:k1 + 1])
+            t_parts.append(tr.t[k0 + 1 : k1 + 1] + off)
+            q_parts.append(tr.q[k0 + 1 : k1 + 1])
+            qd_parts.append(tr.qd[k0 + 1 : k1 + 1])
         n = base + (k1 - k0) + 1
         for x in tr.segments:
             if x.i0 >= k0 and x.i1 <= k1:
-                segs.append(replace(x, t0=x.t0 + off, t1=x.t1 + off, i0=base + x.i0 - k0, i1=base + x.i1 - k0))
+                segs.append(
+                    replace(
+                        x, t0=x.t0 + off, t1=x.t1 + off, i0=base + x.i0 - k0, i1=base + x.i1 - k0
+                    )
+                )
 
     def move(t: float) -> float:
         for j, (a, b, _k0, _k1) in enumerate(bl):
@@ -297,19 +348,28 @@ def _assemble(arms: dict[str, ArmTrajectory], first: str, second: str, blocks: d
 
     out = dict(arms)
     t_new = np.concatenate(t_parts)
-    out[second] = replace(tr, t=t_new, q=np.concatenate(q_parts), qd=np.concatenate(qd_parts), segments=segs,
-                          gripper=[replace(g, t=move(g.t)) for g in tr.gripper],
-                          events=[replace(e, t0=move(e.t0), t1=move(e.t0) + (e.t1 - e.t0)) for e in tr.events],
-                          pen=_pen_flags(segs, len(t_new)),
-                          base_pose_index=np.zeros(len(t_new), np.int32), syncs=[])
+    out[second] = replace(
+        tr,
+        t=t_new,
+        q=np.concatenate(q_parts),
+        qd=np.concatenate(qd_parts),
+        segments=segs,
+        gripper=[replace(g, t=move(g.t)) for g in tr.gripper],
+        events=[replace(e, t0=move(e.t0), t1=move(e.t0) + (e.t1 - e.t0)) for e in tr.events],
+        pen=_pen_flags(segs, len(t_new)),
+        base_pose_index=np.zeros(len(t_new), np.int32),
+        syncs=[],
+    )
     T = max(x.duration for x in out.values())
     for a, x in list(out.items()):
         if x.duration < T - 1e-9:
             out[a] = _hold_to(x, T)  # the one that finishes first holds its park pose
     # interlocks at every block boundary, in schedule order (ties: the first arm's first)
     departures = [start[j] for j in range(1, len(bl)) if sig[j] > sig[j - 1]]
-    times = {first: [b for _a, b, _i, _k in blocks[first][:-1]],
-             second: sorted(arrive + departures)}  # exact sample times (a departure follows a wait)
+    times = {
+        first: [b for _a, b, _i, _k in blocks[first][:-1]],
+        second: sorted(arrive + departures),
+    }  # exact sample times (a departure follows a wait)
     order = sorted([(t, 0, first) for t in times[first]] + [(t, 1, second) for t in times[second]])
     count = {first: 0, second: 0}
     syncs: dict[str, list[SyncPoint]] = {first: [], second: []}
@@ -320,10 +380,22 @@ def _assemble(arms: dict[str, ArmTrajectory], first: str, second: str, blocks: d
         syncs[a].append(SyncPoint(float(t), i, count[a], other, count[other], "schedule order"))
     for a in out:
         out[a] = replace(out[a], syncs=syncs[a])
-    busy = {a: float(sum(x.duration for x in out[a].segments if x.kind not in ("wait", "park"))) for a in out}
+    busy = {
+        a: float(sum(x.duration for x in out[a].segments if x.kind not in ("wait", "park")))
+        for a in out
+    }
     waiting = {a: float(sum(x.duration for x in out[a].segments if x.kind == "wait")) for a in out}
-    stats = CoordinationStats(first, second, T, busy, waiting, {a: len(blocks[a]) for a in blocks}, waits,
-                              n_checks, time.process_time() - c0)
+    stats = CoordinationStats(
+        first,
+        second,
+        T,
+        busy,
+        waiting,
+        {a: len(blocks[a]) for a in blocks},
+        waits,
+        n_checks,
+        time.process_time() - c0,
+    )
     return out, stats
 
 
@@ -331,7 +403,7 @@ def _pen_flags(segs: list[Segment], n: int) -> np.ndarray:
     pen = np.zeros(n, np.int8)
     for s in segs:
         if s.pen:
-            pen[s.i0:s.i1 + 1] = 1
+            pen[s.i0 : s.i1 + 1] = 1
     return pen
 
 
@@ -339,6 +411,17 @@ def _hold_to(tr: ArmTrajectory, T: float) -> ArmTrajectory:
     i0 = len(tr.t) - 1
     region = tr.segments[-1].region if tr.segments else 0
     seg = Segment("park", tr.duration, T, 0, -1, i0, i0 + 1, None, region)
-    bpi = None if tr.base_pose_index is None else np.append(tr.base_pose_index, tr.base_pose_index[-1])
-    return replace(tr, t=np.append(tr.t, T), q=np.vstack([tr.q, tr.q[-1:]]), qd=np.vstack([tr.qd, 0 * tr.qd[-1:]]),
-                   pen=np.append(tr.pen, 0).astype(np.int8), segments=[*tr.segments, seg], base_pose_index=bpi)
+    bpi = (
+        None
+        if tr.base_pose_index is None
+        else np.append(tr.base_pose_index, tr.base_pose_index[-1])
+    )
+    return replace(
+        tr,
+        t=np.append(tr.t, T),
+        q=np.vstack([tr.q, tr.q[-1:]]),
+        qd=np.vstack([tr.qd, 0 * tr.qd[-1:]]),
+        pen=np.append(tr.pen, 0).astype(np.int8),
+        segments=[*tr.segments, seg],
+        base_pose_index=bpi,
+    )

@@ -9,6 +9,8 @@ placement's fields) and calls :func:`plan_tasks`, which does the work:
   that every pen is picked and put back exactly once and the arms hand over once per block. The arms share
   the canvas, so they work one at a time: the idle arm waits at its park pose (beside its docks, clear of
   the canvas) and the total time is the sum of the arms' work.
+- **Concurrent** (``placement.mode == "concurrent"``): each arm plans all its pens as if alone, then
+  :func:`tspbot.motion.coordinate.coordinate` puts both on one clock and interlocks every block boundary.
 - **Per pen.** Pick it from its dock (:mod:`tspbot.motion.toolchange`), then for each stroke: move above
   its first point (travel height, or the lower lift height for a short hop), descend along the canvas
   normal to contact, follow the stroke with the pen down, lift; finally put the pen back. A pen without a

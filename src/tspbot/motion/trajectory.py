@@ -229,7 +229,9 @@ class MotionPlan:
     other_min : float
         Minutes belonging to no layer (parking, base moves, manual pen-change pauses).
     total_min : float
-        ``sum(drawing_min.values()) + other_min``, which is the plan's duration in minutes.
+        The plan's duration in minutes: ``sum(drawing_min.values()) + other_min`` when the arms work
+        one at a time; the makespan when they draw at once (``stats["concurrent"]`` then has each
+        arm's busy and waiting minutes).
     speed_scale : float
     stats : dict
         ``seconds`` (CPU time to plan), ``tool_changes``, ``samples``, ``strokes``, ``pauses``,
