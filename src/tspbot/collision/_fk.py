@@ -127,3 +127,33 @@ def motion_bound(points, q, radius, n_joints, lever_max, cushion):
         for li in range(nl):
             out[0, li] = cushion[li]
     return out
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def chunk_aabb(points, radius, inflation, chunk):
+    """Per chunk of ``chunk`` samples and per capsule, the box around it: (nc, L, 2, 3) (lo, hi).
+
+    Samples where a capsule is switched off (inflation below -1) are left out (an empty box is
+    +inf / -inf).
+    """
+    n, nl = points.shape[0], points.shape[1]
+    nc = (n + chunk - 1) // chunk
+    out = np.empty((nc, nl, 2, 3))
+    for c in numba.prange(nc):
+        for li in range(nl):
+            for r in range(3):
+                out[c, li, 0, r] = np.inf
+                out[c, li, 1, r] = -np.inf
+            for i in range(c * chunk, min(n, (c + 1) * chunk)):
+                f = inflation[i, li]
+                if f < -1.0:
+                    continue
+                g = radius[li] + max(f, 0.0)
+                for e in range(2):
+                    for r in range(3):
+                        v = points[i, li, e, r]
+                        if v - g < out[c, li, 0, r]:
+                            out[c, li, 0, r] = v - g
+                        if v + g > out[c, li, 1, r]:
+                            out[c, li, 1, r] = v + g
+    return out

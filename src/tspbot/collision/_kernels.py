@@ -163,6 +163,18 @@ def _segbox2(x0, y0, z0, x1, y1, z1, hx, hy, hz):
         lo, hi = _slab(z0, z1, hz, lo, hi)
     if lo <= hi:
         return 0.0
+    # Both ends in the region of one face (within the other two extents, beyond the same face): every
+    # point's nearest box point is on that face, so the distance is the nearer end's (a table under
+    # an arm: the common case, without the 12 edge distances).
+    if abs(x0) <= hx and abs(x1) <= hx and abs(y0) <= hy and abs(y1) <= hy and z0 * z1 > 0.0:
+        e = min(abs(z0), abs(z1)) - hz
+        return e * e
+    if abs(y0) <= hy and abs(y1) <= hy and abs(z0) <= hz and abs(z1) <= hz and x0 * x1 > 0.0:
+        e = min(abs(x0), abs(x1)) - hx
+        return e * e
+    if abs(z0) <= hz and abs(z1) <= hz and abs(x0) <= hx and abs(x1) <= hx and y0 * y1 > 0.0:
+        e = min(abs(y0), abs(y1)) - hy
+        return e * e
     # Outside the box the distance along the segment is convex and linear over each face region,
     # so its minimum is at an endpoint or where the nearest box point is on an edge.
     best = min(_point_box2(x0, y0, z0, hx, hy, hz), _point_box2(x1, y1, z1, hx, hy, hz))

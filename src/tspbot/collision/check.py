@@ -321,6 +321,42 @@ def env_pairs(
     return np.array(out, np.int64).reshape(-1, 2)
 
 
+_CHUNK = 8192  # samples per chunk of the environment pass
+# Pairs whose boxes are further apart than this in a chunk are not computed there: they cannot be
+# below the margin, and a class minimum above it is reported as found among the nearer pairs.
+_CULL_M = 0.10
+
+
+def _obb_aabb(C: np.ndarray, R: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ext = np.einsum("bij,bj->bi", np.abs(R), H)
+    return C - ext, C + ext
+
+
+def _aabb_gap(lo_a, hi_a, lo_b, hi_b) -> np.ndarray:
+    g = np.maximum(0.0, np.maximum(lo_a - hi_b, lo_b - hi_a))
+    return np.sqrt((g * g).sum(axis=-1))
+
+
+def _self_min(tl: ArmTimeline) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample: least distance between the arm's self pairs and the pair index (chunk-culled)."""
+    b = tl.bodies
+    n = len(tl.t)
+    d = np.full(n, np.inf)
+    k = np.zeros(n, np.int64)
+    boxes_c = _fk.chunk_aabb(tl.points, b.radius, tl.inflation, _CHUNK)
+    sp = b.self_pairs
+    for ci, c0 in enumerate(range(0, n, _CHUNK)):
+        c1 = min(n, c0 + _CHUNK)
+        lo, hi = boxes_c[ci, :, 0], boxes_c[ci, :, 1]
+        near = np.flatnonzero(_aabb_gap(lo[sp[:, 0]], hi[sp[:, 0]], lo[sp[:, 1]], hi[sp[:, 1]]) < _CULL_M)
+        if len(near) == 0:
+            continue
+        P, infl = tl.points[c0:c1], tl.inflation[c0:c1]
+        dd, kk = _kernels.pairs_min(P, b.radius, infl, P, b.radius, infl, np.ascontiguousarray(sp[near]))
+        d[c0:c1], k[c0:c1] = dd, near[kk]
+    return d, k
+
+
 def _env_min(model: CollisionModel, tl: ArmTimeline) -> tuple[np.ndarray, np.ndarray, list[Any]]:
     """Per sample: min distance to the environment, the box index, the capsule index."""
     n = len(tl.t)
@@ -331,18 +367,39 @@ def _env_min(model: CollisionModel, tl: ArmTimeline) -> tuple[np.ndarray, np.nda
     box = np.full(n, -1, np.int64)
     C, R, H = _box_arrays(world)
     ra = tl.bodies.radius
-    for ctx in np.unique(tl.context):
-        m = np.flatnonzero(tl.context == ctx)
-        pairs = env_pairs(model, tl.bodies, world, dock=int(ctx))
-        if len(pairs) == 0 or len(world) == 0:
-            continue
-        A = tl.points if len(m) == n else np.ascontiguousarray(tl.points[m])
-        I = tl.inflation if len(m) == n else np.ascontiguousarray(tl.inflation[m])
-        dd, kk = _kernels.boxes_min(A, ra, I, C, R, H, pairs)
-        better = dd < d[m]
-        d[m[better]] = dd[better]
-        cap[m[better]] = pairs[kk[better], 0]
-        box[m[better]] = pairs[kk[better], 1]
+    if world:
+        # Pairs that are never allowed, and those a tool change allows (the tool with its dock): the
+        # latter are recomputed without the allowed ones only where such a sample's nearest pair is an
+        # allowed one. Chunks of samples drop the pairs whose bounding boxes are far apart there.
+        everything = env_pairs(model, tl.bodies, world)
+        allowed_any = np.array([tl.bodies.capsules[c].tool and world[b].kind in ("holder", "dock_pen")
+                                for c, b in everything], bool)
+        box_lo, box_hi = _obb_aabb(C, R, H)
+        boxes_c = _fk.chunk_aabb(tl.points, ra, tl.inflation, _CHUNK)
+        for ci, c0 in enumerate(range(0, n, _CHUNK)):
+            c1 = min(n, c0 + _CHUNK)
+            lo, hi = boxes_c[ci, :, 0], boxes_c[ci, :, 1]
+            gap = _aabb_gap(lo[everything[:, 0]], hi[everything[:, 0]], box_lo[everything[:, 1]],
+                            box_hi[everything[:, 1]])
+            near = gap < _CULL_M
+            for pairs in (everything[near & ~allowed_any], everything[near & allowed_any]):
+                if len(pairs) == 0:
+                    continue
+                dd, kk = _kernels.boxes_min(tl.points[c0:c1], ra, tl.inflation[c0:c1], C, R, H, pairs)
+                sl = slice(c0, c1)
+                better = dd < d[sl]
+                d[sl][better] = dd[better]
+                cap[sl][better] = pairs[kk[better], 0]
+                box[sl][better] = pairs[kk[better], 1]
+        ctx_box = np.array([world[b].dock for b in range(len(world))]) if world else np.zeros(0, int)
+        hit = np.flatnonzero((tl.context >= 0) & (box >= 0))
+        hit = hit[ctx_box[box[hit]] == tl.context[hit]] if len(hit) else hit
+        for ctx in np.unique(tl.context[hit]):
+            m = hit[tl.context[hit] == ctx]
+            pairs = env_pairs(model, tl.bodies, world, dock=int(ctx))
+            dd, kk = _kernels.boxes_min(np.ascontiguousarray(tl.points[m]), ra,
+                                        np.ascontiguousarray(tl.inflation[m]), C, R, H, pairs)
+            d[m], cap[m], box[m] = dd, pairs[kk, 0], pairs[kk, 1]
     if riding and tl.local_points is not None:
         C2, R2, H2 = _box_arrays(riding)
         pairs = env_pairs(model, tl.bodies, riding)
@@ -378,16 +435,16 @@ def check_timelines(
     )
     found: dict[str, list[tuple[float, float, str, str, str]]] = {c: [] for c in PAIR_CLASSES}
 
-    def record(
-        cls: str, d: np.ndarray, t: np.ndarray, arms: str, names: list[tuple[str, str]]
-    ) -> None:
+    def record(cls: str, d: np.ndarray, t: np.ndarray, arms: str, name: Any) -> None:
+        """The class minimum and one line per stretch below the margin; ``name(j)``: the two bodies
+        nearest at sample j (looked up only for the samples reported)."""
         if len(d) == 0:
             return
         k = int(np.argmin(d))
-        found[cls].append((float(d[k]), float(t[k]), arms, names[k][0], names[k][1]))
+        found[cls].append((float(d[k]), float(t[k]), arms, *name(k)))
         for run in _runs(d < margin):
             j = run[int(np.argmin(d[run]))]
-            a, b = names[j]
+            a, b = name(j)
             rep.violations.append(
                 f"t = {t[j]:.2f} s: {arms}: {a} and {b} are {d[j] * 1000:.1f} mm apart "
                 f"(safety margin {margin * 1000:g} mm)"
@@ -396,22 +453,17 @@ def check_timelines(
     for tl in timelines:
         b = tl.bodies
         if len(b.self_pairs):
-            d, k = _kernels.pairs_min(
-                tl.points, b.radius, tl.inflation, tl.points, b.radius, tl.inflation, b.self_pairs
-            )
-            names = [
-                (b.capsules[b.self_pairs[i, 0]].name, b.capsules[b.self_pairs[i, 1]].name)
-                for i in k
-            ]
-            record("self", d, tl.t, f"arm {tl.arm}", names)
+            d, k = _self_min(tl)
+            record("self", d, tl.t, f"arm {tl.arm}",
+                   lambda j, b=b, k=k: (b.capsules[b.self_pairs[k[j], 0]].name,
+                                        b.capsules[b.self_pairs[k[j], 1]].name))
         d, ck, boxes = _env_min(model, tl)
         ok = np.isfinite(d)
         if ok.any():
-            names = [
-                (b.capsules[c].name if c >= 0 else "-", boxes[x].name if x >= 0 else "-")
-                for c, x in ck
-            ]
-            record("environment", np.where(ok, d, np.inf), tl.t, f"arm {tl.arm}", names)
+            record("environment", np.where(ok, d, np.inf), tl.t, f"arm {tl.arm}",
+                   lambda j, b=b, ck=ck, boxes=boxes: (
+                       b.capsules[ck[j, 0]].name if ck[j, 0] >= 0 else "-",
+                       boxes[ck[j, 1]].name if ck[j, 1] >= 0 else "-"))
     for i in range(len(timelines)):
         for j in range(i + 1, len(timelines)):
             A, B = timelines[i], timelines[j]
@@ -426,14 +478,10 @@ def check_timelines(
                 B.inflation,
                 pairs,
             )
-            names = [
-                (
-                    f"{A.arm} {A.bodies.capsules[pairs[x, 0]].name}",
-                    f"{B.arm} {B.bodies.capsules[pairs[x, 1]].name}",
-                )
-                for x in k
-            ]
-            record("arm-arm", d, A.t, f"arms {A.arm} and {B.arm}", names)
+            record("arm-arm", d, A.t, f"arms {A.arm} and {B.arm}",
+                   lambda j, A=A, B=B, k=k, pairs=pairs: (
+                       f"{A.arm} {A.bodies.capsules[pairs[k[j], 0]].name}",
+                       f"{B.arm} {B.bodies.capsules[pairs[k[j], 1]].name}"))
     for cls in PAIR_CLASSES:
         if found[cls]:
             d, t, arms, a, b = min(found[cls])
