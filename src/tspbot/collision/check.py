@@ -285,15 +285,6 @@ def _hermite(traj: Any, t: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(spl(t))
 
 
-def _interp_rows(ts: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
-    if len(ts) == 1:
-        return np.ascontiguousarray(np.repeat(y[:1], len(t), 0))
-    i = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 2)
-    w = np.clip((t - ts[i]) / np.maximum(ts[i + 1] - ts[i], 1e-300), 0.0, 1.0)[:, None]
-    return np.ascontiguousarray((1 - w) * y[i] + w * y[i + 1])
-
-
-# ------------------------------------------------------------------------------------------- pairs
 def _box_arrays(boxes: list[Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     C = np.array([b.pose[:3, 3] for b in boxes], float).reshape(-1, 3)
     R = np.array([b.pose[:3, :3] for b in boxes], float).reshape(-1, 3, 3)

@@ -3,7 +3,7 @@
 :func:`coordinate` takes two arm trajectories planned independently (each from t = 0, as if alone) and
 returns them on one clock. Each trajectory is cut into **blocks** at its pen-up rest points (never with
 the pen on the paper, never at the end of an approach): a stroke with its approach and lift, a travel, a
-tool-change stage. The arm with the longer job (*first*) keeps its timing; the other (*second*) waits
+tool-change stage. One arm (*first*) keeps its timing; the other (*second*) waits
 at the start of a block where needed, so that
 
 - no block of the second arm overlaps in time a block of the first whose swept volume (every capsule
@@ -11,7 +11,8 @@ at the start of a block where needed, so that
 - no rest of the second arm overlaps a block of the first that comes within the margin of its pose.
 
 When a rest would collide, the block before it starts later (the arm waits before, not inside, the
-other's way). The result is checked again by the collision gate, time-resolved.
+other's way). Both choices of the first arm are scheduled and the shorter kept. The result is checked
+again by the collision gate, time-resolved.
 
 **Interlocks.** Every block boundary of both arms is a :class:`SyncPoint`: an arm passes it only after
 the other arm has passed every boundary that comes before it in the schedule (ties: the first arm's
@@ -156,7 +157,6 @@ def coordinate(
     c0 = time.process_time()
     if len(arms) != 2:
         raise ValueError("coordinate() schedules exactly two arms")
-    first, second = sorted(arms, key=lambda a: (-arms[a].duration, list(arms).index(a)))
     margin = float(model.margin_m)
     sw: dict[str, _Swept] = {}
     blocks = {a: rest_blocks(arms[a]) for a in arms}
@@ -174,116 +174,138 @@ def coordinate(
             base_world=model.bases[a],
         )
         sw[a] = _Swept(tl, blocks[a], dt)
-    X, Y = sw[first], sw[second]
-    pairs = np.array(
-        [
-            (i, j)
-            for i in range(len(Y.tl.bodies.capsules))
-            for j in range(len(X.tl.bodies.capsules))
-        ],
-        np.int64,
-    )
-    rY, rX = Y.tl.bodies.radius, X.tl.bodies.radius
-    n_checks = 0
-    cache: dict[tuple[int, int], bool] = {}
-    rest_cache: dict[tuple[int, int], bool] = {}
-    nX = len(X.idx)
-    x_end = X.idx[-1][1]  # after it the first arm rests at its last pose ("block" nX)
 
-    def x_span(i: int) -> tuple[int, int]:
-        return X.idx[i] if i < nX else (x_end, np.iinfo(np.int64).max // 4)
+    def run(first: str, second: str) -> tuple[dict[str, ArmTrajectory], CoordinationStats]:
+        X, Y = sw[first], sw[second]
+        pairs = np.array(
+            [
+                (i, j)
+                for i in range(len(Y.tl.bodies.capsules))
+                for j in range(len(X.tl.bodies.capsules))
+            ],
+            np.int64,
+        )
+        rY, rX = Y.tl.bodies.radius, X.tl.bodies.radius
+        n_checks = 0
+        cache: dict[tuple[int, int], bool] = {}
+        rest_cache: dict[tuple[int, int], bool] = {}
+        nX = len(X.idx)
+        x_end = X.idx[-1][1]  # after it the first arm rests at its last pose ("block" nX)
 
-    def x_pts(i: int) -> tuple[np.ndarray, np.ndarray]:
-        return X.pts(*X.idx[i]) if i < nX else X.pts(x_end, x_end)
+        def x_span(i: int) -> tuple[int, int]:
+            return X.idx[i] if i < nX else (x_end, np.iinfo(np.int64).max // 4)
 
-    def x_box(i: int) -> np.ndarray:
-        return X.box[i] if i < nX else X.pose_box[x_end]
+        def x_pts(i: int) -> tuple[np.ndarray, np.ndarray]:
+            return X.pts(*X.idx[i]) if i < nX else X.pts(x_end, x_end)
 
-    def hits(yp: tuple[np.ndarray, np.ndarray], ybox: np.ndarray, i: int) -> bool:
-        nonlocal n_checks
-        if _gap(ybox, x_box(i)) >= margin:
-            return False
-        n_checks += 1
-        xp = x_pts(i)
-        d = collision._kernels.sets_min(yp[0], rY, yp[1], xp[0], rX, xp[1], pairs, margin)[0]
-        return bool(d < margin)
+        def x_box(i: int) -> np.ndarray:
+            return X.box[i] if i < nX else X.pose_box[x_end]
 
-    def block_hits(j: int, i: int) -> bool:
-        key = (j, i)
-        if key not in cache:
-            cache[key] = hits(Y.pts(*Y.idx[j]), Y.box[j], i)
-        return cache[key]
+        def hits(yp: tuple[np.ndarray, np.ndarray], ybox: np.ndarray, i: int) -> bool:
+            nonlocal n_checks
+            if _gap(ybox, x_box(i)) >= margin:
+                return False
+            n_checks += 1
+            xp = x_pts(i)
+            d = collision._kernels.sets_min(yp[0], rY, yp[1], xp[0], rX, xp[1], pairs, margin)[0]
+            return bool(d < margin)
 
-    def rest_hits(j: int, i: int) -> bool:
-        key = (j, i)
-        if key not in rest_cache:
-            k = Y.idx[j][0]
-            rest_cache[key] = hits(Y.pts(k, k), Y.pose_box[k], i)
-        return rest_cache[key]
+        def block_hits(j: int, i: int) -> bool:
+            key = (j, i)
+            if key not in cache:
+                cache[key] = hits(Y.pts(*Y.idx[j]), Y.box[j], i)
+            return cache[key]
 
-    x_starts = np.array([x_span(i)[0] for i in range(nX + 1)])
+        def rest_hits(j: int, i: int) -> bool:
+            key = (j, i)
+            if key not in rest_cache:
+                k = Y.idx[j][0]
+                rest_cache[key] = hits(Y.pts(k, k), Y.pose_box[k], i)
+            return rest_cache[key]
 
-    def overlapping(u: int, v: int) -> range:
-        """First-arm blocks whose span meets [u, v] (grid indices)."""
-        lo = max(int(np.searchsorted(x_starts, u, side="right")) - 1, 0)
-        hi = int(np.searchsorted(x_starts, v, side="right"))
-        return range(lo, min(hi, nX + 1))
+        x_starts = np.array([x_span(i)[0] for i in range(nX + 1)])
 
-    # Schedule the second arm: block j is shifted by sig[j] whole grid steps (non-decreasing); a rise
-    # of the shift is a wait at the block's first pose.
-    nY = len(Y.idx)
-    n_back = 0  # rests that could not be kept clear: the block before them started later
-    sig: list[int] = []
-    earliest = [0] * nY
-    j = 0
-    guard = 0
-    while j < nY:
-        guard += 1
-        if guard > 200 * (nY + nX) + 1000:
-            raise ValidationError(
-                f"arm {second} cannot be scheduled clear of arm {first} (no progress)"
-            )
-        i0, i1 = Y.idx[j]
-        s_prev = sig[j - 1] if j else 0
-        arrive = Y.idx[j - 1][1] + s_prev if j else 0  # grid index where the arm comes to this rest
-        s_j = max(s_prev, earliest[j])
-        backtrack = False
-        while True:
-            if s_j > s_prev:
-                u, v = arrive, i0 + s_j
-                bad_rest = [
-                    i
-                    for i in overlapping(u, v)
-                    if x_span(i)[1] > u and x_span(i)[0] < v and rest_hits(j, i)
-                ]
-            else:
-                bad_rest = []
-            if bad_rest:
-                need = max(x_span(i)[1] for i in bad_rest)
-                n_back += 1
-                if j == 0 or need >= np.iinfo(np.int64).max // 8:
-                    i = bad_rest[0]
+        def overlapping(u: int, v: int) -> range:
+            """First-arm blocks whose span meets [u, v] (grid indices)."""
+            lo = max(int(np.searchsorted(x_starts, u, side="right")) - 1, 0)
+            hi = int(np.searchsorted(x_starts, v, side="right"))
+            return range(lo, min(hi, nX + 1))
+
+        # Schedule the second arm: block j is shifted by sig[j] whole grid steps (non-decreasing); a rise
+        # of the shift is a wait at the block's first pose.
+        nY = len(Y.idx)
+        n_back = 0  # rests that could not be kept clear: the block before them started later
+        sig: list[int] = []
+        earliest = [0] * nY
+        j = 0
+        guard = 0
+        while j < nY:
+            guard += 1
+            if guard > 200 * (nY + nX) + 1000:
+                raise ValidationError(
+                    f"arm {second} cannot be scheduled clear of arm {first} (no progress)"
+                )
+            i0, i1 = Y.idx[j]
+            s_prev = sig[j - 1] if j else 0
+            arrive = Y.idx[j - 1][1] + s_prev if j else 0  # grid index where the arm comes to this rest
+            s_j = max(s_prev, earliest[j])
+            backtrack = False
+            while True:
+                if s_j > s_prev:
+                    u, v = arrive, i0 + s_j
+                    bad_rest = [
+                        i
+                        for i in overlapping(u, v)
+                        if x_span(i)[1] > u and x_span(i)[0] < v and rest_hits(j, i)
+                    ]
+                else:
+                    bad_rest = []
+                if bad_rest:
+                    need = max(x_span(i)[1] for i in bad_rest)
+                    n_back += 1
+                    if j == 0 or need >= np.iinfo(np.int64).max // 8:
+                        i = bad_rest[0]
+                        raise ValidationError(
+                            f"arm {second} cannot wait clear of arm {first} before its block {j} (from "
+                            f"t = {blocks[second][j][0]:.1f} s of its own plan): its pose there is within the "
+                            f"safety margin of arm {first}'s motion from t = {x_span(i)[0] * dt:.1f} s; "
+                            "nothing was exported — move the park poses or docks, or use --mode shared"
+                        )
+                    earliest[j - 1] = max(earliest[j - 1], need - Y.idx[j - 1][1])
+                    sig.pop()
+                    j -= 1
+                    backtrack = True
+                    break
+                bad = [i for i in overlapping(i0 + s_j, i1 + s_j) if block_hits(j, i)]
+                if not bad:
+                    break
+                if nX in bad:  # in the way of where the first arm ends up: it never leaves
                     raise ValidationError(
-                        f"arm {second} cannot wait clear of arm {first} before its block {j} (from "
-                        f"t = {blocks[second][j][0]:.1f} s of its own plan): its pose there is within the "
-                        f"safety margin of arm {first}'s motion from t = {x_span(i)[0] * dt:.1f} s; "
-                        "nothing was exported — move the park poses or docks, or use --mode shared"
+                        f"arm {second}'s block {j} (from t = {blocks[second][j][0]:.1f} s of its own "
+                        f"plan) comes within the safety margin of arm {first}'s final pose; nothing "
+                        "was exported — move the park poses or docks, or use --mode shared"
                     )
-                earliest[j - 1] = max(earliest[j - 1], need - Y.idx[j - 1][1])
-                sig.pop()
-                j -= 1
-                backtrack = True
-                break
-            bad = [i for i in overlapping(i0 + s_j, i1 + s_j) if block_hits(j, i)]
-            if not bad:
-                break
-            s_j = max(x_span(i)[1] for i in bad) - i0
-        if backtrack:
-            continue
-        sig.append(s_j)
-        j += 1
-    out, stats = _assemble(arms, first, second, blocks, sig, dt, n_checks, c0)
-    stats.backtracks = n_back
+                s_j = max(x_span(i)[1] for i in bad) - i0
+            if backtrack:
+                continue
+            sig.append(s_j)
+            j += 1
+        out, stats = _assemble(arms, first, second, blocks, sig, dt, n_checks, c0)
+        stats.backtracks = n_back
+        return out, stats
+
+    # Either arm may go first: keep the shorter schedule (the longer job first is the usual winner).
+    order = sorted(arms, key=lambda a: (-arms[a].duration, list(arms).index(a)))
+    results, errors = [], []
+    for first, second in (order, order[::-1]):
+        try:
+            results.append(run(first, second))
+        except ValidationError as exc:
+            errors.append(exc)
+    if not results:
+        raise errors[0]
+    out, stats = min(results, key=lambda r: r[1].makespan_s)
+    stats.seconds = time.process_time() - c0
     return out, stats
 
 
