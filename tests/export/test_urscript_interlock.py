@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -13,6 +12,7 @@ from export_fixtures import UR, Model, Plan
 from fake_motion import ArmTraj, Seg
 
 from tspbot.errors import InputError, ParameterError
+from tspbot.motion.trajectory import SyncPoint
 from tspbot.export.urscript import (
     count_reached,
     gray,
@@ -27,16 +27,7 @@ SETTLE = math.ceil(LA / DT)  # rest periods streamed before a sync that waits
 HOME = np.array([0.0, -1.2, 1.4, -1.7, -1.57, 0.0])
 
 
-@dataclass(frozen=True)
-class Sync:
-    """Shaped like tspbot.motion.SyncPoint."""
-
-    t: float
-    i: int
-    index: int
-    other: str
-    wait_for: int
-    reason: str = ""
+Sync = SyncPoint  # the planner's own interlock record
 
 
 # --- reference Gray code, written independently of the module's

@@ -398,7 +398,7 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
         cx = {r.name: float(np.dot(r.base[:3, 3] - cell.canvas.pose[:3, 3], cell.canvas.pose[:3, 0]))
               for r in arms}
         sides = sorted(names, key=cx.get)
-        split_at = [_balanced_split([p]) for p in all_polys]  # per pen: both arms finish it together
+        split_at = [_balanced_split(p) for p in all_polys]  # per pen: both arms finish it together
         stats["split_x_mm"] = [float(x) for x in split_at]
     for li, layer in enumerate(drawing.layers):
         dock = _dock_for(cell, li, layer.pen)
@@ -415,12 +415,11 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
                     stats["handovers"] += len(assigned) - 1
                     # and where each side's run crosses the edge of the band along the line, so
                     # that a stroke lies either near the other arm's side or clear of it
-                    more = []
-                    for arm_i, (arm, run) in enumerate(assigned):
-                        side = sides.index(arm)
-                        edge = split_at[li] + (CONCURRENT_NEAR_MM if side == 1 else -CONCURRENT_NEAR_MM)
-                        more += [(arm, r) for _lab, r in _split_at_x(run, edge, ["a", "b"])]
-                    assigned = more
+                    cut = []
+                    for arm, run in assigned:
+                        edge = split_at[li] + (CONCURRENT_NEAR_MM if arm == sides[1] else -CONCURRENT_NEAR_MM)
+                        cut += [(arm, r) for _side, r in _split_at_x(run, edge, sides)]
+                    assigned = cut
                 else:
                     assigned = [(home, pts)]
                 for arm, q in assigned:
@@ -467,14 +466,13 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
 MODES = ("shared", "split", "concurrent")
 
 
-def _balanced_split(polys: list[list[np.ndarray]]) -> float:
-    """Canvas x (mm) with half of all pen-down length on either side (segments by their midpoints)."""
+def _balanced_split(polys: list[np.ndarray]) -> float:
+    """Canvas x (mm) with half of the polylines' length on either side (segments by their midpoints)."""
     xs, ws = [], []
-    for layer in polys:
-        for p in layer:
-            if len(p) > 1:
-                xs.append(0.5 * (p[1:, 0] + p[:-1, 0]))
-                ws.append(np.hypot(*np.diff(p, axis=0).T))
+    for p in polys:
+        if len(p) > 1:
+            xs.append(0.5 * (p[1:, 0] + p[:-1, 0]))
+            ws.append(np.hypot(*np.diff(p, axis=0).T))
     if not xs:
         return 0.0
     x, w = np.concatenate(xs), np.concatenate(ws)
@@ -494,8 +492,9 @@ def _zone_order(strokes: list[PlacedStroke], split_x: float, *, near_first: bool
     The left arm draws its near strokes first while the right arm draws its far ones, then the other
     way round: an arm near the line then always has the other arm at least the band's width away.
     """
-    near = [s for s in strokes if np.abs(s.canvas_mm.mean(axis=0)[0] - split_x) < CONCURRENT_NEAR_MM]
-    far = [s for s in strokes if np.abs(s.canvas_mm.mean(axis=0)[0] - split_x) >= CONCURRENT_NEAR_MM]
+    is_near = [abs(float(s.canvas_mm[:, 0].mean()) - split_x) < CONCURRENT_NEAR_MM for s in strokes]
+    near = [s for s, n in zip(strokes, is_near) if n]
+    far = [s for s, n in zip(strokes, is_near) if not n]
     return near + far if near_first else far + near
 
 

@@ -169,6 +169,15 @@ def _states(traj: Any, t: np.ndarray, gripper: str) -> tuple[np.ndarray, np.ndar
     return fingers, pen
 
 
+def _switch_off(bodies: ArmBodies, infl: np.ndarray, fingers: np.ndarray, pen: np.ndarray) -> None:
+    """Switch off (in place, by inflation) the capsules that do not exist at a sample: the finger
+    envelope the gripper is not in, the pen when none is held."""
+    for li, st in enumerate(bodies.states):
+        gone = {"open": fingers != OPEN, "closed": fingers != CLOSED, "pen": ~pen}.get(st)
+        if gone is not None:
+            infl[gone, li] = _OFF
+
+
 def arm_timeline(
     traj: Any,
     robot: Any,
@@ -189,18 +198,18 @@ def arm_timeline(
     # base pose per sample (the trajectory's per-region world poses, else the cell's): the region's,
     # blended between regions during a base move
     bp = np.asarray(traj.base_poses if traj.base_poses is not None else base_world[None], float)
-    region = np.zeros(len(t), np.int64)
-    seg_idx = traj._segment_at(tt)
-    for k, s in enumerate(traj.segments):
-        region[seg_idx == k] = s.region
+    segs = traj.segments
+    seg_idx = traj._segment_at(tt) if segs else np.zeros(len(t), np.int64)
+    seg_region = np.array([s.region for s in segs] or [0], np.int64)
+    region = seg_region[seg_idx]
     bases = bp[np.minimum(region, len(bp) - 1)].copy()
     frac = np.zeros(len(t))
     nxt = region.copy()
-    for k, s in enumerate(traj.segments):
+    for k, s in enumerate(segs):
         if s.kind == "base_move" and s.t1 > s.t0:
-            m = seg_idx == k
-            later = [x.region for x in traj.segments[k + 1 :] if x.region != s.region]
+            later = [x.region for x in segs[k + 1 :] if x.region != s.region]
             if later:
+                m = np.flatnonzero(seg_idx == k)
                 nxt[m] = later[0]
                 frac[m] = np.clip((tt[m] - s.t0) / (s.t1 - s.t0), 0.0, 1.0)
     moving = frac > 0
@@ -209,41 +218,27 @@ def arm_timeline(
         bases[moving, :3, 3] = (1 - frac[moving, None]) * bases[moving, :3, 3] + frac[
             moving, None
         ] * B1[:, :3, 3]
-    bases = np.ascontiguousarray(bases)
-    idx = np.arange(len(t), dtype=np.int64)
-    pre, axes, tip = _chain_arrays(robot)
-    frames = bodies.frames.astype(np.int64)
-    local = np.ascontiguousarray(bodies.local)
-    pts = _fk.capsule_points(q, pre, axes, tip, bases, idx, frames, local)
+    pts = capsule_points(robot, bodies, q, bases, np.arange(len(t)))
     local_pts = None
     if any(b.kind == "mobile_base" and b.arm == bodies.arm for b in model.boxes):
-        local_pts = _fk.capsule_points(
-            q, pre, axes, tip, np.eye(4)[None].copy(), np.zeros(len(t), np.int64), frames, local
-        )
+        local_pts = capsule_points(robot, bodies, q, np.eye(4))
     # the plan keeps |q''| within accel_scale * amax (the validator checks it, 5 % tolerance): between
     # grid samples its curve strays from the chord by at most |q''| dt^2 / 8 per joint
     amax = np.asarray(robot.amax, float) * float(getattr(traj, "accel_scale", 1.0)) * 1.05
     cushion = (amax[:, None] * bodies.lever).sum(axis=0) * dt * dt / 8.0
     infl = motion_bound(bodies, pts, q, cushion)
-    fingers, pen = _states(traj, tt, gripper)
-    for li, st in enumerate(bodies.states):
-        if st == "open":
-            infl[fingers != OPEN, li] = _OFF
-        elif st == "closed":
-            infl[fingers != CLOSED, li] = _OFF
-        elif st == "pen":
-            infl[~pen, li] = _OFF
+    _switch_off(bodies, infl, *_states(traj, tt, gripper))
     # tool changes: which dock (the one of the segment's pen, of this arm)
-    context = np.full(len(t), -1, np.int64)
     docks = getattr(traj, "docks", {}) or {}
+    seg_ctx = np.full(max(len(segs), 1), -1, np.int64)
     ctx = -1
-    for k, s in enumerate(traj.segments):
+    for k, s in enumerate(segs):
         if s.kind == "toolchange" and s.layer is not None:
             ctx = docks.get(s.layer, _dock_index(cell_docks, traj.arm, s.layer))
         elif s.kind != "wait":  # a wait inside a tool change stays where it is, gripper and all
             ctx = -1
-        if ctx >= 0:
-            context[seg_idx == k] = ctx
+        seg_ctx[k] = ctx
+    context = seg_ctx[seg_idx]
     return ArmTimeline(traj.arm, bodies, t, pts, infl, context, local_pts)
 
 
@@ -555,15 +550,13 @@ def clearance(
     pen: bool = True,
     fingers: int = CLOSED,
     dock: int = -1,
-    others: list[tuple[np.ndarray, np.ndarray]] | None = None,
     path: bool = True,
 ) -> np.ndarray:
     """Smallest distance (m) of one arm to itself and the environment at each of ``q (N, dof)``.
 
     For planning: ranks IK branches and checks moves before they go into a plan (the gate checks the
-    final plan again). ``others``: (capsule points ``(L, 2, 3)``, radii ``(L,)``) of other arms held
-    still; ``dock``: the
-    dock whose holder and pen the tool may touch.
+    final plan again, the other arm and a mobile base's body included). ``pen``, ``fingers``: what
+    the gripper holds; ``dock``: the dock whose holder and pen the tool may touch.
     """
     bodies = model.arms[arm]
     B = model.bases[arm] if base is None else base
@@ -572,13 +565,7 @@ def clearance(
     infl = np.zeros((n, len(bodies.capsules)))
     if path and len(q) > 1:
         infl = motion_bound(bodies, pts, np.asarray(q, float))
-    for li, st in enumerate(bodies.states):
-        if (
-            (st == "open" and fingers != OPEN)
-            or (st == "closed" and fingers != CLOSED)
-            or (st == "pen" and not pen)
-        ):
-            infl[:, li] = _OFF
+    _switch_off(bodies, infl, np.full(n, fingers), np.full(n, bool(pen)))
     d = np.full(n, np.inf)
     if len(bodies.self_pairs):
         d = np.minimum(
@@ -592,21 +579,4 @@ def clearance(
     if len(pairs):
         C, R, H = _box_arrays(world)
         d = np.minimum(d, _kernels.boxes_min(pts, bodies.radius, infl, C, R, H, pairs)[0])
-    for other, radii in others or []:
-        o = np.ascontiguousarray(np.broadcast_to(other, (n,) + other.shape))
-        pairs = np.array(
-            [(x, y) for x in range(len(bodies.capsules)) for y in range(other.shape[0])], np.int64
-        )
-        d = np.minimum(
-            d,
-            _kernels.pairs_min(
-                pts,
-                bodies.radius,
-                infl,
-                o,
-                np.asarray(radii, float),
-                np.zeros((n, other.shape[0])),
-                pairs,
-            )[0],
-        )
     return d

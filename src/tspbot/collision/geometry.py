@@ -106,13 +106,6 @@ class ArmBodies:
     local: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
     states: tuple[str, ...] = ()
 
-    @property
-    def names(self) -> list[str]:
-        return [c.name for c in self.capsules]
-
-    def index(self, name: str) -> int:
-        return self.names.index(name)
-
 
 @cache
 def _collision_data() -> dict[str, Any]:
@@ -123,12 +116,6 @@ def _collision_data() -> dict[str, Any]:
         raise InputError(
             f"robot collision data {path} is missing or broken: reinstall tspbot ({exc})"
         ) from None
-
-
-def _chain_lengths(robot: Any) -> np.ndarray:
-    """Distances (m) between consecutive joint origins (link frame origins), constant for a serial chain."""
-    L = robot.fk_links(np.zeros(robot.dof))
-    return np.linalg.norm(np.diff(L[:, :3, 3], axis=0), axis=1)
 
 
 def load_arm_bodies(
@@ -213,24 +200,19 @@ def load_arm_bodies(
                 pairs.append((a, b))
     # lever arms: a point on the link of joint k is at most (sum of the chain lengths from joint j to
     # joint k) + |point in its link frame| from joint j's origin, hence from its axis
-    seg = _chain_lengths(robot)  # seg[i]: link frame i -> i + 1
+    q0 = np.zeros(robot.dof)
+    origins = robot.fk_links(q0)[:, :3, 3]
+    seg = np.linalg.norm(np.diff(origins, axis=0), axis=1)  # seg[i]: link frame i -> i + 1
+    tip_len = float(np.linalg.norm(robot.fk_flange(q0)[:3, 3] - origins[-1]))  # last link -> flange
     frames = np.array([c.frame for c in caps], np.int64)  # -1: the flange
     lever = np.zeros((robot.dof, n))
-    tip_len = float(
-        np.linalg.norm(
-            np.linalg.inv(robot.fk_links(np.zeros(robot.dof))[-1])
-            @ robot.fk_flange(np.zeros(robot.dof))
-            @ [0, 0, 0, 1]
-            - [0, 0, 0, 1]
-        )
-    )
     for li, c in enumerate(caps):
         k = frames[li] if frames[li] >= 0 else len(links) - 1  # frame k moves with joints 1..k
         local = max(np.linalg.norm(c.p0), np.linalg.norm(c.p1)) + c.radius
         if c.frame < 0:
             local += tip_len
         for j in range(min(k, robot.dof)):
-            lever[j, li] = seg[j + 1 : k].sum() + local if j + 1 <= k else 0.0
+            lever[j, li] = seg[j + 1 : k].sum() + local
     local = np.stack([np.stack([c.p0, c.p1]) for c in caps])
     return ArmBodies(
         arm=arm,

@@ -269,9 +269,9 @@ def wrap_centre(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarr
 
 
 class Clearance:
-    """Distance of one arm's bodies to itself, the cell and (held still) other arms, for planning.
+    """Distance of one arm's bodies to itself and the cell, for planning.
 
-    ``state`` is what the arm carries: ``holding`` a pen, ``fingers`` open (0) or closed (1), and the
+    The state is what the arm carries: ``holding`` a pen, ``fingers`` open (0) or closed (1), and the
     ``dock`` whose holder and pen the tool may touch (-1: none). Planning uses it to choose IK branches
     and to accept moves; the gate checks the finished plan again (:mod:`tspbot.collision`).
     """
@@ -284,7 +284,6 @@ class Clearance:
         self.holding = self.fixed
         self.fingers = 1 if self.fixed else 0
         self.dock = -1
-        self.others: list[tuple[np.ndarray, np.ndarray]] = []
 
     def __call__(self, q: np.ndarray, *, path: bool = True) -> np.ndarray:
         """Distances (m) at joint samples ``q (N, dof)``: a motion (``path``) or independent candidates."""
@@ -292,7 +291,7 @@ class Clearance:
 
         q = np.asarray(q, float).reshape(-1, int(self.robot.dof))
         return clearance(self.model, self.robot, self.arm, q, base=self.base, pen=self.holding,
-                         fingers=self.fingers, dock=self.dock, others=self.others, path=path)
+                         fingers=self.fingers, dock=self.dock, path=path)
 
     def ok(self, q: np.ndarray) -> bool:
         return bool(np.min(self(q)) >= self.margin)
@@ -306,20 +305,17 @@ class Clearance:
 
 def _ik_near(robot, pose: np.ndarray, seed: np.ndarray, what: str, clear: Clearance | None = None) -> np.ndarray:
     """The IK solution nearest ``seed`` among those that keep the safety margin (if any do)."""
-    sols = np.asarray(robot.ik(pose, seed), float).reshape(-1, int(robot.dof))
-    if len(sols) == 0:
+    sols = clear_seeds(robot, pose, clear, seed)
+    if not sols:
         raise IKError(f"{what}: pose at {np.round(pose[:3, 3], 3).tolist()} m is out of reach")
-    if clear is None or len(sols) == 1:
-        return sols[0]
-    d = clear(sols, path=False)
-    good = np.flatnonzero(d >= clear.margin)
-    return sols[good[0]] if len(good) else sols[int(np.argmax(d))]
+    return sols[0]
 
 
 def clear_seeds(robot, pose: np.ndarray, clear: Clearance | None, near: np.ndarray | None = None) -> list[np.ndarray]:
-    """IK solutions of ``pose`` that keep the margin, nearest ``near`` first (then the rest by clearance)."""
+    """IK solutions of ``pose`` that keep the margin, nearest ``near`` first (then the rest by clearance);
+    without a collision model all of them, nearest first."""
     sols = np.asarray(robot.ik(pose, near), float).reshape(-1, int(robot.dof))
-    if clear is None or not len(sols):
+    if clear is None or len(sols) <= 1:
         return list(sols)
     d = clear(sols, path=False)
     good = [sols[i] for i in np.flatnonzero(d >= clear.margin)]

@@ -114,6 +114,22 @@ class _Swept:
         )
 
 
+@dataclass
+class _Solo:
+    """One arm's trajectory as a plan of its own (its own clock, its own duration)."""
+
+    arm: str
+    traj: ArmTrajectory
+
+    @property
+    def arms(self) -> dict[str, ArmTrajectory]:
+        return {self.arm: self.traj}
+
+    @property
+    def duration(self) -> float:
+        return self.traj.duration
+
+
 def _gap(a: np.ndarray, b: np.ndarray) -> float:
     d = np.maximum(0.0, np.maximum(a[0] - b[1], b[0] - a[1]))
     return float(np.sqrt((d * d).sum()))
@@ -161,18 +177,7 @@ def coordinate(
     sw: dict[str, _Swept] = {}
     blocks = {a: rest_blocks(arms[a]) for a in arms}
     for a, tr in arms.items():
-        n = max(int(np.ceil(tr.duration / dt)), 1)
-        t = np.arange(n + 1) * dt
-        tl = collision.arm_timeline(
-            tr,
-            robots[a],
-            model.arms[a],
-            model,
-            list(cell.docks),
-            t,
-            gripper=cell.tool.gripper,
-            base_world=model.bases[a],
-        )
+        tl = collision.plan_timelines(_Solo(a, tr), cell, robots, model, dt=dt)[0]
         sw[a] = _Swept(tl, blocks[a], dt)
 
     def run(first: str, second: str) -> tuple[dict[str, ArmTrajectory], CoordinationStats]:
@@ -322,6 +327,7 @@ def _assemble(
     """Shift the second arm's blocks to their starts, add the waits, end both together, add syncs."""
     tr = arms[second]
     bl = blocks[second]
+    seg_i0 = np.array([x.i0 for x in tr.segments])
     # whole grid steps, so that the shifted samples are the ones checked against the first arm's grid
     start = [a + sig[j] * dt for j, (a, _b, _i0, _i1) in enumerate(bl)]
     t_parts: list[np.ndarray] = []
@@ -342,7 +348,7 @@ def _assemble(
             prev_end = start[j - 1] + (bl[j - 1][1] - bl[j - 1][0])
             arrive.append(prev_end)
             if sig[j] > sig[j - 1]:  # wait here: one more sample, the same pose, at rest
-                region = next((x.region for x in tr.segments if x.i0 >= k0), 0)
+                region = tr.segments[min(int(np.searchsorted(seg_i0, k0)), len(seg_i0) - 1)].region
                 segs.append(Segment("wait", prev_end, start[j], 0, -1, n - 1, n, None, region))
                 t_parts.append(np.array([start[j]]))
                 q_parts.append(tr.q[k0 : k0 + 1])
@@ -354,13 +360,11 @@ def _assemble(
             q_parts.append(tr.q[k0 + 1 : k1 + 1])
             qd_parts.append(tr.qd[k0 + 1 : k1 + 1])
         n = base + (k1 - k0) + 1
-        for x in tr.segments:
-            if x.i0 >= k0 and x.i1 <= k1:
-                segs.append(
-                    replace(
-                        x, t0=x.t0 + off, t1=x.t1 + off, i0=base + x.i0 - k0, i1=base + x.i1 - k0
-                    )
-                )
+        # the block's segments: they are contiguous and sorted, and the block's ends are segment ends
+        for x in tr.segments[int(np.searchsorted(seg_i0, k0)) : int(np.searchsorted(seg_i0, k1))]:
+            segs.append(
+                replace(x, t0=x.t0 + off, t1=x.t1 + off, i0=base + x.i0 - k0, i1=base + x.i1 - k0)
+            )
 
     def move(t: float) -> float:
         for j, (a, b, _k0, _k1) in enumerate(bl):

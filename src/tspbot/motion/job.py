@@ -390,14 +390,12 @@ def plan_tasks(
     passed: dict[str, int] = {a: 0 for a in names}
     for k, (arm, pen) in enumerate(order):
         tl, pl, p = tls[arm], planners[arm], pen_of[(arm, pen)]
+        # concurrent: each arm on its own clock (coordinate() adds the waits and the interlocks)
         other = next((a for a in names if a != arm), None) if len(names) == 2 and not concurrent else None
-        run_start = k == 0 or order[k - 1][0] != arm
-        if concurrent:
-            pass  # each arm on its own clock; coordinate() adds the waits
-        elif run_start and other is not None and k > 0:
+        if other is not None and k > 0 and order[k - 1][0] != arm:
             tl.hold(clock - tl.t_end, "wait", layer=None, account=False)
             passed[arm] = tl.sync(other, passed[other], f"{other} back at its park pose; start {pen}")
-        else:
+        elif not concurrent:
             tl.hold(clock - tl.t_end, "park", layer=None, account=False)
         if p.dock is not None:
             pl.toolchange(p.dock, tc.pick_ops(opts.heights), pen, first_to_ready=True, dock_index=p.dock_index)
