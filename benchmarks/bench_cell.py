@@ -25,9 +25,9 @@ from tspbot.cell import (
     reachability_map,
     reachable_by_ik,
 )
-from tspbot.cell._geom import inv_pose
+from tspbot.geometry import inv_pose
 from tspbot.cell._rect import widest_by_height, widest_by_height_ref
-from tspbot.cell.canvas import _mobile_reach, count_base_moves
+from tspbot.cell.canvas import count_base_moves, mobile_reach
 from tspbot.cell.reach import canvas_poses, get_robot
 from tspbot.drawing import Drawing, Layer, Pen, Stroke
 
@@ -56,13 +56,13 @@ def main(argv: list[str] | None = None) -> dict:
     res: dict[str, Any] = {"quick": bool(args.quick), "maps": {}, "canvas": {}, "mobile": {}, "place": {}}
     dual, mob = load_cell("dual-ur5e"), load_cell("mobile-iiwa")
     reachability_map(dual, resolution_m=0.05)  # load the compiled kernels once
-    _mobile_reach(mob, 0.05)
+    mobile_reach(mob, 0.05)
 
     rows = []
     for label, cell, arm, fn in (
         ("ur5e plane 1 cm", dual, "left", lambda: reachability_map(dual, "left", resolution_m=0.01)),
         ("dual ur5e plane 1 cm", dual, "left", lambda: reachability_map(dual, resolution_m=0.01)),
-        ("iiwa7 wall 1 cm", mob, "arm", lambda: _mobile_reach(mob, 0.01)),
+        ("iiwa7 wall 1 cm", mob, "arm", lambda: mobile_reach(mob, 0.01)),
     ):
         rm, w, c = timed(fn, reps)
         cells = rm.shape[0] * rm.shape[1] * len(rm.masks)
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> dict:
     res["canvas"]["rect_reference_s"] = rw
     print(f"\n{'cell / mode':22} {'largest (mm)':>14} {'315:250 (mm)':>14} {'reach m2':>9}")
     for cell in (dual, mob):
-        reach = rm if cell is dual else _mobile_reach(mob, 0.01)
+        reach = rm if cell is dual else mobile_reach(mob, 0.01)
         for mode in (("shared", "split") if len(cell.robots) > 1 else ("shared",)):
             info = drawable_canvas(cell, mode=mode, reach=reach)
             r = info["rect"]

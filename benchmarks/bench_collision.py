@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     n = args.samples or (200_000 if args.quick else 1_000_000)
     from tspbot.collision import _fk, _kernels, check_timelines
-    from tspbot.collision.check import _chain_arrays, motion_bound
+    from tspbot.collision.check import chain_arrays, motion_bound
 
     cell, plan, robots, model, tls = _timelines(n)
     # warm the compiled kernels on a small slice
@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> dict:
     def kin():
         for tl in tls:
             rob, b = robots[tl.arm], tl.bodies
-            pre, axes, tip = _chain_arrays(rob)
+            pre, axes, tip = chain_arrays(rob)
             P = _fk.capsule_points(
                 qs[tl.arm],
                 pre,

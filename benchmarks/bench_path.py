@@ -117,12 +117,12 @@ def _quality(tour: np.ndarray, kept: np.ndarray, bz: np.ndarray, d_eps: float, k
     """The same measurement for every version (this checkout's compiled kernels)."""
     from tspbot.path import count_crossings, max_curvature, sample_chain
     from tspbot.path._geom import polyline_segments
-    from tspbot.path.bezier import _deviation_figures
+    from tspbot.path.bezier import deviation_figures
 
     km = max_curvature(bz, samples=256)
     simp = tour[kept]
-    fs = _deviation_figures(bz, simp, False, dmax, step=0.1)
-    ft = _deviation_figures(bz, tour, False, d_eps + dmax, step=0.1)
+    fs = deviation_figures(bz, simp, False, dmax, step=0.1)
+    ft = deviation_figures(bz, tour, False, d_eps + dmax, step=0.1)
     curve = sample_chain(bz, 0.1)
     out: dict[str, Any] = {
         "points_after": len(kept), "segments": len(bz),

@@ -2,6 +2,15 @@
 
 Usage: ``python benchmarks/bench_tour.py [--quick]``.
 
+Generated clustered instances (issue 27, ``benchmarks/_clustered.py``): ``blobs-0.005``,
+``blobs-0.02``, ``blobs-0.05`` (20k points in Gaussian blobs of three spreads) and
+``stipple-dark2`` (20k LBG stipples of the bundled image at density ~ darkness squared). They have
+no known optimum: their gap is to the shortest tour of any method in the run, LKH included when
+``--lkh SECONDS`` is given (LKH through the optional ``elkai`` package, academic/non-commercial
+licence, a comparison only; Delaunay candidates, 100-iteration ascent, ``TIME_LIMIT`` SECONDS plus
+its preprocessing). Their lengths are Euclidean, unrounded. ``--compare-candidates`` adds each case
+with the candidate lists of the engine before issue 27 (Delaunay + 5 nearest on every set).
+
 For every instance and budget: TSPLIB length, gap to the best known length, crossings, wall and CPU
 time, ILS kicks; beside it the baseline measured in the same run (our greedy-edge tour improved by
 plain first-improvement 2-opt with neighbour lists and don't-look bits, no kicks) and the ratios.
@@ -29,6 +38,10 @@ from tspbot.tour import _local_search as ls
 from tspbot.tour._solver import warm_up
 
 REPO = Path(__file__).resolve().parents[1]
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _clustered  # generated clustered instances, beside this file
+
 BEST = {  # best known / optimal TSPLIB lengths (../shared/BENCHMARKS.md, data/tsp/README.md)
     "ml1k": 432_553,
     "ml10k": 1_370_901,
@@ -37,6 +50,44 @@ BEST = {  # best known / optimal TSPLIB lengths (../shared/BENCHMARKS.md, data/t
     "pla85900": 142_382_641,
     "mona-lisa100K": 5_757_191,
 }
+
+
+class _Generated:
+    """A generated instance in the shape of :class:`tsplib.TsplibInstance` (coords, metric)."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self.coords = _clustered.instance(name)
+        self.edge_weight_type = "EUC_2D_FLOAT"
+
+
+def _length(inst, order) -> float:
+    if inst.edge_weight_type == "EUC_2D_FLOAT":
+        return _solver.path_length(inst.coords, np.asarray(order), True)
+    return float(tsplib.tour_length(inst.coords, order, inst.edge_weight_type))
+
+
+def _gap(name: str, length: float) -> float:
+    return 100.0 * (length / BEST[name] - 1.0) if name in BEST else float("nan")
+
+
+def lkh_reference(points: np.ndarray, seconds: float, seed: int = 1) -> dict[str, Any] | None:
+    """LKH (through ``elkai``'s solver entry, if installed) with Delaunay candidates and a time
+    limit; a comparison only, never a dependency. Returns order, wall and CPU seconds, or None."""
+    try:
+        from elkai import _elkai
+    except ImportError:
+        return None
+    n = points.shape[0]
+    params = (
+        "RUNS = 1\nPROBLEM_FILE = :stdin:\nCANDIDATE_SET_TYPE = DELAUNAY\nINITIAL_PERIOD = 100\n"
+        f"MAX_TRIALS = 1000000\nTIME_LIMIT = {seconds}\nSEED = {seed}\nTRACE_LEVEL = 0\n"
+    )
+    rows = "".join(f"{i + 1} {round(a)} {round(b)}\n" for i, (a, b) in enumerate(points))
+    problem = f"TYPE : TSP\nDIMENSION : {n}\nEDGE_WEIGHT_TYPE : EUC_2D\nNODE_COORD_SECTION\n{rows}"
+    w0, c0 = time.perf_counter(), time.process_time()
+    order = np.asarray(_elkai.solve_problem(params, problem), dtype=np.int64) - 1
+    return {"order": order, "wall_s": time.perf_counter() - w0, "cpu_s": time.process_time() - c0}
 
 
 def _shared() -> Path | None:
@@ -88,12 +139,12 @@ def run_case(
         finally:
             for k, v in saved.items():
                 setattr(_solver, k, v)
-        length = tsplib.tour_length(inst.coords, res.order, inst.edge_weight_type)
+        length = _length(inst, res.order)
         rows.append(
             {
                 "seed": seed,
                 "length": length,
-                "gap_pct": 100.0 * (length / BEST[name] - 1.0),
+                "gap_pct": _gap(name, length),
                 "crossings": count_crossings(inst.coords, res.order),
                 "wall_s": wall,
                 "cpu_s": cpu,
@@ -103,8 +154,8 @@ def run_case(
                 "candidates_s": res.stats.get("candidates_s"),
                 "accept_max": res.stats.get("accept_max"),
                 "kicks_restored": res.stats.get("kicks_restored"),
-                "local_search_gap_pct": 100.0
-                * (res.stats.get("local_search_length", length) / BEST[name] - 1.0),
+                "local_search_gap_pct": _gap(name, res.stats.get("local_search_length", length)),
+                "candidate_kind": res.stats.get("candidate_kind"),
             }
         )
     med = {
@@ -136,6 +187,18 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         action="store_true",
         help="also run each case with threshold accepting off (pure descent, the previous engine)",
     )
+    ap.add_argument(
+        "--compare-candidates",
+        action="store_true",
+        help="also run each case with the candidate lists before issue 27 (Delaunay + nearest)",
+    )
+    ap.add_argument(
+        "--lkh",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="also run LKH through elkai (if installed; comparison only) on the generated sets",
+    )
     ap.add_argument("--seeds", nargs="*", type=int, help="override the seeds")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "tour.json"))
     args = ap.parse_args(argv)
@@ -147,7 +210,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         names, budgets, seeds = ["ml1k", "ml10k"], [5.0], [0, 1, 2]
     else:
         names, budgets, seeds = (
-            ["ml1k", "ml10k", "d18512", "pla85900", "mona-lisa100K"],
+            ["ml1k", "ml10k", "d18512", "pla85900", "mona-lisa100K", *_clustered.NAMES],
             [10.0, 30.0, 60.0],
             [0],
         )
@@ -172,12 +235,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(hdr)
     print("-" * len(hdr))
     for name in names:
-        inst = tsplib.read_tsplib(data / f"{name}.tsp")
+        generated = name in _clustered.NAMES
+        inst = _Generated(name) if generated else tsplib.read_tsplib(data / f"{name}.tsp")
         order, bw, bc = baseline(inst.coords)
-        bl = tsplib.tour_length(inst.coords, order, inst.edge_weight_type)
+        bl = _length(inst, order)
         base = {
             "length": bl,
-            "gap_pct": 100.0 * (bl / BEST[name] - 1.0),
+            "gap_pct": _gap(name, bl),
             "wall_s": bw,
             "cpu_s": bc,
             "crossings": count_crossings(inst.coords, order),
@@ -189,6 +253,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 variants.append((" plain", {"_RENUMBER": False}))
             if args.compare_descent:
                 variants.append((" descent", {"_ACCEPT": 0.0}))
+            if args.compare_candidates:
+                variants.append((" delaunay", {"_CANDIDATES": "delaunay"}))
             for tag, overrides in variants:
                 case = run_case(name, inst, budget, seeds, overrides=overrides)
                 case["variant"] = tag.strip() or "default"
@@ -205,6 +271,45 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     f"{case['length_ratio_vs_baseline']:9.4f}",
                     flush=True,
                 )
+        if generated and args.lkh:
+            ref = lkh_reference(inst.coords, args.lkh)
+            if ref is not None:
+                ll = _length(inst, ref["order"])
+                results.setdefault("lkh", {})[name] = {
+                    "length": ll,
+                    "time_limit_s": args.lkh,
+                    "wall_s": ref["wall_s"],
+                    "cpu_s": ref["cpu_s"],
+                    "crossings": count_crossings(inst.coords, ref["order"]),
+                }
+                print(
+                    f"{name + ' LKH':22s} {inst.coords.shape[0]:7d} {args.lkh:6.0f} {'':>7s} "
+                    f"{results['lkh'][name]['crossings']:5d} {ref['wall_s']:7.2f} "
+                    f"{ref['cpu_s']:7.2f}  (elkai, academic licence; comparison only)",
+                    flush=True,
+                )
+    # generated sets: gaps to the shortest tour of any method in this run
+    refs: dict[str, float] = {}
+    for case in results["cases"]:
+        if case["instance"] in _clustered.NAMES:
+            m = min(r["length"] for r in case["runs"])
+            refs[case["instance"]] = min(refs.get(case["instance"], m), m)
+    for name, ref in results.get("lkh", {}).items():
+        refs[name] = min(refs.get(name, ref["length"]), ref["length"])
+    if refs:
+        print("generated sets, gap % to the best tour of the run (median over seeds):")
+        for case in results["cases"]:
+            name = case["instance"]
+            if name in refs:
+                g = 100.0 * (case["median"]["length"] / refs[name] - 1.0)
+                case["gap_to_run_best_pct"] = g
+                print(f"  {name + ' ' + case['variant']:30s} {case['budget_s']:5.0f} s  {g:7.3f}")
+        for name, ref in results.get("lkh", {}).items():
+            ref["gap_to_run_best_pct"] = 100.0 * (ref["length"] / refs[name] - 1.0)
+            print(
+                f"  {name + ' LKH':30s} {ref['time_limit_s']:5.0f} s  {ref['gap_to_run_best_pct']:7.3f}"
+            )
+        results["run_best"] = refs
     results["total_s"] = time.perf_counter() - t
     fsutil.write_json(args.out, results)
     print(f"wrote {args.out} ({results['total_s']:.0f} s)")

@@ -98,7 +98,8 @@ def test_16bit_colour_png_keeps_precision(tmp_path, ch):
 
 
 def test_16bit_rgb_tiff_keeps_precision(tmp_path):
-    tifffile = pytest.importorskip("tifffile")
+    import tifffile  # a runtime dependency (pyproject.toml): its absence fails, never skips
+
     a = RNG.integers(0, 65536, (4, 5, 3)).astype(np.uint16)
     tifffile.imwrite(tmp_path / "c16.tif", a, photometric="rgb")
     np.testing.assert_allclose(load_image(tmp_path / "c16.tif"), a / 65535.0, atol=1e-12)

@@ -22,7 +22,8 @@ def _run(code: str, cache_dir) -> str:
 def test_fresh_cache_is_cold_and_warm_after_compiling(tmp_path):
     code = ("from tspbot import _jit\n"
             "a = _jit.cache_is_cold('path')\n"
-            "_jit.warm_path()\n"
+            "from tspbot.path.optimize import warm_up\n"
+            "warm_up()\n"
             "print(a, _jit.cache_is_cold('path'))")
     assert _run(code, tmp_path / "nc") == "True False"
     # a second process sees the kernels the first one wrote

@@ -12,6 +12,7 @@ from click.testing import CliRunner
 
 from tspbot.cli import main
 from tspbot.drawing import Drawing
+from tspbot.errors import ParameterError
 from tspbot.pipeline import ArtOptions, art
 
 SAMPLE = resources.files("tspbot") / "data" / "starry_night_576x448.jpg"
@@ -76,3 +77,21 @@ def test_same_seed_same_output():
     b = art(SAMPLE, ArtOptions(points=600, seed=11, tsp_kicks_per_point=5))
     for la, lb in zip(a.drawing.layers, b.drawing.layers, strict=True):
         assert np.array_equal(la.strokes[0].points, lb.strokes[0].points)
+
+
+def test_preview_resolution_is_chosen_for_the_canvas():
+    from tspbot.pipeline import PREVIEW_MAX_PIXELS, preview_dpi
+
+    assert preview_dpi((315.0, 250.0)) == 150.0
+    dpi = preview_dpi((3600.0, 1000.0))
+    px = (3600 / 25.4 * dpi) * (1000 / 25.4 * dpi)
+    assert dpi < 150 and px == pytest.approx(PREVIEW_MAX_PIXELS, rel=1e-9)
+
+
+def test_work_pixels_have_a_range():
+    from tspbot.pipeline import MAX_WORK_PIXELS, ArtOptions
+
+    ArtOptions(max_work_pixels=MAX_WORK_PIXELS).check()
+    for bad in (0, MAX_WORK_PIXELS + 1):
+        with pytest.raises(ParameterError, match="--work-mp"):
+            ArtOptions(max_work_pixels=bad).check()

@@ -10,8 +10,7 @@ Implements Song et al., "TSP-Bot: Robotic TSP Pen Art using High-DoF Manipulator
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
+from tspbot._version import __version__
 from tspbot.drawing import Drawing, Layer, Pen, Stroke
 from tspbot.errors import (
     IKError,

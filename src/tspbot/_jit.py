@@ -8,9 +8,11 @@ robot half's by planning a tiny drawing, while the parent stipples and compiles 
 Numba writes cache files atomically (temporary file, then rename), so the parent simply loads what
 the child wrote. Nothing here changes any result: it only moves compile time onto an idle core.
 
-The CLI starts it (:func:`start`); the pipeline calls :func:`wait` before a stage that needs the
-child's kernels. Library callers who never call :func:`start` see no difference. Set
-``TSPBOT_NO_PREWARM=1`` to switch it off.
+The CLI starts it (:func:`start`); the pipeline waits (through :mod:`tspbot._prewarm`, so that it
+need not import this module) before a stage that needs the child's kernels. The child runs each
+stage's own ``warm_up``: :func:`tspbot.tour._solver.warm_up`, :func:`tspbot.path.optimize.warm_up`
+and :func:`tspbot.pipeline.warm_up` (the robot half, by planning a tiny drawing). Library callers
+who never call :func:`start` see no difference. Set ``TSPBOT_NO_PREWARM=1`` to switch it off.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ import os
 import time
 from typing import Any
 
+from tspbot import _prewarm
+
 __all__ = ["Prewarm", "active", "cache_is_cold", "start", "wait"]
 
 # Modules whose kernels each stage compiles; a stage is cold when one of them has no valid cache.
@@ -29,9 +33,6 @@ STAGE_MODULES: dict[str, tuple[str, ...]] = {
     "path": ("tspbot.path._bezier", "tspbot.path._geom", "tspbot.path._dubins"),
     "plan": ("tspbot.robot._kin", "tspbot.motion._topp", "tspbot.motion._spline"),
 }
-
-_active: Prewarm | None = None
-
 
 def cache_is_cold(stage: str) -> bool:
     """Whether numba has no valid cached kernel for some module of ``stage`` (source changed too).
@@ -99,68 +100,35 @@ def start(stages: tuple[str, ...] = ("tour", "plan"), *, cell: str | None = None
     Nothing starts with one CPU, with ``TSPBOT_NO_PREWARM`` set, or when every stage is cached.
     ``cell`` is the work cell the robot half will use (its arm's kernels get compiled).
     """
-    global _active
     if os.environ.get("TSPBOT_NO_PREWARM") or (os.cpu_count() or 1) < 2:
         return None
     cold = tuple(s for s in stages if cache_is_cold(s))
     if not cold:
         return None
     try:
-        _active = Prewarm(cold, cell)
+        pw = Prewarm(cold, cell)
     except Exception:  # no process support here: compile in line as before
         return None
-    return _active
+    _prewarm.set_active(pw)
+    return pw
 
 
 def active() -> Prewarm | None:
     """The running prewarm started by :func:`start`, if any."""
-    return _active
+    return _prewarm.active()  # type: ignore[return-value]
 
 
 def wait(stage: str) -> None:
     """Wait for the child's ``stage`` kernels; returns at once when no prewarm runs."""
-    if _active is not None:
-        _active.wait(stage)
+    _prewarm.wait(stage)
 
 
 def stop() -> None:
     """Stop and forget the active prewarm (the CLI calls this when a command ends)."""
-    global _active
-    if _active is not None:
-        _active.close()
-        _active = None
-
-
-def warm_path() -> None:
-    """Compile the path stage's kernels in this process (done while the child compiles the tour)."""
-    import numpy as np
-
-    from tspbot.path import optimize_path
-
-    # a smooth loop, then stipple-like points in a random order (sharp corners, crossings, hairpins)
-    # so that every branch runs: corner rounding, Dubins connections, crossing checks
-    t = np.linspace(0.0, 2.0 * np.pi, 120, endpoint=False)
-    r = 20.0 + 3.0 * np.sin(7.0 * t)
-    optimize_path(np.column_stack([50.0 + r * np.cos(t), 50.0 + r * np.sin(t)]), closed=True)
-    rng = np.random.default_rng(0)
-    optimize_path(rng.random((150, 2)) * 12.0, closed=False)
-
-
-def _tiny_drawing() -> Any:
-    """A two-pen 60 x 40 mm drawing of wavy loops: enough to run every kernel of the robot half."""
-    import numpy as np
-
-    from tspbot.drawing import Drawing, Layer, Pen, Stroke
-    from tspbot.path import optimize_path
-
-    layers = []
-    for k, (name, color) in enumerate((("cyan", "#00aeef"), ("black", "#000000"))):
-        t = np.linspace(0.0, 2.0 * np.pi, 90, endpoint=False)
-        r = 12.0 + 2.0 * np.sin(5.0 * t + k)
-        pts = np.column_stack([30.0 + r * np.cos(t), 20.0 + 0.8 * r * np.sin(t)])
-        res = optimize_path(pts, closed=True)
-        layers.append(Layer(Pen(name, color), [Stroke(res.points, res.beziers, closed=True)]))
-    return Drawing(60.0, 40.0, layers)
+    pw = active()
+    if pw is not None:
+        pw.close()
+        _prewarm.set_active(None)
 
 
 def _child(stages: tuple[str, ...], cell: str | None, events: dict[str, Any],
@@ -178,11 +146,13 @@ def _child(stages: tuple[str, ...], cell: str | None, events: dict[str, Any],
 
                     warm_up(parallel=True)
                 elif stage == "path":
-                    warm_path()
-                elif stage == "plan":
-                    from tspbot.pipeline import plan_drawing
+                    from tspbot.path.optimize import warm_up
 
-                    plan_drawing(_tiny_drawing(), cell or "dual-ur5e", simulate=True)
+                    warm_up()
+                elif stage == "plan":
+                    from tspbot.pipeline import warm_up
+
+                    warm_up(cell or "dual-ur5e")
             except BaseException:
                 failures[stage].set()
             finally:

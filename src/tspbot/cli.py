@@ -7,7 +7,6 @@ non-zero exit code; ``-v`` shows the traceback.
 from __future__ import annotations
 
 import contextlib
-import errno
 import os
 import sys
 import time
@@ -19,7 +18,7 @@ from typing import Any
 import click
 
 from tspbot import __version__
-from tspbot.errors import ParameterError, TspBotError
+from tspbot.errors import ParameterError, TspBotError, os_error_message
 from tspbot.units import parse_length, parse_size
 
 SAMPLE_IMAGE = "starry_night_576x448.jpg"
@@ -101,40 +100,20 @@ class _Group(click.Group):
             ctx.exit(EXIT_INTERNAL)
 
 
-_OS_HINTS = {
-    errno.ENOSPC: "no space left on the device; free some space and rerun (earlier outputs are kept)",
-    errno.EDQUOT: "disk quota exceeded; free some space and rerun (earlier outputs are kept)",
-    errno.EFBIG: "the file is larger than this file system or user may write",
-    errno.EROFS: "the file system is read-only; write to another folder",
-    errno.EACCES: "permission denied; write to a folder you own",
-    errno.EPERM: "operation not permitted; write to a folder you own",
-    errno.ENOTDIR: "a part of the path is a file, not a folder",
-    errno.EISDIR: "it is a folder, not a file",
-    errno.ENAMETOOLONG: "the name is too long for the file system",
-    errno.ENOENT: "no such file or folder",
-    errno.EEXIST: "it already exists",
-    errno.EXDEV: "it is on another file system",
-}
-
-
-def os_error_message(exc: OSError) -> str:
-    """One line for an operating-system error: the path and what it means."""
-    where = exc.filename if exc.filename is not None else ""
-    if exc.filename2 is not None:
-        where = f"{where} -> {exc.filename2}"
-    hint = _OS_HINTS.get(exc.errno or -1, exc.strerror or type(exc).__name__)
-    return f"{where}: {hint}" if where else f"{hint} ({exc})"
-
-
-def _progress(quiet: bool):
+@contextlib.contextmanager
+def _progress(quiet: bool, *, art_points: int | None = None, estimate: bool = False):
+    """A progress callback for the run inside the ``with``: a bar with the time remaining on a
+    terminal, time-stamped lines elsewhere, None with --quiet."""
     if quiet:
-        return None
-    t0 = time.perf_counter()
+        yield None
+        return
+    from tspbot.progress import TerminalProgress
 
-    def say(msg: str) -> None:
-        click.echo(f"[{time.perf_counter() - t0:7.1f} s] {msg}", err=True)
-
-    return say
+    bar = TerminalProgress(points_hint=art_points, estimate=estimate)
+    try:
+        yield bar
+    finally:
+        bar.close()
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -187,6 +166,10 @@ def _art_common(f):
         if value is not None:
             ctx.meta.setdefault("tspbot.art_tone", {})[param.name] = value
 
+    def work_value(ctx, param, value):
+        if value is not None:
+            ctx.meta.setdefault("tspbot.art_tone", {})["max_work_pixels"] = max(1, round(value * 1e6))
+
     opts = [
         click.option("--palette", default="cmyk", show_default=True,
                      help="cmyk, kmeans:K, a preset name (see `tspbot palettes`) or a palette TOML."),
@@ -206,6 +189,9 @@ def _art_common(f):
                           "above 1 more contrast [default: 1]."),
         click.option("--white", type=float, default=None, expose_value=False, callback=tone_value,
                      help="Darkness below which the paper stays white (no pen) [default: 0.04]."),
+        click.option("--work-mp", type=float, default=None, expose_value=False, callback=work_value,
+                     help="Megapixels the image is stippled at, at most (larger inputs are downscaled "
+                          "first) [default: 1.5]; raise it for murals, up to 50."),
         click.option("--stippler", type=click.Choice(["lbg", "wvs"]), default="lbg",
                      show_default=True, help="Weighted LBG (Deussen 2017) or weighted Voronoi (Secord 2002)."),
         click.option("--canvas", type=SIZE, default=None,
@@ -251,13 +237,15 @@ def _run_art(image, out_dir: Path, options, quiet: bool, force: bool = False,
     from tspbot import fsutil
     from tspbot.pipeline import ART_OUTPUTS, art, write_art
 
-    say = _progress(quiet)
     options.check()
     # Refuse a folder we may not write (or the image's own file) before any work or cache.
     fsutil.claim_output(out_dir, "art", force=force, legacy=ART_OUTPUTS, outputs=ART_OUTPUTS,
                         protect_files=protect)
-    result = art(image, options, cache_dir=out_dir / ".cache", progress=say)
-    paths = write_art(result, out_dir, progress=say, force=force, protect_files=protect)
+    hint = options.points if isinstance(options.points, int) else None
+    with _progress(quiet, art_points=hint, estimate=True) as say:
+        result = art(image, options, cache_dir=out_dir / ".cache", progress=say,
+                     on_stage=None if say is None else say.on_stage)
+        paths = write_art(result, out_dir, progress=say, force=force, protect_files=protect)
     t = result.report["totals"]
     if not quiet:
         click.echo(f"{t['points']:,} points, tours {t['tour_length_mm'] / 1000:.1f} m "
@@ -366,13 +354,14 @@ def tsp(instance, time_limit, seed, out, quiet):
 def _plan_cmd_impl(drawing_dir: Path, cell: str, out_dir: Path, *, speed: float, quiet: bool,
                    animate: bool, mode: str = "shared", json_too: bool = False,
                    canvas: Any = "drawing", force: bool = False, bag_storage: str = "mcap",
-                   max_run: float | None = None) -> None:
+                   max_run: float | None = None, start: str | None = None) -> None:
     from tspbot.pipeline import plan as run_plan
 
-    say = _progress(quiet)
-    paths = run_plan(drawing_dir, cell, out_dir, speed_scale=speed, animate=animate, mode=mode,
-                     canvas=canvas, force=force, bag_storage=bag_storage, max_run_mm=max_run,
-                     formats=("csv", "json") if json_too else ("csv",), progress=say)
+    with _progress(quiet) as say:
+        paths = run_plan(drawing_dir, cell, out_dir, speed_scale=speed, animate=animate, mode=mode,
+                         canvas=canvas, force=force, bag_storage=bag_storage, max_run_mm=max_run,
+                         formats=("csv", "json") if json_too else ("csv",), progress=say,
+                         start=start)
     for name, p in paths.items():
         click.echo(f"{name:12s} {p}")
 
@@ -400,10 +389,13 @@ def _plan_cmd_impl(drawing_dir: Path, cell: str, out_dir: Path, *, speed: float,
               help="Cut strokes into runs of at most this length (drawing mm), each drawn from rest "
                    "to rest with the pen down: needed for URScript programs loaded on the pendant, "
                    "which must end at rest every 2,500 targets (e.g. --max-run 300mm).")
+@click.option("--from", "start", default=None, metavar="WHERE",
+              help="Resume part-way: plan only what is left from a stroke (120) or a share of the "
+                   "pen-down length (40%), each arm starting from home with the pen up.")
 @click.option("--quiet", "-q", is_flag=True)
 @_force_option
 def plan(drawing_dir, cell, out_dir, speed, mode, canvas, json_too, no_animation, bag_storage,
-         max_run, quiet, force):
+         max_run, start, quiet, force):
     """Plan the robot motion that draws DRAWING_DIR (the output of `tspbot art`) in a work cell.
 
     Writes trajectories/<arm>.csv (t s, joints rad, pen_down, pen_name; 8 ms UR / 5 ms iiwa; units
@@ -421,7 +413,7 @@ def plan(drawing_dir, cell, out_dir, speed, mode, canvas, json_too, no_animation
         canvas = parse_size(canvas)
     _plan_cmd_impl(drawing_dir, cell, out_dir, speed=speed, quiet=quiet, animate=not no_animation,
                    mode=mode, json_too=json_too, canvas=canvas, force=force, bag_storage=bag_storage,
-                   max_run=max_run)
+                   max_run=max_run, start=start)
 
 
 @main.group(cls=_Group)
@@ -429,22 +421,95 @@ def export() -> None:
     """Write plotter files (SVG, G-code) from an art directory."""
 
 
+def _layout_options(f):
+    opts = [
+        click.option("--paper", type=SIZE, default=None,
+                     help="Lay the drawing out on a page: a4, a3, letter, a4-landscape or WxHmm "
+                          "(centred inside --margin; refused if it does not fit, unless --fit)."),
+        click.option("--margin", type=LENGTH, default=10.0, show_default=True,
+                     help="Blank border of the page (with --paper or --fit)."),
+        click.option("--fit", is_flag=True,
+                     help="Scale the drawing to fill the page inside the margins (or the profile's "
+                          "travel when no --paper is given)."),
+        click.option("--rotate", type=click.Choice(["auto", "no", "yes"]), default="auto",
+                     show_default=True, help="Turn the drawing a quarter turn on the page: when it "
+                                             "fits better, never, or always."),
+        click.option("--pen-length", type=LENGTH, default=None,
+                     help="Ink a pen lasts (e.g. 150m): each pen's path is cut into runs no longer, "
+                          "with a pause for a fresh pen between them; a palette's max_length_m "
+                          "per pen wins."),
+        click.option("--from", "start", default=None, metavar="WHERE",
+                     help="Resume part-way: a stroke (120), a share of the pen-down length (40%), a "
+                          "time into the job (12:30, 750s) or FILE:LINE of a G-code file written "
+                          "before (its .resume.json says where each line is)."),
+    ]
+    for o in reversed(opts):
+        f = o(f)
+    return f
+
+
+def _plotter_job(art_dir: Path, paper, margin, fit, rotate, start, profile=None):
+    from tspbot.drawing import Drawing
+    from tspbot.export.plotter import plotter_job
+
+    drawing = Drawing.load(art_dir)
+    if paper is None and not fit and margin != 10.0:
+        raise ParameterError("--margin needs --paper (or --fit with a profile that states its travel)")
+    return drawing, plotter_job(drawing, paper_mm=paper, margin_mm=margin, fit=fit, rotate=rotate,
+                                profile=profile, start=start)
+
+
+def _say_job(job) -> None:
+    if job.layout is not None:
+        lay = job.layout
+        click.echo(f"page {lay.paper_mm[0]:g} x {lay.paper_mm[1]:g} mm, drawing at "
+                   f"{lay.scale:.1%}{', turned' if lay.rotated else ''}", err=True)
+    if job.resumed_at is not None:
+        p = job.resumed_at
+        click.echo(f"resuming at layer {p.layer} ({job.page.layers[0].pen.name}), stroke {p.stroke}, "
+                   f"{p.offset_mm:.1f} mm into it", err=True)
+
+
 @export.command("gcode")
 @click.argument("art_dir", type=click.Path(file_okay=False, exists=True, path_type=Path))
 @click.option("--profile", default="generic-z", show_default=True,
-              help="G-code profile: a preset name or a profile TOML.")
+              help="G-code profile: a preset name (`tspbot profiles`) or a profile TOML.")
 @click.option("--single-file", is_flag=True, help="One file with pen-change pauses instead of one per pen.")
+@_layout_options
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), required=True)
 @_force_option
-def export_gcode(art_dir, profile, single_file, out_dir, force):
-    """One .gcode file per pen (or one with pauses) from ART_DIR/drawing.json."""
-    from tspbot import fsutil
-    from tspbot.drawing import Drawing
-    from tspbot.export.gcode import write_gcode
+def export_gcode(art_dir, profile, single_file, paper, margin, fit, rotate, pen_length, start,
+                 out_dir, force):
+    """One .gcode file per pen (or one with pauses) from ART_DIR/drawing.json.
 
-    drawing = Drawing.load(art_dir)
+    \b
+    Machine coordinates: X right and (with the profile's flip_y) Y up, the page's bottom-left
+    corner at the profile's origin_mm. Each file opens with a comment block giving the profile,
+    firmware, pen lift, and the estimated time per pen (an acceleration model of the firmware's
+    planner). A .resume.json index beside the files lets `--from FILE:LINE` continue a plot that
+    stopped at a line.
+    """
+    from tspbot import fsutil
+    from tspbot.export.gcode import load_profile, write_gcode
+    from tspbot.export.plotter import pen_lengths
+    from tspbot.export.plotter_time import format_duration, plot_time
+
+    prof = load_profile(profile)
+    _drawing, job = _plotter_job(art_dir, paper, margin, fit, rotate, start, prof)
+    _say_job(job)
+    lengths = pen_lengths(job.page, None if pen_length is None else pen_length / 1000.0)
     with fsutil.output_dir(out_dir, "gcode", force=force, protect=(art_dir,)) as tmp:
-        written = write_gcode(drawing, tmp, profile=profile, single_file=single_file)
+        written = write_gcode(job.page, tmp, profile=prof, single_file=single_file,
+                              max_length_m=lengths, index_extra=job.options)
+    est = plot_time(job.page, prof, origin_mm=(0.0, job.page.height_mm) if prof.flip_y else (0, 0))
+    for p in est.pens:
+        runs = ""
+        if lengths and p.pen in lengths:
+            runs = f", {int(-(-p.draw_mm // (lengths[p.pen] * 1000)))} pen(s) of {lengths[p.pen]:g} m"
+        click.echo(f"{p.pen:12s} ink {p.draw_mm / 1000:8.2f} m  {format_duration(p.total_s):>8s}"
+                   f"{runs}", err=True)
+    click.echo(f"{'total':12s} estimated {format_duration(est.total_s)} (length/feed says "
+               f"{format_duration(est.naive_s)}), pen changes not counted", err=True)
     for p in written:
         click.echo(str(out_dir / p.name))
 
@@ -452,13 +517,43 @@ def export_gcode(art_dir, profile, single_file, out_dir, force):
 @export.command("svg")
 @click.argument("art_dir", type=click.Path(file_okay=False, exists=True, path_type=Path))
 @click.option("--pause-between-pens", is_flag=True, help="Label layers '!N name' so tools pause.")
+@_layout_options
 @click.option("-o", "--out", "out", type=click.Path(dir_okay=False, path_type=Path), required=True)
-def export_svg(art_dir, pause_between_pens, out):
-    """A layered plotter SVG (one Inkscape layer per pen, 1 unit = 1 mm) from ART_DIR."""
-    from tspbot.drawing import Drawing
+def export_svg(art_dir, pause_between_pens, paper, margin, fit, rotate, pen_length, start, out):
+    """A layered plotter SVG (one Inkscape layer per pen, 1 unit = 1 mm) from ART_DIR.
+
+    AxiDraw-ready: layers are named "N pen" (plot one with its layer mode), a "!" before the
+    number pauses before it (--pause-between-pens, and before every fresh pen of --pen-length).
+    """
+    from tspbot.export.plotter import pen_lengths
     from tspbot.export.svg import write_svg
 
-    click.echo(str(write_svg(Drawing.load(art_dir), out, pause_between_pens=pause_between_pens)))
+    _not_the_input(out, art_dir / "drawing.json")
+    _drawing, job = _plotter_job(art_dir, paper, margin, fit, rotate, start)
+    _say_job(job)
+    lengths = pen_lengths(job.page, None if pen_length is None else pen_length / 1000.0)
+    click.echo(str(write_svg(job.page, out, pause_between_pens=pause_between_pens,
+                             max_length_m=lengths)))
+
+
+@main.command()
+@click.argument("name", required=False)
+def profiles(name):
+    """List the G-code profiles, or print profile NAME's TOML (copy it to make your own)."""
+    from importlib import resources
+
+    from tspbot.export.gcode import list_profiles, load_profile
+
+    if name is None:
+        for n in list_profiles():
+            p = load_profile(n)
+            lift = {"z": "Z axis", "servo": "servo"}[p.lift]
+            click.echo(f"{n:14s} {p.firmware:8s} {lift:7s} {p.description}")
+        return
+    if name not in list_profiles():
+        raise ParameterError(f"unknown G-code profile {name!r}; shipped: {', '.join(list_profiles())}")
+    click.echo((resources.files("tspbot") / "data" / "gcode" / f"{name}.toml").read_text(encoding="utf-8"),
+               nl=False)
 
 
 @main.group(cls=_Group)
@@ -470,11 +565,11 @@ def cell() -> None:
 @click.argument("name")
 def cell_show(name):
     """Print the cell NAME (a preset or a CELL.toml), its drawable canvas and its collision model."""
-    from tspbot.cell import load_cell
+    from tspbot.cell import describe_cell, load_cell
     from tspbot.collision import collision_model
 
     c = load_cell(name)
-    click.echo(c.describe())
+    click.echo(describe_cell(c))
     click.echo("\n".join("  " + line for line in collision_model(c).describe()))
 
 

@@ -339,6 +339,6 @@ def output_dir(path: str | os.PathLike[str], kind: str, *, force: bool = False,
 
 
 def _manifest(kind: str, files: list[str]) -> dict[str, Any]:
-    from tspbot import __version__
+    from tspbot._version import __version__
 
     return {"tool": "tspbot", "version": __version__, "kind": kind, "files": files}

@@ -291,10 +291,8 @@ def _orient(a: np.ndarray, orientation: int) -> np.ndarray:
 
 def _tiff16(data: bytes, name: str) -> np.ndarray | None:
     """16-bit RGB(A) TIFF through tifffile (Pillow would keep 8 bits), else None."""
-    try:
-        import tifffile
-    except ImportError:
-        return None
+    import tifffile  # a dependency: without it a 16-bit TIFF would be read at 8 bits, silently
+
     try:
         with tifffile.TiffFile(io.BytesIO(data)) as tf:
             page = tf.pages[0]

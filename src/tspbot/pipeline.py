@@ -10,8 +10,9 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-import zipfile
+import sys
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -172,8 +173,9 @@ class ArtOptions:
             raise ParameterError(f"--d-eps {self.d_eps:g} mm is more than a twentieth of the canvas's "
                                  f"short side ({short / 20.0:.3g} mm): the path would cut straight "
                                  "across the drawing; use a smaller tolerance (0.1-2 mm)")
-        if self.max_work_pixels < 1:
-            raise ParameterError("max_work_pixels must be at least 1")
+        if not 1 <= self.max_work_pixels <= MAX_WORK_PIXELS:
+            raise ParameterError(f"--work-mp must be from 0.000001 to {MAX_WORK_PIXELS / 1e6:g} "
+                                 f"megapixels, got {self.max_work_pixels / 1e6:g}")
         self.check_tone()
 
     def check_tone(self) -> None:
@@ -389,11 +391,12 @@ def _check_budget(counts: Any, sep: Any, canvas: tuple[float, float], opts: ArtO
 
 def _await_tour_kernels() -> None:
     """If a prewarm child is still compiling the tour kernels, compile the path's meanwhile, then wait."""
-    from tspbot import _jit
+    from tspbot import _prewarm
+    from tspbot.path.optimize import warm_up as warm_up_path
 
-    pw = _jit.active()
+    pw = _prewarm.active()
     if pw is not None and pw.pending("tour"):
-        _jit.warm_path()
+        warm_up_path()
         pw.wait("tour")
 
 
@@ -441,6 +444,9 @@ def art(
     t0 = time.perf_counter()
     rgb = load_image(image, allow_huge=opts.allow_huge)
     work = _work_image(rgb, opts.max_work_pixels)
+    if work.shape[:2] != rgb.shape[:2]:
+        say(f"input     {rgb.shape[1]} x {rgb.shape[0]} px stippled at {work.shape[1]} x "
+            f"{work.shape[0]} px (--work-mp {opts.max_work_pixels / 1e6:g})")
     img_key = StageCache.key(work)
     toned = tone_mod.apply_tone_curve(work, gamma=opts.gamma, contrast=opts.contrast)
     sep = separate(toned, opts.palette, rng=opts.seed)
@@ -618,6 +624,8 @@ def art(
         "mm_per_px": scale,
         "offset_mm": list(off),
     })
+    if sep.pen_lengths:  # the palette's max_length_m, read by the plotter exports
+        drawing.metadata["pen_max_length_m"] = dict(sep.pen_lengths)
     totals = {
         "points": int(sum(r.get("points", 0) for r in layer_reports)),
         "stipple_s": round(sum(r.get("stipple_s", 0.0) for r in layer_reports), 4),
@@ -660,8 +668,32 @@ def art(
     return ArtResult(drawing, report, work, sep, stipples_px, tours_mm, scale, off)
 
 
+#: The largest image the stipple stage works on (``--work-mp``), as the image reader's own limit.
+MAX_WORK_PIXELS = 50_000_000
+#: The preview is rendered at 150 dpi, or at the dpi that keeps it within this many pixels.
+PREVIEW_MAX_PIXELS = 16_000_000
+
+#: The plotter whose time estimate goes into the art report (``report.json`` ``plotter``).
+PLOTTER_PROFILE = "generic-z"
+
 ART_OUTPUTS = ("drawing.json", "drawing.npz", "art.svg", "preview.png", "input.png", "channels.png",
                "stipples.png", "tours.png", "palette.toml", "report.html", "report.json")
+
+
+def preview_dpi(size_mm: tuple[float, float]) -> float:
+    """150 dpi, or less for a canvas whose preview would exceed :data:`PREVIEW_MAX_PIXELS`."""
+    area_in2 = size_mm[0] * size_mm[1] / 25.4**2
+    return float(min(150.0, (PREVIEW_MAX_PIXELS / area_in2) ** 0.5))
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process so far, MB (0 where the platform does not say)."""
+    try:
+        import resource
+    except ImportError:  # not on Windows
+        return 0.0
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return round(kb / (1024.0 if sys.platform != "darwin" else 1024.0**2), 1)
 
 
 def write_art(result: ArtResult, out_dir: str | Path, *, progress: Progress | None = None,
@@ -689,7 +721,7 @@ def write_art(result: ArtResult, out_dir: str | Path, *, progress: Progress | No
                            legacy=ART_OUTPUTS) as tmp:
         result.drawing.save(tmp)
         write_svg(result.drawing, tmp / "art.svg")
-        preview = render_drawing(result.drawing)
+        preview = render_drawing(result.drawing, dpi=preview_dpi(result.drawing.size_mm))
         write_png(preview, tmp / "preview.png")
         try:
             from tspbot.sim.stages import write_stage_images
@@ -728,7 +760,26 @@ def write_art(result: ArtResult, out_dir: str | Path, *, progress: Progress | No
             raise
         except Exception as exc:  # fidelity is a measurement; it must not lose the drawing
             report["color_fidelity"] = {"error": f"{type(exc).__name__}: {exc}"}
+        try:
+            from tspbot.sim.figures import write_art_figures
+
+            write_art_figures(tmp, report)  # pens.png, tone.png
+        except OSError:
+            raise
+        except Exception as exc:  # figures for the report; never a reason to lose the drawing
+            report.setdefault("warnings", []).append(f"figures: {type(exc).__name__}: {exc}")
+        # how long a pen plotter takes (the generic profile's machine; `tspbot export gcode`
+        # prints it for the chosen profile)
+        from tspbot.export.gcode import load_profile
+        from tspbot.export.plotter_time import plot_time
+
+        est = plot_time(result.drawing, load_profile(PLOTTER_PROFILE),
+                        origin_mm=(0.0, result.drawing.height_mm))
+        report["plotter"] = {"profile": PLOTTER_PROFILE, **est.as_dict()}
+        report["totals"]["plotter_min"] = report["plotter"]["plotter_min"]
         report["totals"]["write_s"] = round(time.perf_counter() - t0, 4)
+        report["totals"]["preview_dpi"] = round(preview_dpi(result.drawing.size_mm), 1)
+        report["totals"]["peak_rss_mb"] = peak_rss_mb()
         fsutil.write_json(tmp / "report.json", report)
         try:
             from tspbot.sim import write_report_html
@@ -794,6 +845,23 @@ def _canvas_reference(drawing: Drawing) -> np.ndarray | None:
     return canvas
 
 
+def warm_up(cell: Any = "dual-ur5e") -> None:
+    """Load (or compile, on the very first run) the robot half's kernels by planning a tiny drawing
+    (two pens, 60 x 40 mm of wavy loops) in ``cell`` (a name or a Cell): placement, motion,
+    validation, simulation."""
+    from tspbot.drawing import Pen
+    from tspbot.path import optimize_path
+
+    layers = []
+    for k, (name, color) in enumerate((("cyan", "#00aeef"), ("black", "#000000"))):
+        t = np.linspace(0.0, 2.0 * np.pi, 90, endpoint=False)
+        r = 12.0 + 2.0 * np.sin(5.0 * t + k)
+        pts = np.column_stack([30.0 + r * np.cos(t), 20.0 + 0.8 * r * np.sin(t)])
+        res = optimize_path(pts, closed=True)
+        layers.append(Layer(Pen(name, color), [Stroke(res.points, res.beziers, closed=True)]))
+    plan_drawing(Drawing(60.0, 40.0, layers), cell, simulate=True)
+
+
 def plan_drawing(
     drawing: Drawing,
     cell: Any,
@@ -852,9 +920,9 @@ def plan_drawing(
         drawing = split_drawing(drawing, _real(max_run_mm, "--max-run"))
         say(f"split     {n0} stroke(s) into {sum(len(la.strokes) for la in drawing.layers)} runs of at "
             f"most {max_run_mm:g} mm")
-    from tspbot import _jit
+    from tspbot import _prewarm
 
-    _jit.wait("plan")  # a prewarm child compiling the robot half's kernels: load them, not twice
+    _prewarm.wait("plan")  # a prewarm child compiling the robot half's kernels: load them, not twice
     t0 = time.perf_counter()
     if canvas == "drawing":
         size: tuple[float, float] | None = drawing.size_mm
@@ -940,6 +1008,26 @@ def plan_drawing(
     return PlanResult(drawing, c, placement, motion, val, sim, report)
 
 
+def _resumed(drawing: Drawing, start: str) -> Drawing:
+    """What is left of ``drawing`` from ``start`` (a stroke or a share) on."""
+    from tspbot.path.resume import parse_from, position_at_length, position_at_stroke, total_length
+    from tspbot.path.split import drawing_from
+
+    fs = parse_from(start)
+    if fs.kind == "stroke":
+        pos = position_at_stroke(drawing, int(fs.value))
+    elif fs.kind == "share":
+        pos = position_at_length(drawing, fs.value * total_length(drawing))
+    else:
+        raise ParameterError(f"--from {start}: a robot plan resumes from a stroke (--from 120) or a "
+                             "share of the pen-down length (--from 40%); times and G-code lines "
+                             "are for plotter exports")
+    rest = drawing_from(drawing, pos)
+    if not any(layer.strokes for layer in rest.layers):
+        raise ParameterError(f"--from {start} is at the end of the drawing: nothing is left to draw")
+    return rest
+
+
 def plan(
     drawing_dir: str | Path,
     cell: Any,
@@ -954,8 +1042,14 @@ def plan(
     force: bool = False,
     bag_storage: str = "mcap",
     max_run_mm: float | None = None,
+    start: str | None = None,
 ) -> dict[str, Path]:
     """Plan ``drawing_dir`` (the output of ``tspbot art``) in ``cell`` and write the plan directory.
+
+    ``start`` resumes part-way (``tspbot plan --from``): a stroke index or a share of the pen-down
+    length (:func:`tspbot.path.resume.parse_from`); only what is left is planned, each arm starting
+    from its home pose with the pen up, so the approach to the first stroke is planned and checked
+    like every other.
 
     Writes ``trajectories/<arm>.csv`` (uniform samples, 8 ms UR / 10 ms iiwa; columns ``t``, the
     joints, ``pen_down``, ``pen_name``) with its ``<arm>.csv-metadata.json`` (units, limits, events,
@@ -975,12 +1069,14 @@ def plan(
     from tspbot.export.rosbag import write_goals, write_rosbag
     from tspbot.export.trajectories import write_trajectories
     from tspbot.export.urscript import write_urscript
-    from tspbot.sim import write_png, write_report_html
+    from tspbot.sim import write_report_html
 
     say = progress or (lambda _msg: None)
     if bag_storage not in ("mcap", "sqlite3"):
         raise ParameterError(f"bag storage must be mcap or sqlite3, got {bag_storage!r}")
     drawing = Drawing.load(drawing_dir)
+    if start is not None:
+        drawing = _resumed(drawing, start)
     # Refuse a folder we may not write before minutes of planning, not after.
     fsutil.claim_output(out_dir, "plan", force=force, protect=(drawing_dir,), legacy=PLAN_OUTPUTS)
     art_report: dict[str, Any] = {}
@@ -1004,21 +1100,27 @@ def plan(
         write_goals(res.motion, tmp / "ros2_goals")
         paths["ros2_goals"] = out / "ros2_goals"
         if res.sim is not None:
-            write_png(res.sim.image, tmp / "sim.png")
+            from tspbot.sim.figures import save_figure, sim_figure
+
+            save_figure(sim_figure(res.sim, drawing, placement=res.placement), tmp / "sim.png", dpi=200)
             paths["sim"] = out / "sim.png"
         try:
+            from tspbot.sim.figures import write_plan_figures
+
             reach = reachability_map(res.cell)
-            write_png(reach.to_image(rect=res.placement.canvas, scale=2), tmp / "reach.png")
-            paths["reach"] = out / "reach.png"
+            for name in write_plan_figures(tmp, res.motion, res.cell, drawing=drawing,
+                                           placement=res.placement, reach=reach):
+                paths[name] = out / f"{name}.png"  # reach, timeline, joints
         except OSError:
             raise
         except Exception as exc:  # a picture, not a reason to lose the plan
             res.report["reach_image_error"] = f"{type(exc).__name__}: {exc}"
         if animate:
             from tspbot.sim import write_animation
+            from tspbot.sim.report_html import run_name
 
             write_animation(tmp / "animation.html", res.motion, res.cell, drawing,
-                            placement=res.placement)
+                            placement=res.placement, title=f"{run_name(out)}: 3D cell viewer")
             paths["animation"] = out / "animation.html"
         merged = dict(art_report)
         merged.setdefault("layers", [])
@@ -1031,6 +1133,7 @@ def plan(
         merged["canvas_mm"] = [float(rect[-2]), float(rect[-1])]  # the physical canvas, w x h
         merged["canvas_rect_mm"] = [float(v) for v in rect]  # where it lies on the cell's canvas plane
         merged["plan"] = res.report
+        merged["plan"].setdefault("totals", {})["peak_rss_mb"] = peak_rss_mb()
         for key in ("cell", "regions", "reachable_area_m2"):
             merged[key] = res.report[key]
         fsutil.write_json(tmp / "report.json", merged)

@@ -5,9 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tspbot.cell import list_presets, load_cell, parse_cell
-from tspbot.cell._geom import inv_pose, pose_from_xyz_rpy, rpy_from_matrix
+from tspbot.cell import describe_cell, list_presets, load_cell, parse_cell
+from tspbot.cell._geom import pose_from_xyz_rpy, rpy_from_matrix
 from tspbot.errors import InputError, ParameterError
+from tspbot.geometry import inv_pose
 
 MINIMAL = """
 name = "t"
@@ -39,9 +40,9 @@ def test_presets_load_and_describe():
     # Wall canvas: normal horizontal, canvas y points down.
     assert abs(mob.canvas.normal[2]) < 1e-12
     np.testing.assert_allclose(mob.canvas.pose[:3, 1], [0, 0, -1], atol=1e-12)
-    text = dual.describe(drawable=False)
+    text = describe_cell(dual, drawable=False)
     assert "arm left: ur5e" in text and "dock pen 0 -> arm left" in text
-    assert "clearpath-ridgeback" in mob.describe(drawable=False)
+    assert "clearpath-ridgeback" in describe_cell(mob, drawable=False)
 
 
 def test_canvas_frames_are_rotations():

@@ -71,8 +71,8 @@ def test_floor_place_bezier_and_report(floor):
     json.dumps(rep)  # report.json-ready
     strokes = pl.arms[0].pens[0].strokes
     assert len({s.region for s in strokes}) >= 2
-    pts = np.vstack([s.canvas_mm for s in sorted(strokes, key=lambda s: s.piece)])
-    # Samples lie on the Bezier curve (dense check against the curve).
+    pts = pl.to_drawing(np.vstack([s.canvas_mm for s in sorted(strokes, key=lambda s: s.piece)]))
+    # Samples, mapped back to drawing mm, lie on the Bezier curve (dense check against the curve).
     t = np.linspace(0, 1, 20001)[:, None]
     curve = (1 - t) ** 3 * b[0, 0] + 3 * (1 - t) ** 2 * t * b[0, 1] + 3 * (1 - t) * t ** 2 * b[0, 2] + t ** 3 * b[0, 3]
     dist = np.min(np.linalg.norm(pts[:, None, :] - curve[None, ::10, :], axis=2), axis=1)

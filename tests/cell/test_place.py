@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from tspbot.cell import Rect, count_base_moves, load_cell, place, plan_regions, reachability_map
-from tspbot.cell._geom import inv_pose
 from tspbot.cell.reach import get_robot
 from tspbot.drawing import Drawing, Layer, Pen, Stroke
 from tspbot.errors import ReachabilityError
+from tspbot.geometry import inv_pose
 
 
 
@@ -87,8 +87,11 @@ def test_strokes_sampled_and_mapped(dual, dual_map):
     pl = place(d, dual, reach=dual_map, canvas=Rect(400.0, 100.0, 200.0, 100.0), step_mm=2.0)
     assert pl.scale == pytest.approx(2.0)
     (s,) = pl.arms[0].pens[0].strokes
-    np.testing.assert_allclose(s.canvas_mm[0], [400.0, 100.0])
-    np.testing.assert_allclose(s.canvas_mm[-1], [600.0, 200.0])
+    # mirrored in y within the canvas rectangle on the table (the drawing reads right from the pen's
+    # side, see test_handedness.py): drawing (0, 0) is canvas (400, 100 + 100), (100, 50) is (600, 100)
+    assert dual.canvas.mirror_axis == "y"
+    np.testing.assert_allclose(s.canvas_mm[0], [400.0, 200.0])
+    np.testing.assert_allclose(s.canvas_mm[-1], [600.0, 100.0])
     gaps = np.hypot(*np.diff(s.canvas_mm, axis=0).T)
     assert gaps.max() <= 2.0 + 1e-9 and gaps.min() > 1.0
 
@@ -173,15 +176,23 @@ def test_mobile_place_reachable_and_stitched():
 
 
 def test_origin_centres_a_drawing_of_another_aspect(dual):
-    """canvas point = origin_mm + scale * drawing point, also when the drawing is centred in a canvas
-    of another aspect (the simulation replays against this frame)."""
-    from tspbot.sim.replay import placement_frame
-
+    """canvas point = origin_mm + scale * (x, h - y) on the table (mirrored in y, see
+    test_handedness.py), also when the drawing is centred in a canvas of another aspect (the
+    simulation replays against this mapping, ``Placement.to_canvas``)."""
     d = Drawing(300.0, 100.0, [Layer(Pen("k", "#000000"), [Stroke(np.array([[0.0, 0.0], [300.0, 100.0]]))])])
     p = place(d, dual, canvas=(300.0, 300.0))
-    x0, y0, s = placement_frame(p)
+    x0, y0 = p.origin_mm
+    s = p.scale
     assert s == pytest.approx(1.0)
     assert (x0, y0) == pytest.approx((p.canvas.x, p.canvas.y + 100.0))  # centred: 100 mm above and below
+    assert p.drawing_rect.as_list() == pytest.approx([x0, y0, 300.0 * s, 100.0 * s])
     pts = np.vstack([st.canvas_mm for a in p.arms for pw in a.pens for st in pw.strokes])
     assert pts.min(axis=0) == pytest.approx([x0, y0], abs=1e-6)
     assert pts.max(axis=0) == pytest.approx([x0 + 300.0 * s, y0 + 100.0 * s], abs=1e-6)
+    # the stroke runs from the drawing's top-left to its bottom-right: canvas y decreases along it
+    first = min((st for a in p.arms for pw in a.pens for st in pw.strokes), key=lambda st: st.piece)
+    assert first.canvas_mm[0] == pytest.approx([x0, y0 + 100.0 * s], abs=1e-6)
+    np.testing.assert_allclose(p.to_canvas([[0.0, 0.0], [300.0, 100.0]]),
+                               [[x0, y0 + 100.0 * s], [x0 + 300.0 * s, y0]], atol=1e-9)
+    np.testing.assert_allclose(p.to_drawing(pts), np.column_stack([(pts[:, 0] - x0) / s,
+                                                                    100.0 - (pts[:, 1] - y0) / s]), atol=1e-9)

@@ -5,6 +5,7 @@ import pytest
 
 from tspbot.cell import (
     canvas_poses,
+    describe_cell,
     drawable_canvas,
     largest_canvas,
     load_cell,
@@ -12,8 +13,8 @@ from tspbot.cell import (
     reachability_map_3d,
     reachable_by_ik,
 )
-from tspbot.cell._geom import inv_pose
 from tspbot.cell.reach import get_robot
+from tspbot.geometry import inv_pose
 
 
 
@@ -108,7 +109,7 @@ def test_cell_margins_shrink_the_map():
 
 
 def test_describe_and_plane_false(dual):
-    text = dual.describe(resolution_m=0.04)
+    text = describe_cell(dual, resolution_m=0.04)
     assert "drawable canvas (shared)" in text and "drawable canvas (split)" in text and "m^2" in text
     m3 = reachability_map(dual, "left", plane=False, resolution_m=0.1)
     assert set(m3.reachable) == {"left"} and m3.points.ndim == 4

@@ -9,7 +9,7 @@ import pytest
 from collision_fixtures import small_drawing
 
 from tspbot import robot as robot_mod
-from tspbot.cell import Obstacle, load_cell, parse_cell, place
+from tspbot.cell import Obstacle, describe_cell, load_cell, parse_cell, place
 from tspbot.cell._geom import pose_from_xyz_rpy
 from tspbot.collision import capsule_points, check_plan, clearance, collision_model
 from tspbot.collision.check import motion_bound
@@ -211,7 +211,7 @@ def test_clearance_prefers_elbow_up_over_the_table(dual):
 def test_cell_obstacles_parse_and_list():
     cell = load_cell("dual-ur5e")
     assert [o.name for o in cell.obstacles] == ["table"] and cell.safety_margin_mm == 10.0
-    text = cell.describe(drawable=False)
+    text = describe_cell(cell, drawable=False)
     assert "obstacle table" in text and "safety margin 10 mm" in text
     lines = collision_model(cell).describe()
     assert any("holder" in x for x in lines) and any("dock_pen" in x for x in lines)

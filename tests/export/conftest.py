@@ -4,19 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from export_fixtures import UR, ArmTraj, Event, Model, Plan, Seg, ur_traj  # noqa: F401
+from export_fixtures import ur_traj
+from plan_samples import motion_plan
 
 from tspbot.drawing import Drawing, Layer, Pen, Stroke
 
 
 @pytest.fixture
 def ur_plan():
-    return Plan(
-        {
-            "left": ur_traj("left", seed=1, prefix="left_"),
-            "right": ur_traj("right", seed=2, prefix="right_"),
-        }
-    )
+    return motion_plan({"left": ur_traj("left", seed=1, prefix="left_"),
+                        "right": ur_traj("right", seed=2, prefix="right_")})
 
 
 @pytest.fixture

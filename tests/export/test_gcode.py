@@ -95,12 +95,12 @@ def drawing_length(drawing: Drawing, pens=None) -> float:
 
 def test_shipped_profiles_load():
     names = list_profiles()
-    assert {"generic-z", "generic-z-g5", "servo", "grbl"} <= set(names)
+    assert {"generic-z", "generic-z-g5", "grbl", "grbl-servo", "marlin", "marlin-servo"} <= set(names)
     for n in names:
         assert load_profile(n).name == n
 
 
-@pytest.mark.parametrize("name", ["generic-z", "generic-z-g5", "servo", "grbl"])
+@pytest.mark.parametrize("name", list_profiles())
 def test_round_trip_single_file(drawing, name):
     prof = load_profile(name)
     out = parse(drawing_to_gcode(drawing, profile=name), prof)
@@ -132,29 +132,30 @@ def test_inch_units(drawing):
 
 
 def test_one_file_per_pen(drawing, tmp_path):
-    paths = write_gcode(drawing, tmp_path, profile="servo")
+    paths = write_gcode(drawing, tmp_path, profile="marlin-servo")
     assert [p.name for p in paths] == [
         "drawing-01-cyan.gcode",
         "drawing-02-magenta-pen.gcode",
         "drawing-03-black.gcode",
+        "drawing.resume.json",
     ]
-    prof = load_profile("servo")
-    for p, layer in zip(paths, drawing.layers):
+    prof = load_profile("marlin-servo")
+    for p, layer in zip(paths[:-1], drawing.layers, strict=True):
         out = parse(p.read_text(), prof)
         assert out["pauses"] == 0
         assert out["drawn"] == pytest.approx(
             drawing_length(drawing, [layer.pen.name]), rel=1e-3, abs=1e-9
         )
-    single = write_gcode(drawing, tmp_path, profile="servo", single_file=True)
-    assert [p.name for p in single] == ["drawing.gcode"]
-    assert "Change to pen 2: magenta pen" in single[0].read_text()
+    single = write_gcode(drawing, tmp_path, profile="marlin-servo", single_file=True)
+    assert [p.name for p in single] == ["drawing.gcode", "drawing.resume.json"]
+    assert "M0 ; change to pen 2 magenta pen" in single[0].read_text()
 
 
 def test_dwell_after_pen_moves(drawing):
-    text = drawing_to_gcode(drawing, profile="grbl").splitlines()
-    for i, line in enumerate(text):
-        if line in ("M3 S30", "M3 S50") and i > 0:
-            assert text[i + 1] == "G4 P0.2"
+    text = drawing_to_gcode(drawing, profile="grbl-servo").splitlines()
+    moves = [i for i, line in enumerate(text) if line in ("M3 S30", "M3 S50")]
+    assert len(moves) == 1 + 2 * 4  # the header's lift, then down and up for each of 4 strokes
+    assert all(text[i + 1] == "G4 P0.2" for i in moves)
 
 
 def test_bad_profiles(tmp_path):
@@ -225,7 +226,7 @@ strokes = st.lists(
 
 
 @settings(max_examples=30, deadline=None)
-@given(strokes, st.sampled_from(["generic-z", "servo", "grbl"]))
+@given(strokes, st.sampled_from(["generic-z", "marlin-servo", "grbl-servo"]))
 def test_random_polylines_round_trip(spec, name):
     layer = Layer(Pen("k", "#000000"), [Stroke(np.array(p), closed=c) for p, c in spec])
     d = Drawing(150, 100, [layer])

@@ -5,14 +5,16 @@ import re
 
 import numpy as np
 import pytest
-from export_fixtures import UR, Event, Plan, ur_traj
+from export_fixtures import HOME, UR, ur_traj
 
+from tspbot import robot
 from tspbot.errors import ParameterError, TspBotError, ValidationError
 from tspbot.export._traj import resample, track
 from tspbot.export.rosbag import default_topic, read_rosbag, write_rosbag
 from tspbot.export.rtde import stream_trajectory
 from tspbot.export.trajectories import read_csv, trajectory_table, write_trajectories
 from tspbot.export.urscript import program_name, trajectory_to_urscript, write_urscript
+from tspbot.motion.trajectory import Event, GripperEvent
 
 _SERVOJ = re.compile(r"^\s*servoj\(q, t=([\d.]+), lookahead_time=([\d.]+), gain=(\d+)\)$")
 _CALL = re.compile(r"^\s*tspbot_(s|hold)\(\[([^\]]*)\](?:, (\d+))?\)$")
@@ -56,7 +58,8 @@ def test_urscript_one_program_per_arm(ur_plan, tmp_path):
         q = servo_targets(text)
         assert len(q) == len(traj.t)
         np.testing.assert_allclose(q, traj.q, atol=5e-8)  # 7 decimals
-        assert np.all(q >= traj.model.lower) and np.all(q <= traj.model.upper)
+        ur5e = robot.load(traj.model)
+        assert np.all(q >= ur5e.lower) and np.all(q <= ur5e.upper)
         servo = [m.groups() for m in map(_SERVOJ.match, text.splitlines()) if m]
         assert servo == [("0.008", "0.1", "300")] * 2  # in tspbot_s and tspbot_hold
         # the main body runs movej to the start, then the parts in order
@@ -81,9 +84,8 @@ def test_urscript_reorders_joints_and_resamples():
     tr = ur_traj(n=50, dt=0.02)
     perm = [2, 0, 1, 5, 4, 3]
     tr.joint_names = [UR[k] for k in perm]
-    tr.model.joint_names = tr.joint_names
     want = tr.q.copy()
-    tr.q = tr.q[:, perm]
+    tr.q, tr.qd = tr.q[:, perm], tr.qd[:, perm]
     text = trajectory_to_urscript(tr, dt=0.01, gripper="comment")
     q = servo_targets(text)
     assert len(q) == 99  # 0.98 s at 0.01 s, both ends
@@ -140,7 +142,7 @@ def test_csv_json_round_trip(ur_plan, tmp_path):
         assert js["format_version"] == 2 and js["units"]["q"] == "rad"
         np.testing.assert_allclose(np.array(js["q"]), traj.q, atol=1e-8)
         assert [s["kind"] for s in js["segments"]] == ["travel", "draw", "toolchange"]
-        assert [e["action"] for e in js["gripper"]] == ["open", "close"]
+        assert [e["action"] for e in js["gripper"]] == ["open", "closed"]
         # the draw segment covers exactly the pen-down samples
         draw = js["segments"][1]
         assert np.all(np.array(js["pen_down"])[draw["i0"] : draw["i1"]] == 1)
@@ -151,12 +153,15 @@ def test_table_and_resample():
     cols, a = trajectory_table(tr, dt=0.025)
     assert cols[0] == "t" and cols[-1] == "pen_down" and a.shape == (41, 8)
     np.testing.assert_allclose(np.diff(a[:, 0]), 0.025)
-    ref = np.column_stack([np.interp(a[:, 0], tr.t, tr.q[:, j]) for j in range(6)])
-    np.testing.assert_allclose(a[:, 1:7], ref, atol=1e-9)  # no velocities: straight lines
+    # through the samples' positions and velocities: the fixture's sine itself, to O(dt^2)
+    phase = np.random.default_rng(0).uniform(0, 2 * np.pi, 6)
+    ref = 0.6 * np.sin(0.8 * a[:, :1] + phase) + HOME
+    np.testing.assert_allclose(a[:, 1:7], ref, atol=2e-5)
     r = resample(track(tr), 0.03)
     # every step is dt; the grid point after the last sample holds the last pose
     np.testing.assert_allclose(np.diff(r.t), 0.03)
-    assert r.t[-1] == pytest.approx(1.02) and np.array_equal(r.q[-1], tr.q[-1])
+    assert r.t[-1] == pytest.approx(1.02)
+    np.testing.assert_allclose(r.q[-1], tr.q[-1], atol=1e-12)
 
 
 def test_rosbag_round_trip(ur_plan, tmp_path):
@@ -171,7 +176,7 @@ def test_rosbag_round_trip(ur_plan, tmp_path):
         assert b["messages"] == 1  # the sine never rests: one chunk, whatever max_points
         np.testing.assert_allclose(b["t"], traj.t, atol=1e-9)
         np.testing.assert_allclose(b["positions"], traj.q, atol=1e-9)
-        np.testing.assert_allclose(b["velocities"], np.gradient(traj.q, traj.t, axis=0), atol=1e-6)
+        np.testing.assert_allclose(b["velocities"], traj.qd, atol=1e-9)
     write_rosbag(ur_plan, bag)  # replacing an existing bag works
     assert read_rosbag(bag)[topic["left"]]["messages"] == 1
 
@@ -204,7 +209,7 @@ def test_rtde_sequence_on_fake_interface():
     for k, name in enumerate(names):
         if name == "servoJ":
             assert names[k - 1] == "initPeriod" and names[k + 1] == "waitPeriod"
-    assert seen == ["open", "close"]
+    assert seen == ["open", "closed"]
     # the servo stream stops before each gripper event
     i_first_ev = next(k for k, n in enumerate(names) if n == "servoStop")
     n_before = names[:i_first_ev].count("servoJ")
@@ -225,19 +230,17 @@ def test_rtde_needs_event_handler_and_extra():
         pytest.skip("ur_rtde is installed here")
 
 
-def test_event_dicts_and_plain_plans():
+def test_gripper_commands_in_time_order():
     tr = ur_traj(n=400)
-    tr.gripper = [{"time": 2.4, "command": "half_grasp"}, Event(2.0, "open")]
-    text = trajectory_to_urscript(Plan({"a": tr}).arms["a"], gripper="comment")
+    tr.gripper = [GripperEvent(2.4, "half"), GripperEvent(2.0, "open")]
+    text = trajectory_to_urscript(tr, gripper="comment")
     lines = [line.strip() for line in text.splitlines() if "# gripper" in line]
-    assert lines[0] == "# gripper at t = 2.000 s: Gripper open" and "half_grasp" in lines[1]
+    assert lines[0] == "# gripper at t = 2.000 s: Gripper open" and "half" in lines[1]
 
 
 def test_manual_pause_events_always_stop():
-    from types import SimpleNamespace
-
     tr = ur_traj(n=400)
-    tr.events = [SimpleNamespace(t0=1.0, t1=2.0, kind="pause", message="change pen to cyan")]
+    tr.events = [Event(1.0, 2.0, "pause", "change pen to cyan")]
     text = trajectory_to_urscript(tr, gripper="socket")
     assert 'popup("pause: change pen to cyan, then Continue."' in text
     assert text.count('tspbot_gripper("') == 2  # the gripper commands still go to the bridge
@@ -246,6 +249,7 @@ def test_manual_pause_events_always_stop():
 def test_urscript_holds_compress_waits():
     tr = ur_traj(n=400)
     tr.q = np.vstack([tr.q[:100], np.repeat(tr.q[100:101], 200, 0), tr.q[101:201]])  # waits 1.6 s
+    tr.qd = np.vstack([tr.qd[:100], np.zeros((200, 6)), tr.qd[101:201]])
     tr.gripper = []
     # the sine stops dead at sample 100: beyond any acceleration limit, so the check is off
     text = trajectory_to_urscript(tr, gripper="comment", chunk=50, check=False)

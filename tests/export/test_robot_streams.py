@@ -6,22 +6,19 @@ loop in its dry run."""
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
 from itertools import pairwise
 
 import numpy as np
 import pytest
-from export_fixtures import UR, Model, Plan
-from fake_motion import ArmTraj, Seg
+from export_fixtures import HOME, UR
+from plan_samples import motion_plan, segment, trajectory
 
 from tspbot.errors import ParameterError, TspBotError, ValidationError
 from tspbot.export.rosbag import default_topic, write_goals, write_rosbag
 from tspbot.export.rtde import RunControl, run_plan
 from tspbot.export.trajectories import read_csv, write_trajectories
 from tspbot.export.urscript import urscript_parts, write_urscript
-from tspbot.motion.trajectory import SyncPoint
-
-HOME = np.array([0.0, -1.2, 1.4, -1.7, -1.57, 0.0])
+from tspbot.motion.trajectory import ArmTrajectory, Event, SyncPoint
 
 
 @pytest.fixture(scope="module")
@@ -185,7 +182,7 @@ def test_iiwa_bag_uses_lbr_stack_names(real_plans, tmp_path):
 
 def test_topics_are_configurable_and_checked(real_plans, tmp_path):
     plan = real_plans["dual-ur5e"]
-    one = Plan({"left": plan.arms["left"]})
+    one = motion_plan({"left": plan.arms["left"]})
     assert list(_bag_points_anyreader(write_rosbag(one, tmp_path / "a"))) == [
         "/scaled_joint_trajectory_controller/joint_trajectory"]
     topics = {"left": "/ur_left/scaled_joint_trajectory_controller/joint_trajectory",
@@ -196,21 +193,6 @@ def test_topics_are_configurable_and_checked(real_plans, tmp_path):
         write_rosbag(plan, tmp_path / "c", topics={"left": "left arm"})
     with pytest.raises(ParameterError, match="storage"):
         write_rosbag(plan, tmp_path / "d", storage="bag")
-
-
-@dataclass
-class MobileTraj(ArmTraj):
-    base_poses: np.ndarray | None = None
-    events: list = field(default_factory=list)
-
-
-@dataclass
-class BaseMove:
-    t0: float
-    t1: float
-    kind: str
-    message: str
-    region: int
 
 
 def test_base_moves_are_pose_stamped_messages(tmp_path):
@@ -224,10 +206,9 @@ def test_base_moves_are_pose_stamped_messages(tmp_path):
     poses = np.stack([np.eye(4), np.eye(4)])
     poses[1, :3, :3] = Rotation.from_euler("z", 0.7).as_matrix()
     poses[1, :3, 3] = [1.5, -0.25, 0.0]
-    tr = MobileTraj("arm", "iiwa7", names, t, q, np.zeros(n, np.int8),
-                    [Seg("base_move", 0.0, t[-1], 0)], base_poses=poses,
-                    events=[BaseMove(0.4, 0.9, "base_move", "drive to region 1", 1)])
-    bag = write_rosbag(Plan({"arm": tr}), tmp_path / "bag", check=False)
+    tr = trajectory("arm", "iiwa7", names, t, q, segments=[segment(t, "base_move", 0.0, t[-1])],
+                    base_poses=poses, events=[Event(0.4, 0.9, "base_move", "drive to region 1", 1)])
+    bag = write_rosbag(motion_plan({"arm": tr}), tmp_path / "bag", check=False)
     with AnyReader([bag]) as reader:
         conns = [c for c in reader.connections if c.topic == "/goal_pose"]
         assert [c.msgtype for c in conns] == ["geometry_msgs/msg/PoseStamped"]
@@ -282,26 +263,29 @@ def test_goals_are_the_bag_chunks_as_follow_joint_trajectory(real_plans, tmp_pat
 # --- the limit gate after resampling and rounding ---------------------------------------------------
 
 
-def rest_to_rest(moves: int = 8, n: int = 150, hold: int = 40, amp: float = 0.3) -> ArmTraj:
-    """UR moves from rest to rest (cosine profiles, peak acceleration amp * (pi / T)^2 / 2) with
+def rest_to_rest(moves: int = 8, n: int = 150, hold: int = 40, amp: float = 0.3) -> ArmTrajectory:
+    """UR5e moves from rest to rest (cosine profiles, peak acceleration amp * (pi / T)^2 / 2) with
     holds between them, at 8 ms."""
     dt = 0.008
-    s = (1 - np.cos(np.linspace(0, np.pi, n))) / 2
-    q = [HOME]
+    th = np.linspace(0, np.pi, n)
+    s = (1 - np.cos(th)) / 2
+    ds = np.sin(th) / 2 * np.pi / ((n - 1) * dt)  # ds/dt
+    q, qd = [HOME], [np.zeros(6)]
     for k in range(moves):
         a = q[-1]
         b = a + amp * np.sin(np.arange(6) + k)
         q += list(a + (b - a) * s[1:, None]) + [b] * hold
+        qd += list((b - a) * ds[1:, None]) + [np.zeros(6)] * hold
     q = np.array(q)
     t = np.arange(len(q)) * dt
-    segs = [Seg("draw", 0.0, t[-1], 1, "black")]
-    return ArmTraj("left", Model(), list(UR), t, q, np.ones(len(q), np.int8), segs)
+    return trajectory("left", "ur5e", UR, t, q, qd=np.array(qd), pen=np.ones(len(q), np.int8),
+                      segments=[segment(t, "draw", 0.0, t[-1], 1, "black")])
 
 
 def test_rounding_that_breaks_the_acceleration_limit_is_refused(tmp_path):
     tr = rest_to_rest()  # peak 0.3 * (pi / 1.19 s)^2 / 2: about 1 rad/s^2, limit 5
     urscript_parts(tr, decimals=7)
-    write_trajectories(Plan({"left": tr}), tmp_path)
+    write_trajectories(motion_plan({"left": tr}), tmp_path)
     # 3 decimals: steps of 1 mrad, second differences up to 2e-3 / 8 ms^2 = 31 rad/s^2
     with pytest.raises(ValidationError, match=r"rounded to 3 decimals.*acceleration"):
         urscript_parts(tr, decimals=3)
@@ -311,7 +295,7 @@ def test_every_exporter_refuses_a_stream_beyond_the_limits(tmp_path):
     # peaks of 0.5 * pi / (2 * 0.47 s) = 1.7 rad/s (limit pi) and 0.5 * (pi / 0.47 s)^2 / 2
     # = 11 rad/s^2 (limit 5)
     tr = rest_to_rest(amp=0.5, n=60)
-    plan = Plan({"left": tr})
+    plan = motion_plan({"left": tr})
     for write in (lambda: write_trajectories(plan, tmp_path / "t"),
                   lambda: write_rosbag(plan, tmp_path / "b"),
                   lambda: write_goals(plan, tmp_path / "g"),
@@ -349,7 +333,7 @@ def test_parts_start_where_the_last_ended(tmp_path):
     for p in parts:  # each under the limit: holds count once
         assert sum(1 for x in p.splitlines() if x.strip().startswith(("tspbot_s(", "tspbot_hold("))
                    ) <= 400
-    paths = write_urscript(Plan({"left": tr}), tmp_path, max_commands=400)
+    paths = write_urscript(motion_plan({"left": tr}), tmp_path, max_commands=400)
     run = (tmp_path / "RUN.txt").read_text()
     order = [x.split(". ", 1)[1] for x in run.splitlines() if x.strip()[:1].isdigit()]
     assert order == [p.name for p in paths if p.suffix == ".script"]
@@ -360,7 +344,7 @@ def test_a_motion_too_long_for_a_part_is_refused_or_reported(tmp_path):
     tr = rest_to_rest(moves=2, n=600)
     with pytest.raises(ParameterError, match="without rest.*tspbot run"):
         urscript_parts(tr, max_commands=300)
-    paths = write_urscript(Plan({"left": tr}), tmp_path, max_commands=300, skip_unsplittable=True)
+    paths = write_urscript(motion_plan({"left": tr}), tmp_path, max_commands=300, skip_unsplittable=True)
     assert [p.name for p in paths] == ["RUN.txt"] and "no programs written" in paths[0].read_text()
 
 
@@ -392,7 +376,7 @@ def test_dry_run_holds_an_arm_at_its_interlock(tmp_path):
     right.arm = "right"
     left.syncs = [SyncPoint(2.9, 0, 1, "right", 0)]
     right.syncs = [SyncPoint(1.4, 0, 1, "left", 1)]
-    write_trajectories(Plan({"left": left, "right": right}), tmp_path / "trajectories",
+    write_trajectories(motion_plan({"left": left, "right": right}), tmp_path / "trajectories",
                        formats=("csv",))
     f = read_csv(tmp_path / "trajectories" / "right.csv")
     k_left, k_right = int(2.9 / 0.008 + 1e-9), int(1.4 / 0.008 + 1e-9)  # samples at or before
@@ -413,7 +397,7 @@ def test_dry_run_holds_an_arm_at_its_interlock(tmp_path):
 
 
 def test_dry_run_pause_resume_and_stop_at_rest(tmp_path):
-    write_trajectories(Plan({"left": rest_to_rest()}), tmp_path / "trajectories",
+    write_trajectories(motion_plan({"left": rest_to_rest()}), tmp_path / "trajectories",
                        formats=("csv",))
     csv_q = read_csv(tmp_path / "trajectories" / "left.csv").q
     control = RunControl()
@@ -510,7 +494,7 @@ class _RecordingRTDE:
 
 def test_run_sends_the_ur_rtde_servo_sequence(tmp_path):
     tr = rest_to_rest(moves=2)
-    write_trajectories(Plan({"left": tr}), tmp_path / "trajectories", formats=("csv",))
+    write_trajectories(motion_plan({"left": tr}), tmp_path / "trajectories", formats=("csv",))
     f = read_csv(tmp_path / "trajectories" / "left.csv")
     rt = _RecordingRTDE()
     res = run_plan(tmp_path, interfaces={"left": rt}, lookahead_time=0.05, gain=500)

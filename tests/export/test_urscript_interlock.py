@@ -3,13 +3,14 @@ the two generated programs against each other with random delays."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 
 import numpy as np
 import pytest
-from export_fixtures import UR, Model, Plan
-from fake_motion import ArmTraj, Seg
+from export_fixtures import HOME, UR
+from plan_samples import motion_plan, segment, trajectory
 
 from tspbot.errors import InputError, ParameterError
 from tspbot.export.urscript import (
@@ -19,12 +20,11 @@ from tspbot.export.urscript import (
     trajectory_to_urscript,
     write_urscript,
 )
-from tspbot.motion.trajectory import SyncPoint
+from tspbot.motion.trajectory import ArmTrajectory, MotionPlan, SyncPoint
 
 DT = 0.008
 LA = 0.1  # servoj look-ahead of the default programs
 SETTLE = math.ceil(LA / DT)  # rest periods streamed before a sync that waits
-HOME = np.array([0.0, -1.2, 1.4, -1.7, -1.57, 0.0])
 
 
 Sync = SyncPoint  # the planner's own interlock record
@@ -50,14 +50,14 @@ def ref_decode(g: int) -> int:
 # --- trajectories from pieces: moves, holds and sync points, on a grid of DT
 
 
-def build(arm: str, other: str, pieces: list[tuple]) -> tuple[ArmTraj, list[tuple]]:
+def build(arm: str, other: str, pieces: list[tuple]) -> tuple[ArmTrajectory, list[tuple]]:
     """An arm trajectory from ``pieces`` and its sync points still by label.
 
     Pieces: ``("move", steps, kind, dq)`` (smooth, from the current pose by ``dq`` rad on every
     joint), ``("hold", steps, kind)`` and ``("sync", label, wait_label or None, reason)``.
     """
-    q = [HOME.copy()]
-    segs, syncs = [], []
+    q, qd = [HOME.copy()], [np.zeros(6)]
+    spans, syncs = [], []
     for p in pieces:
         s0 = len(q) - 1
         if p[0] == "move":
@@ -65,20 +65,21 @@ def build(arm: str, other: str, pieces: list[tuple]) -> tuple[ArmTraj, list[tupl
             a = q[-1]
             for s in range(1, steps + 1):
                 q.append(a + dq * (1 - math.cos(math.pi * s / steps)) / 2)
-            segs.append(Seg(kind, s0 * DT, (s0 + steps) * DT, int(kind == "draw"), "cyan"))
+                qd.append(dq * math.sin(math.pi * s / steps) * math.pi / (2 * steps * DT))
+            spans.append((kind, s0, s0 + steps, int(kind == "draw"), "cyan"))
         elif p[0] == "hold":
             _, steps, kind = p
             q += [q[-1].copy() for _ in range(steps)]
-            segs.append(Seg(kind, s0 * DT, (s0 + steps) * DT, 0, None))
+            qd += [np.zeros(6) for _ in range(steps)]
+            spans.append((kind, s0, s0 + steps, 0, None))
         else:
             syncs.append((s0, *p[1:]))
-    q = np.array(q)
     t = np.arange(len(q)) * DT
-    pen = np.zeros(len(q), np.int8)
-    return ArmTraj(arm, Model(), list(UR), t, q, pen, segs), syncs
+    segs = [segment(t, kind, t[i0], t[i1], pen, layer) for kind, i0, i1, pen, layer in spans]
+    return trajectory(arm, "ur5e", UR, t, q, qd=np.array(qd), segments=segs), syncs
 
 
-def link(a: tuple[ArmTraj, list[tuple]], b: tuple[ArmTraj, list[tuple]]) -> Plan:
+def link(a: tuple[ArmTrajectory, list[tuple]], b: tuple[ArmTrajectory, list[tuple]]) -> MotionPlan:
     """Give both arms their SyncPoints, numbering them and resolving the labels waited for."""
     (ta, la), (tb, lb) = a, b
     index = {
@@ -90,10 +91,10 @@ def link(a: tuple[ArmTraj, list[tuple]], b: tuple[ArmTraj, list[tuple]]) -> Plan
             Sync(s * DT, s, j, other, index[other][w] if w else 0, reason)
             for j, (s, _, w, reason) in enumerate(labels, 1)
         ]
-    return Plan({ta.arm: ta, tb.arm: tb})
+    return motion_plan({ta.arm: ta, tb.arm: tb})
 
 
-def shared_canvas() -> Plan:
+def shared_canvas() -> MotionPlan:
     """Left draws, then right, then left again; the idle arm parks and waits."""
     d = np.full(6, 0.3)
     left = [
@@ -136,7 +137,7 @@ def shared_canvas() -> Plan:
     return link(build("left", "right", left), build("right", "left", right))
 
 
-def ping_pong(rounds: int, w: int = 12) -> Plan:
+def ping_pong(rounds: int, w: int = 12) -> MotionPlan:
     """The arms take turns ``rounds`` times: more than 256 sync points each, so the counts wrap."""
     d = np.full(6, 0.04)
     left, right = [], [("hold", w, "wait")]
@@ -297,7 +298,7 @@ def streamed_samples(tr, settle: int = SETTLE) -> np.ndarray:
     return np.flatnonzero(keep)
 
 
-def check_interlocks(plan: Plan, log: dict, samples: dict | None = None) -> None:
+def check_interlocks(plan: MotionPlan, log: dict, samples: dict | None = None) -> None:
     """Every wait passed only after the other's signal, and no motion crossed a sync point.
 
     ``samples`` (per arm, the sample index of each streamed target) places the moves on the
@@ -496,8 +497,9 @@ def test_reason_and_names_cannot_break_the_program(canvas_programs):
             assert x.count('"') == 2
     # an arm name with quotes and a line break
     tr = plan.arms["left"]
-    tr2 = ArmTraj('le"ft\nx', tr.model, tr.joint_names, tr.t, tr.q, tr.pen, tr.segments)
-    tr2.syncs = [Sync(s.t, s.i, s.index, 'ri"ght\nend', s.wait_for, s.reason) for s in tr.syncs]
+    tr2 = dataclasses.replace(
+        tr, arm='le"ft\nx',
+        syncs=[Sync(s.t, s.i, s.index, 'ri"ght\nend', s.wait_for, s.reason) for s in tr.syncs])
     out = trajectory_to_urscript(tr2, check=False)
     assert out.splitlines()[0] == "def tspbot_le_ft_x():"
     for x in out.splitlines():
@@ -517,7 +519,7 @@ def test_event_simulation_shared_canvas(canvas_programs):
         check_interlocks(plan, simulate(ops, np.random.default_rng(seed)), samples)
 
 
-def nominal_order_kept(plan: Plan, log: dict) -> None:
+def nominal_order_kept(plan: MotionPlan, log: dict) -> None:
     """With no delays, every sync point is passed when the nominal plan passes it."""
     passed = {}
     for a, tr in plan.arms.items():
@@ -668,7 +670,7 @@ def test_real_arm_trajectory_resampled():
         {a: operations(trajectory_to_urscript(at, dt=DT, check=False)) for a, at in arms.items()},
         np.random.default_rng(7),
     )
-    check_interlocks(Plan(arms), log)
+    check_interlocks(motion_plan(arms), log)
 
 
 def _strip_start_check(text: str) -> str:

@@ -180,9 +180,10 @@ def test_gcode_per_profile_and_unknown_profiles(two_tabs):
     rid = a["run"]["id"]
     r = client.post(f"/api/runs/{rid}/gcode", json={"profile": "grbl"})
     assert r.status_code == 200, r.text
-    files = r.json()["files"]
+    files = [f for f in r.json()["files"] if f.endswith(".gcode")]
     layers = json.loads((runs / rid / "art" / "report.json").read_text())["layers"]
     assert len(files) == sum(1 for la in layers if la["points"]) >= 2
+    assert "gcode-grbl/drawing.resume.json" in r.json()["files"]  # the index to resume a plot
     assert all(f.startswith("gcode-grbl/") for f in files)
     text = client.get(f"/api/runs/{rid}/files/{files[0]}").text
     assert any(line.command == ("G", 1) for line in GcodeParser(text).lines)

@@ -9,14 +9,13 @@ from __future__ import annotations
 import base64
 import io
 import json
-import os
-import shutil
 import socket
 import threading
 import time
 from pathlib import Path
 
 import pytest
+from browser_support import launched
 
 pytest.importorskip("starlette", reason="the gui extra (starlette) is not installed")
 pytest.importorskip("sse_starlette", reason="the gui extra (sse-starlette) is not installed")
@@ -27,32 +26,10 @@ MAX_UPLOAD = 1 * 2**20
 MAX_PIXELS = 2_000_000
 
 
-def _chromium() -> str | None:
-    for cand in (os.environ.get("TSPBOT_CHROMIUM"), "/usr/bin/chromium", shutil.which("chromium"),
-                 shutil.which("chromium-browser")):
-        if cand and Path(cand).is_file():
-            return cand
-    return None
-
-
 @pytest.fixture(scope="module")
 def browser():
-    try:
-        from playwright.sync_api import Error, sync_playwright
-    except ImportError:
-        pytest.skip("playwright is not installed (pip install playwright); browser tests skipped")
-    exe = _chromium()
-    if exe is None:
-        pytest.skip("no chromium binary (apt-get install chromium); browser tests skipped")
-    pw = sync_playwright().start()
-    try:
-        b = pw.chromium.launch(executable_path=exe, args=["--no-sandbox", "--disable-gpu"])
-    except Error as exc:
-        pw.stop()
-        pytest.skip(f"chromium at {exe} does not start here: {str(exc).splitlines()[0]}")
-    yield b
-    b.close()
-    pw.stop()
+    with launched() as b:
+        yield b
 
 
 @pytest.fixture(scope="module")

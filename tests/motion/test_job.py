@@ -211,6 +211,33 @@ def test_real_dual_ur5e_cell():
     assert plan.stats["tool_changes"] == sum(1 for aw in placement.arms for pw in aw.pens if pw.dock_pose is not None)
 
 
+def test_stroke_at_the_edge_of_the_reach_is_approached_on_a_branch_that_reaches_up():
+    """Near the edge of an arm's reach a pen-down pose has IK branches that the same pose at the
+    approach height has not: the planner must come down on a branch that reaches both (here the left
+    UR5e's first stroke starts 0.7 m from its base, where contact has 8 branches and 15 mm up only 4)."""
+    import tspbot.cell as cell_mod
+    import tspbot.robot as robot_mod
+    from tspbot.cell.reach import get_robot
+    from tspbot.drawing import Drawing, Layer, Pen, Stroke
+    from tspbot.motion import plan_motion
+
+    # the stroke starts near the canvas corner at the smallest world x and largest y (the drawing is
+    # mirrored in y onto the table's canvas: drawing (110, 70) lies there)
+    d = Drawing(120, 80, [Layer(Pen("cyan", "#00ffff", 0.8), [Stroke([[110.0, 70.0], [80.0, 60.0]])])])
+    cell = cell_mod.load_cell("dual-ur5e")
+    placement = cell_mod.place(d, cell)
+    (s,) = placement.arm("left").pens[0].strokes
+    rob = get_robot("ur5e", cell.robot("left").tcp_m)
+    T = s.poses[0]
+    up = T.copy()
+    up[:3, 3] -= 0.015 * T[:3, 2]
+    assert len(rob.ik(T, free_yaw=True)) > len(rob.ik(up, free_yaw=True)) > 0  # the case under test
+    plan = plan_motion(placement, cell)
+    robots = {aw.name: robot_mod.load(aw.model, tcp=aw.tcp_m) for aw in placement.arms}
+    assert validate(plan, robots).ok
+    assert [g.kind for g in plan.arms["left"].segments].count("draw") >= 1
+
+
 def test_unwrap_and_wrap_centre_keep_poses_and_limits():
     from tspbot.motion._job import unwrap_to, wrap_centre
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tspbot.motion._job import ordered_distance
-from tspbot.motion.validate import polyline_distance
+from tspbot.geometry import ordered_distance, polyline_distance
 
 
 def test_ordered_distance_bounds_the_true_distance():

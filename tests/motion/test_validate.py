@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from motion_fixtures import two_arm_tasks
 
 from tspbot.errors import ValidationError
+from tspbot.geometry import polyline_distance
 from tspbot.motion import MotionPlan, plan_tasks, validate
-from tspbot.motion.validate import polyline_distance
 
 
 @pytest.fixture(scope="module")

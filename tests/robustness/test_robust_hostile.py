@@ -113,7 +113,7 @@ def test_hostile_printable_pen_name_stays_data_in_every_art_output(tmp_path, ima
         return [(ln.command, ln.params) for ln in parse_gcode_lines(text, include_comments=True)
                 if ln.command[0] in "GMT"]
 
-    for profile in ("generic-z", "grbl", "servo"):
+    for profile in ("generic-z", "grbl-servo", "marlin-servo"):
         assert commands(out, profile) == commands(plain, profile), profile
     # file names are slugs: nothing is written outside the output folder
     r = invoke(["export", "gcode", out, "-o", gdir / "per-pen"])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sim_fixtures import ArmTraj, Scara, Seg, make_cell, plan_from_drawing  # noqa: F401
+from sim_fixtures import Scara, make_cell, plan_from_drawing  # noqa: F401
 
 from tspbot.drawing import Drawing, Layer, Pen, Stroke
 

@@ -1,14 +1,16 @@
-"""Fixtures: a small real robot (a SCARA arm with exact FK/IK), a cell, and plans built from drawings."""
+"""Fixtures: a small real robot (a SCARA arm with exact FK/IK), a cell, and arm trajectories (the
+planner's own :class:`~tspbot.motion.ArmTrajectory`, from tests/plan_samples.py) built from drawings."""
 
 from __future__ import annotations
 
 from types import SimpleNamespace
 
 import numpy as np
-from fake_motion import ArmTraj, Seg
+from plan_samples import segment, trajectory
 
 from tspbot.drawing import Drawing
 from tspbot.export._bezier import stroke_polyline
+from tspbot.motion.trajectory import ArmTrajectory
 
 
 class Scara:
@@ -92,11 +94,15 @@ def plan_from_drawing(
     lift_mm: float = 8.0,
     arm: str = "arm",
     z_offset_mm: float = 0.0,
-) -> ArmTraj:
-    """Draw every stroke: travel lifted, lower, follow the curve at step_mm per sample, lift."""
+) -> ArmTrajectory:
+    """Draw every stroke: travel lifted, lower, follow the curve at step_mm per sample, lift.
+
+    The trajectory's ``model`` is the toy robot itself (it has no name in :mod:`tspbot.robot`); the
+    replay takes its FK from it.
+    """
     c = cell.canvas.pose
     base_inv = np.linalg.inv(cell.robot(arm).base)
-    pts, pen, segs = [], [], []
+    pts, pen, spans = [], [], []
     t = 0.0
 
     def emit(xy_mm: np.ndarray, z_mm: float | np.ndarray, down: int, kind: str, name: str | None):
@@ -109,7 +115,7 @@ def plan_from_drawing(
         pts.append(local)
         pen.extend([down] * len(xy))
         t += dt * len(xy)
-        segs.append(Seg(kind, t0, t - dt, down, name))
+        spans.append((kind, t0, t - dt, down, name))
 
     for layer in drawing.layers:
         for s in layer.strokes:
@@ -136,4 +142,5 @@ def plan_from_drawing(
     xyz = np.vstack(pts)
     q = model.ik(xyz)
     tt = np.arange(len(q)) * dt
-    return ArmTraj(arm, model, list(model.joint_names), tt, q, np.array(pen, np.int8), segs)
+    segs = [segment(tt, *span) for span in spans]
+    return trajectory(arm, model, model.joint_names, tt, q, pen=pen, segments=segs)

@@ -2,86 +2,15 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
-import subprocess
 
 import numpy as np
 import pytest
-from sim_fixtures import plan_from_drawing
 
 from tspbot.errors import InputError, ParameterError
-from tspbot.sim.animate import _decimate, _rebreak, animation_html, write_animation
+from tspbot.sim.animate import animation_html
 from tspbot.sim.render import render_drawing
 from tspbot.sim.report_html import report_from_dir, report_html, table_i, write_report_html
-
-
-def _data(html: str) -> dict:
-    m = re.search(r"const D = (\{.*?\});\n", html, re.DOTALL)
-    assert m
-    return json.loads(m.group(1))
-
-
-def test_animation_is_standalone_and_faithful(two_pen_drawing, cell, scara, tmp_path):
-    plan = plan_from_drawing(two_pen_drawing, cell, scara)
-    html = animation_html(plan, cell, two_pen_drawing, max_frames=200, max_trace_points=300)
-    assert (
-        "<canvas" in html
-        and "http://" not in html
-        and "https://" not in html
-        and "src=" not in html
-    )
-    d = _data(html)
-    assert len(d["times"]) == 200 and d["times"][0] == 0
-    assert d["times"][-1] == pytest.approx(plan.t[-1], abs=1e-3)
-    arm = d["arms"][0]
-    assert len(arm["links"]) == 200
-    assert len(arm["links"][0]) == 3 * (1 + 4 + 1)  # base, fk_links frames, pen tip (mm)
-    tip = np.array([f[-3:] for f in arm["links"]], float) * 1e-3
-    tf = np.linspace(plan.t[0], plan.t[-1], 200)
-    np.testing.assert_allclose(d["times"], tf, atol=1e-3)
-    q = np.column_stack([np.interp(tf, plan.t, plan.q[:, j]) for j in range(3)])
-    np.testing.assert_allclose(tip, scara.fk(q)[:, :3, 3], atol=1e-3)
-    tr = arm["trace"]
-    assert 2 <= len(tr["x"]) <= 300 + 2 * sum(tr["b"])
-    assert np.all(np.diff(tr["f"]) >= 0)
-    assert {d["pens"][c]["name"] for c in tr["c"]} == {"cyan", "yellow"}
-    # every kept ink point lies on the planned drawing (0.1 mm quantisation)
-    from tspbot.export._bezier import stroke_polyline
-    from tspbot.sim._geometry import nearest_distance, stack_dense
-
-    planned = stack_dense(
-        [stroke_polyline(s, 0.01) for l in two_pen_drawing.layers for s in l.strokes], 0.02
-    )
-    pts = np.column_stack([tr["x"], tr["y"]]) * 0.1
-    assert nearest_distance(pts, planned).max() < 0.1
-    p = write_animation(tmp_path / "anim.html", plan, cell, two_pen_drawing)
-    assert p.stat().st_size < 3e6
-
-
-@pytest.mark.skipif(shutil.which("node") is None, reason="node is not installed")
-def test_animation_script_runs(two_pen_drawing, cell, scara, tmp_path):
-    plan = plan_from_drawing(two_pen_drawing, cell, scara)
-    html = animation_html(plan, cell, two_pen_drawing, max_frames=50)
-    script = re.search(r"<script>(.*)</script>", html, re.DOTALL).group(1)
-    harness = """
-    const counts = {lineTo: 0, arc: 0, stroke: 0};
-    const fakeCtx = new Proxy({}, {get: (o, k) => k in counts ? (() => counts[k]++) : (k in o ? o[k] : () => {}),
-                               set: (o, k, v) => { o[k] = v; return true; }});
-    const el = {getContext: () => fakeCtx, clientWidth: 800, clientHeight: 600, width: 0, height: 0,
-                addEventListener() {}, value: "16", max: "0"};
-    globalThis.window = {addEventListener() {}};
-    globalThis.devicePixelRatio = 1;
-    globalThis.document = {getElementById: () => el};
-    let n = 0;
-    globalThis.requestAnimationFrame = (f) => { if (n++ < 30) setTimeout(() => f(n * 500), 0); };
-    process.on("exit", () => console.log(JSON.stringify(counts)));
-    """
-    js = tmp_path / "run.js"
-    js.write_text(harness + "(function () {" + script + "})();")
-    out = subprocess.run(["node", str(js)], capture_output=True, text=True, timeout=60, check=False)
-    assert out.returncode == 0, out.stderr
-    counts = json.loads(out.stdout.strip().splitlines()[-1])
-    assert counts["lineTo"] > 100 and counts["arc"] > 0
+from tspbot.sim.viewer import decimate, rebreak
 
 
 def test_decimate_keeps_run_ends():
@@ -89,25 +18,24 @@ def test_decimate_keeps_run_ends():
     p = np.cumsum(rng.uniform(0, 1, (1000, 2)), axis=0)
     brk = np.zeros(1000, bool)
     brk[[0, 300, 301, 700]] = True
-    keep = _decimate(p, brk, 100)
+    keep = decimate(p, brk, 100)
     assert len(keep) <= 100 + 8 and {0, 299, 300, 301, 699, 700, 999} <= set(keep.tolist())
-    nb = _rebreak(brk, keep)
+    nb = rebreak(brk, keep)
     assert nb.sum() == 4
 
 
 def test_animation_errors(cell):
+    from types import SimpleNamespace
+
     with pytest.raises(ParameterError):
-        animation_html([], cell)
+        animation_html(SimpleNamespace(arms={}), cell)
 
 
 def test_report_page(two_pen_drawing, tmp_path):
     img = render_drawing(two_pen_drawing, px_per_mm=2)
     report = {
         "canvas_mm": [315, 250],
-        "n_points": 81591,
-        "stipple": {"seconds": 32.0},
-        "tour": {"seconds": 6.2},
-        "drawing_minutes": 124.0,
+        "totals": {"points": 81591, "stipple_s": 32.0, "tsp_s": 6.2, "drawing_min": 124.0},
         "nested": {"a": {"b": 1}},
     }
     html = report_html(
@@ -120,20 +48,21 @@ def test_report_page(two_pen_drawing, tmp_path):
     assert html.count("data:image/png;base64,") == 2
     assert "http" not in html.replace('href="animation.html"', "")
     rows = dict(table_i(report))
-    assert rows["Canvas size (mm²)"] == "315 × 250" and rows["# of stippled points"] == "81,591"
-    assert rows["Stippling time (s)"] == "32" and rows["Drawing time (min)"] == "124"
-    assert "nested.a.b" in html
+    assert rows["Canvas size"] == "315 × 250 mm" and rows["Stippled points"] == "81,591"
+    assert rows["Stippling time"] == "32 s" and rows["Drawing time"] == "124 min"
+    assert "mm²" not in html
+    assert '"nested": {\n    "a": {\n      "b": 1' in html.replace("&quot;", '"')  # pretty-printed
     # the pipeline's report.json layout
     piped = {
         "canvas_mm": [200.0, 0.0, 315.0, 250.0],
         "totals": {"points": 1200, "stipple_s": 1.5, "tsp_s": 0.25, "drawing_min": 61.0},
     }
     assert dict(table_i(piped)) == {
-        "Canvas size (mm²)": "315 × 250",
-        "# of stippled points": "1,200",
-        "Stippling time (s)": "1.5",
-        "TSP solving time (s)": "0.25",
-        "Drawing time (min)": "61",
+        "Canvas size": "315 × 250 mm",
+        "Stippled points": "1,200",
+        "Stippling time": "1.5 s",
+        "TSP solving time": "0.25 s",
+        "Drawing time": "61 min",
     }
     # from a run directory: stage order by file name
     from tspbot.sim.render import write_png
@@ -143,9 +72,10 @@ def test_report_page(two_pen_drawing, tmp_path):
     (tmp_path / "report.json").write_text(json.dumps(report))
     (tmp_path / "animation.html").write_text("<html></html>")
     page = report_from_dir(tmp_path)
-    order = re.findall(r"<figcaption>([^<]+)</figcaption>", page)
+    order = re.findall(r"<code>([^<]+)</code></figcaption>", page)
     assert order == ["input.png", "channels.png", "stipples.png", "preview.png", "sim.png"]
     assert 'href="animation.html"' in page
+    assert "data:image" not in page and 'src="input.png"' in page  # files are referenced
     out = write_report_html(tmp_path / "report.html", run_dir=tmp_path)
     assert out.read_text() == page
     with pytest.raises(InputError):
@@ -201,5 +131,6 @@ def test_stage_images_and_report_with_art_dir(two_pen_drawing, tmp_path):
     write_png(imgs["tours"], plan / "sim.png")
     write_png(imgs["tours"], art / "preview.png")
     page = report_from_dir(plan, also=[art])
-    order = re.findall(r"<figcaption>([^<]+)</figcaption>", page)
+    order = re.findall(r"<code>([^<]+)</code></figcaption>", page)
     assert order == ["art/input.png", "art/channels.png", "art/preview.png", "sim.png"]
+    assert "data:image" not in page and 'src="../art/preview.png"' in page  # not embedded again

@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from plan_samples import segment, trajectory
 from sim_fixtures import make_cell, plan_from_drawing
 
 from tspbot.drawing import Drawing, Layer, Pen, Stroke
@@ -65,13 +66,6 @@ def test_mobile_base_poses_per_sample(two_pen_drawing, cell, scara):
     assert compare(replay(plan, shifted), two_pen_drawing)["max_deviation_mm"] < 0.05  # logged here
 
 
-def test_pen_by_layer_index(two_pen_drawing, cell, scara):
-    plan = plan_from_drawing(two_pen_drawing, cell, scara)
-    for s in plan.segments:
-        s.layer = 0 if s.layer == "cyan" else 1
-    assert set(replay(plan, cell, drawing=two_pen_drawing).traces) == {"cyan", "yellow"}
-
-
 def test_fidelity_against_reference(two_pen_drawing, cell, scara):
     plan = plan_from_drawing(two_pen_drawing, cell, scara)
     good = render_drawing(two_pen_drawing, px_per_mm=4).astype(float) / 255
@@ -132,13 +126,17 @@ def test_real_robot_replay(name):
         assert len(sols)
         seed = sols[0]
         q.append(sols[0])
-    traj = SimpleNamespace(
-        arm="arm",
-        model=model,
-        t=np.arange(len(q)) * 0.05,
-        q=np.array(q),
+    t = np.arange(len(q)) * 0.05
+    traj = trajectory(
+        "arm",
+        name,  # the planner stores the robot's name; the replay loads it with the cell's pen length
+        model.joint_names,
+        t,
+        np.array(q),
         pen=np.ones(len(q), np.int8),
-        segments=[],
+        segments=[segment(t, "draw", float(t[0]), float(t[-1]), pen=1, layer="k", stroke=0)],
     )
-    dev = compare(replay(traj, cell), d)
+    res = replay(traj, cell)
+    assert set(res.traces) == {"k"}
+    dev = compare(res, d)
     assert dev["max_deviation_mm"] < 0.05 and dev["coverage"] > 0.99

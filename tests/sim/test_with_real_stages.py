@@ -45,6 +45,20 @@ def test_simulated_dual_ur5e_draws_the_plan(real_plan):
     assert dev["max_deviation_mm"] < 0.5 and dev["coverage"] > 0.99
     assert set(sim.replay.traces) == {"cyan", "yellow"}
     assert sim.image.shape == (240, 360, 3)
+    # sim.png shows the canvas from the pen's side, the same way round as the preview (not mirrored)
+    from tspbot.sim.render import render_drawing
+
+    def ink(img, k=8):
+        a = 1.0 - np.asarray(img, float).mean(axis=2) / 255.0
+        h, w = (a.shape[0] // k) * k, (a.shape[1] // k) * k
+        return a[:h, :w].reshape(h // k, k, w // k, k).mean(axis=(1, 3)).ravel()
+
+    ref = render_drawing(d, px_per_mm=3)
+    same = np.corrcoef(ink(sim.image), ink(ref))[0, 1]
+    for flipped in (ref[:, ::-1], ref[::-1]):
+        mirrored = np.corrcoef(ink(sim.image), ink(flipped))[0, 1]
+        assert same > 0.8 and same > mirrored + 0.3, (same, mirrored)
+    assert sim.stats["placement"]["mirror"] == cell.canvas.mirror_axis
 
 
 def test_robot_files_from_a_real_plan(real_plan, tmp_path):

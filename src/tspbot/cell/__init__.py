@@ -14,6 +14,7 @@ from tspbot.cell.canvas import (
                                 count_base_moves,
                                 drawable_canvas,
                                 largest_canvas,
+                                mobile_reach,
                                 movable_axes,
                                 plan_regions,
                                 with_standoff,
@@ -31,6 +32,7 @@ from tspbot.cell.cell import (
                                 load_cell,
                                 parse_cell,
 )
+from tspbot.cell.describe import describe_cell
 from tspbot.cell.placement import ArmWork, PenWork, PlacedStroke, Placement, place, sample_stroke
 from tspbot.cell.reach import (
                                 ReachMap,
@@ -63,10 +65,12 @@ __all__ = [
                                 "canvas_poses",
                                 "clip_strokes_to_regions",
                                 "count_base_moves",
+                                "describe_cell",
                                 "drawable_canvas",
                                 "largest_canvas",
                                 "list_presets",
                                 "load_cell",
+                                "mobile_reach",
                                 "movable_axes",
                                 "parse_cell",
                                 "place",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["inv_pose", "pose_from_xyz_rpy", "rot_x", "rpy_from_matrix"]
+__all__ = ["pose_from_xyz_rpy", "rot_x", "rpy_from_matrix"]
 
 
 def pose_from_xyz_rpy(xyz, rpy_deg) -> np.ndarray:
@@ -38,17 +38,6 @@ def rpy_from_matrix(rot: np.ndarray) -> np.ndarray:
         roll = 0.0
         yaw = np.arctan2(-rot[0, 1], rot[1, 1])
     return np.degrees([roll, pitch, yaw]) + 0.0  # no negative zeros
-
-
-def inv_pose(t: np.ndarray) -> np.ndarray:
-    """Inverse of homogeneous transform(s), shape (..., 4, 4)."""
-    t = np.asarray(t, dtype=np.float64)
-    out = np.zeros_like(t)
-    rt = np.swapaxes(t[..., :3, :3], -1, -2)
-    out[..., :3, :3] = rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", rt, t[..., :3, 3])
-    out[..., 3, 3] = 1.0
-    return out
 
 
 def rot_x(angle: float) -> np.ndarray:

@@ -12,11 +12,11 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from tspbot.cell._geom import inv_pose
 from tspbot.cell._rect import widest_by_height
 from tspbot.cell.cell import Cell
 from tspbot.cell.reach import ReachMap, Rect, reach_radius, reachability_map
 from tspbot.errors import ParameterError, ReachabilityError
+from tspbot.geometry import inv_pose
 
 __all__ = [
     "Region",
@@ -24,6 +24,7 @@ __all__ = [
     "count_base_moves",
     "drawable_canvas",
     "largest_canvas",
+    "mobile_reach",
     "movable_axes",
     "plan_regions",
     "with_standoff",
@@ -158,7 +159,7 @@ def count_base_moves(regions: Sequence[Region]) -> int:
     return n
 
 
-def _mobile_reach(cell: Cell, resolution_m: float) -> ReachMap:
+def mobile_reach(cell: Cell, resolution_m: float) -> ReachMap:
     """Reach of the mobile arms at their nominal base, over a window not clipped along movable axes."""
     mx, my = movable_axes(cell)
     inv_c = inv_pose(cell.canvas.pose)
@@ -274,7 +275,7 @@ def plan_regions(cell: Cell, canvas_w_mm: float, canvas_h_mm: float, *,
     mx, my = movable_axes(cell)
     margin = cell.canvas.margin_mm if margin_mm is None else margin_mm
     if reach is None:
-        reach = _mobile_reach(cell, resolution_m) if cell.is_mobile else reachability_map(
+        reach = mobile_reach(cell, resolution_m) if cell.is_mobile else reachability_map(
             cell, resolution_m=resolution_m)
     res = reach.resolution_mm
     m = _erode(reach.mask, _margin_cells(margin, res))

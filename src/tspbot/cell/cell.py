@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from tspbot.cell._geom import inv_pose, pose_from_xyz_rpy, rpy_from_matrix
+from tspbot.cell._geom import pose_from_xyz_rpy
 from tspbot.errors import InputError, ParameterError
+from tspbot.geometry import inv_pose
 from tspbot.drawing import MAX_CANVAS_MM
 from tspbot.names import check_name
 
@@ -73,8 +74,11 @@ class CanvasPlane:
     Attributes
     ----------
     pose : ndarray, shape (4, 4)
-        Canvas frame in the world (m): origin at the canvas top-left corner, x along canvas x, y along
-        canvas y (down the drawing), z the surface normal pointing out of the surface towards the pen.
+        Canvas frame in the world (m), a proper rotation: x along canvas x, y along canvas y, z the
+        surface normal pointing out of the surface towards the pen. Seen from the pen's side (z
+        towards the eye), x to the right means y up: a drawing (x right, y down) cannot go onto it as
+        ``origin + scale · (x, y)`` without becoming its mirror image, so
+        :meth:`tspbot.cell.Placement.to_canvas` mirrors it along :attr:`mirror_axis`.
     max_w_mm, max_h_mm : float
         Largest usable surface (paper, wall) from the origin, in mm.
     margin_mm : float
@@ -90,6 +94,15 @@ class CanvasPlane:
     def normal(self) -> np.ndarray:
         """Unit surface normal in the world, shape (3,)."""
         return self.pose[:3, 2].copy()
+
+    @property
+    def mirror_axis(self) -> str:
+        """The canvas axis along which the drawing is mirrored onto this frame so that it reads
+        right, and upright, from the pen's side: ``"x"`` when canvas y runs down a wall (drawing y
+        stays down; a viewer facing the wall has canvas x to the left), ``"y"`` otherwise (a table:
+        drawing x along canvas x, the drawing's top towards canvas +y, upright for someone standing
+        on the canvas's y = 0 side, where the arms of the shipped table cell stand)."""
+        return "x" if float(self.pose[2, 1]) < -0.7 else "y"
 
     def to_world(self, pts_mm: np.ndarray) -> np.ndarray:
         """World positions (m), shape (N, 3), of canvas points ``pts_mm`` (N, 2) on the surface."""
@@ -260,59 +273,6 @@ class Cell:
     def canvas_in_base(self, arm: str) -> np.ndarray:
         """Canvas frame expressed in the (nominal) base frame of ``arm``, shape (4, 4)."""
         return inv_pose(self.robot(arm).base) @ self.canvas.pose
-
-    def describe(self, *, drawable: bool = True, resolution_m: float = 0.01) -> str:
-        """Human-readable summary (for ``tspbot cell show``); with ``drawable`` also the largest canvas.
-
-        Computing the drawable canvas runs the reachability map (needs :mod:`tspbot.robot`).
-        """
-        lines = [f"cell {self.name}" + (f" ({self.source})" if self.source else "")]
-        if self.description:
-            lines.append(f"  {self.description}")
-        for r in self.robots:
-            xyz = r.base[:3, 3]
-            rpy = rpy_from_matrix(r.base) + 0.0
-            lines.append(f"  arm {r.name}: {r.model}, tcp {r.tcp_m * 1000:.0f} mm, base xyz "
-                         f"({xyz[0]:.3f}, {xyz[1]:.3f}, {xyz[2]:.3f}) m rpy ({rpy[0]:.1f}, {rpy[1]:.1f}, "
-                         f"{rpy[2]:.1f}) deg" + (", mobile" if r.mobile else ""))
-        c = self.canvas
-        o, n = c.pose[:3, 3], c.normal
-        lines.append(f"  canvas plane: origin ({o[0]:.3f}, {o[1]:.3f}, {o[2]:.3f}) m, normal "
-                     f"({n[0]:.2f}, {n[1]:.2f}, {n[2]:.2f}), surface up to {c.max_w_mm:.0f} x "
-                     f"{c.max_h_mm:.0f} mm, margin {c.margin_mm:.0f} mm")
-        lines.append(f"  tool: {self.tool.gripper}, speed {self.speed_scale * 100:.0f}% of max joint speed, "
-                     f"lift {self.lift_mm:.0f} mm, travel {self.travel_mm:.0f} mm")
-        for d in self.docks:
-            p = d.pose[:3, 3]
-            lines.append(f"  dock pen {d.pen!r} -> arm {d.arm} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m")
-        if self.mobile_base is not None:
-            b = self.mobile_base
-            lines.append(f"  mobile base: {b.type}{' (omnidirectional)' if b.omnidirectional else ''}, "
-                         f"standoff {b.standoff_m:.3f} m, x {b.x_limits_m} m, y {b.y_limits_m} m, body "
-                         f"{' x '.join(f'{v:.2f}' for v in b.body_size_m)} m")
-        t = self.tool
-        lines.append(f"  collision: safety margin {self.safety_margin_mm:g} mm; pens "
-                     f"{t.pen_length_m * 1000:.0f} mm long, {t.pen_diameter_m * 1000:.0f} mm thick; dock "
-                     f"holders {' x '.join(f'{v * 1000:.0f}' for v in t.holder_size_m)} mm")
-        for o in self.obstacles:
-            c = o.pose[:3, 3]
-            lines.append(f"  obstacle {o.name}: box {' x '.join(f'{v:.3f}' for v in o.size_m)} m centred at "
-                         f"({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m")
-        if drawable:
-            from tspbot.cell.canvas import _mobile_reach, drawable_canvas, movable_axes
-
-            reach = _mobile_reach(self, resolution_m) if self.is_mobile else None
-            for mode in (("shared", "split") if len(self.robots) > 1 else ("shared",)):
-                info = drawable_canvas(self, mode=mode, resolution_m=resolution_m, reach=reach)
-                r = info["rect"]
-                where = "from the nominal base pose" if self.is_mobile else "on the canvas plane"
-                lines.append(f"  drawable canvas ({mode}): {r.w:.0f} x {r.h:.0f} mm at ({r.x:.0f}, {r.y:.0f}) "
-                             f"mm {where}; reachable area {info['reachable_area_m2']:.3f} m^2")
-            if self.is_mobile:
-                axes = [a for a, f in zip("xy", movable_axes(self)) if f]
-                lines.append("  larger canvases: split into regions, the base moving along canvas "
-                             + " and ".join(axes) if axes else "  the base cannot shift along the canvas")
-        return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -9,14 +9,13 @@ from typing import Any
 import numba
 import numpy as np
 
-from tspbot.cell._geom import inv_pose
 from tspbot.cell.canvas import (
     Region,
-    _mobile_reach,
     clip_strokes_to_regions,
     count_base_moves,
     drawable_canvas,
     largest_canvas,
+    mobile_reach,
     plan_regions,
     with_standoff,
 )
@@ -24,8 +23,9 @@ from tspbot.cell.cell import Cell, PenDock
 from tspbot.cell.reach import ReachMap, Rect, canvas_poses, get_robot, reachable_poses
 from tspbot.drawing import Drawing, Pen, Stroke
 from tspbot.errors import ParameterError, ReachabilityError
+from tspbot.geometry import inv_pose
 
-__all__ = ["ArmWork", "PenWork", "PlacedStroke", "Placement", "place", "sample_stroke"]
+__all__ = ["ArmWork", "PenWork", "PlacedStroke", "Placement", "drawing_to_canvas", "place", "sample_stroke"]
 
 
 @dataclass
@@ -38,7 +38,8 @@ class PlacedStroke:
         Pen-tip poses in the arm's base frame (m) at contact (pen-down); tool z = -canvas normal (into
         the surface), tool x = canvas x (the pen's yaw is free: the planner may rotate about tool z).
     canvas_mm : ndarray, shape (N, 2)
-        Canvas-plane points (mm) the poses come from (the drawing scaled and offset onto the canvas).
+        Canvas-plane points (mm) the poses come from (the drawing mapped onto the canvas by
+        :meth:`Placement.to_canvas`).
     region : int
         Index into :attr:`Placement.regions` (which base pose to use; 0 for a static cell).
     layer : int
@@ -135,9 +136,9 @@ class Placement:
     mode : str
         ``"shared"`` (canvas inside every arm's reach) or ``"split"`` (each arm draws what it reaches).
     canvas : Rect
-        The drawing's rectangle on the canvas plane (mm).
+        The rectangle on the canvas plane (mm) the drawing is fitted into (centred, uniform scale).
     scale : float
-        Canvas mm per drawing mm; canvas point = ``origin_mm`` + scale · drawing point.
+        Canvas mm per drawing mm; :meth:`to_canvas` maps drawing points to canvas points.
     regions : list of Region
         Sub-canvases with base poses (one region for a static cell), in drawing order.
     arms : list of ArmWork
@@ -146,8 +147,22 @@ class Placement:
     step_mm : float
         Sampling step of the strokes on the canvas (mm).
     origin_mm : (float, float)
-        Where the drawing's origin lies on the canvas plane (mm): the canvas corner, moved to centre
-        the drawing when its aspect differs from the canvas's. ``None``: ``(canvas.x, canvas.y)``.
+        Smallest-x, smallest-y corner (mm) of the drawing's rectangle on the canvas plane: the canvas
+        corner, moved to centre the drawing when its aspect differs from the canvas's. ``None``:
+        ``(canvas.x, canvas.y)``.
+    drawing_size_mm : (float, float)
+        The drawing's own size (mm). ``None``: that of the drawing centred in ``canvas`` at ``scale``.
+
+    mirror : {"x", "y"}
+        The canvas axis the drawing is mirrored along (:attr:`tspbot.cell.CanvasPlane.mirror_axis`).
+
+    The canvas frame (:class:`tspbot.cell.CanvasPlane`) is right-handed with its z axis towards the
+    pen, so, seen from the pen's side, x to the right means y up. The drawing (x right, y down, as in
+    the preview) is therefore mirrored onto the canvas within its rectangle, along one axis:
+    canvas point = ``origin_mm`` + scale · (w − x, y) (``mirror="x"``, walls) or
+    ``origin_mm`` + scale · (x, h − y) (``mirror="y"``, tables) for a drawing ``w`` × ``h`` mm
+    (:meth:`to_canvas`, inverse :meth:`to_drawing`), so that the ink reads like the preview for a
+    viewer facing the surface.
     report : dict
         ``cell``, ``mode``, ``canvas_mm`` [x, y, w, h], ``scale``, ``regions`` (list of dicts),
         ``n_regions``, ``base_moves``, ``reachable_area_m2``, ``max_canvas_mm``, ``n_poses``, ``arms``.
@@ -164,12 +179,64 @@ class Placement:
     step_mm: float
     report: dict[str, Any] = field(default_factory=dict)
     origin_mm: tuple[float, float] | None = None
+    drawing_size_mm: tuple[float, float] | None = None
+    mirror: str = "x"
 
     def arm(self, name: str) -> ArmWork:
         for a in self.arms:
             if a.name == name:
                 return a
         raise KeyError(name)
+
+    @property
+    def drawing_rect(self) -> Rect:
+        """The drawing's rectangle on the canvas plane (mm): ``origin_mm``, scale · drawing size."""
+        x0, y0 = self._origin()
+        w, h = self._drawing_size()
+        return Rect(x0, y0, self.scale * w, self.scale * h)
+
+    def to_canvas(self, pts_mm: np.ndarray) -> np.ndarray:
+        """Canvas-plane points (mm), shape (N, 2), of drawing points ``pts_mm`` (N, 2) (mirrored
+        along :attr:`mirror`, see the class notes)."""
+        return drawing_to_canvas(pts_mm, self._origin(), self.scale, self._drawing_size(), self.mirror)
+
+    def to_drawing(self, pts_mm: np.ndarray) -> np.ndarray:
+        """Drawing points (mm), shape (N, 2), of canvas-plane points ``pts_mm`` (N, 2): the inverse of
+        :meth:`to_canvas`."""
+        p = np.asarray(pts_mm, dtype=np.float64).reshape(-1, 2)
+        x0, y0 = self._origin()
+        w, h = self._drawing_size()
+        u, v = (p[:, 0] - x0) / self.scale, (p[:, 1] - y0) / self.scale
+        return np.column_stack([w - u, v] if self.mirror == "x" else [u, h - v])
+
+    def _origin(self) -> tuple[float, float]:
+        if self.origin_mm is None:
+            return (float(self.canvas.x), float(self.canvas.y))
+        return (float(self.origin_mm[0]), float(self.origin_mm[1]))
+
+    def _drawing_size(self) -> tuple[float, float]:
+        if self.drawing_size_mm is not None:
+            return (float(self.drawing_size_mm[0]), float(self.drawing_size_mm[1]))
+        x0, y0 = self._origin()  # centred in the canvas rectangle
+        return ((self.canvas.w - 2 * (x0 - self.canvas.x)) / self.scale,
+                (self.canvas.h - 2 * (y0 - self.canvas.y)) / self.scale)
+
+
+def drawing_to_canvas(pts_mm: np.ndarray, origin_mm: Sequence[float], scale: float,
+                      size_mm: Sequence[float], mirror: str = "x") -> np.ndarray:
+    """Canvas-plane points (mm), shape (N, 2), of drawing points ``pts_mm`` (N, 2) for a drawing of
+    ``size_mm`` (w, h) placed at ``origin_mm`` (its rectangle's smallest corner) at ``scale``:
+    ``origin + scale · (w − x, y)`` (``mirror="x"``) or ``origin + scale · (x, h − y)``
+    (``mirror="y"``). The drawing is mirrored because the canvas frame, seen from the pen's side, has
+    y up when x runs right (see :class:`Placement`)."""
+    p = np.asarray(pts_mm, dtype=np.float64).reshape(-1, 2)
+    if mirror == "x":
+        return np.column_stack([origin_mm[0] + scale * (size_mm[0] - p[:, 0]),
+                                origin_mm[1] + scale * p[:, 1]])
+    if mirror == "y":
+        return np.column_stack([origin_mm[0] + scale * p[:, 0],
+                                origin_mm[1] + scale * (size_mm[1] - p[:, 1])])
+    raise ParameterError(f"mirror must be 'x' or 'y', got {mirror!r}")
 
 
 def _densify(p: np.ndarray, step: float) -> np.ndarray:
@@ -320,7 +387,7 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
         cell = with_standoff(cell, d)
         reach = None
     if mobile:
-        rm = reach if reach is not None else _mobile_reach(cell, resolution_m)
+        rm = reach if reach is not None else mobile_reach(cell, resolution_m)
         if canvas is None:
             crect = None
             size = (dw, dh)
@@ -395,7 +462,9 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
             works[arm].pens.append(pen_of[key])
         return pen_of[key]
 
-    all_polys = [[off + scale * sample_stroke(s, step_mm / scale if scale > 0 else step_mm)
+    mirror = cell.canvas.mirror_axis
+    all_polys = [[drawing_to_canvas(sample_stroke(s, step_mm / scale if scale > 0 else step_mm), off,
+                                    scale, (dw, dh), mirror)
                   for s in layer.strokes] for layer in drawing.layers]
     if mode == "concurrent":
         # the arm whose base lies further to the canvas's left (canvas x) takes the left side
@@ -466,7 +535,8 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
     report["origin_mm"] = [float(off[0]), float(off[1])]
     return Placement(cell.name, mode, target, float(scale), regions, list(works.values()),
                      cell.lift_mm, cell.travel_mm, float(step_mm), report,
-                     origin_mm=(float(off[0]), float(off[1])))
+                     origin_mm=(float(off[0]), float(off[1])), drawing_size_mm=(float(dw), float(dh)),
+                     mirror=mirror)
 
 
 MODES = ("shared", "split", "concurrent")

@@ -11,9 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from tspbot.cell._geom import inv_pose, rot_x
+from tspbot.cell._geom import rot_x
 from tspbot.cell.cell import Cell
 from tspbot.errors import ParameterError
+from tspbot.geometry import inv_pose, rot_z
 
 __all__ = [
     "ReachMap",
@@ -98,13 +99,6 @@ def canvas_poses(canvas_in_base: np.ndarray, pts_mm: np.ndarray, *, height_m: fl
     return out
 
 
-def _rot_z(t: float) -> np.ndarray:
-    c, s = np.cos(t), np.sin(t)
-    r = np.eye(4)
-    r[:2, :2] = [[c, -s], [s, c]]
-    return r
-
-
 def reachable_by_ik(robot: Any, poses: np.ndarray, *, free_yaw: bool = True, n_yaw: int = 12) -> np.ndarray:
     """Reachability by calling ``robot.ik`` pose by pose (the slow baseline; also the fallback).
 
@@ -113,7 +107,7 @@ def reachable_by_ik(robot: Any, poses: np.ndarray, *, free_yaw: bool = True, n_y
     """
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
     own = free_yaw and "free_yaw" in inspect.signature(robot.ik).parameters
-    yaws = [np.eye(4)] if own or not free_yaw else [_rot_z(2 * np.pi * k / n_yaw) for k in range(n_yaw)]
+    yaws = [np.eye(4)] if own or not free_yaw else [rot_z(2 * np.pi * k / n_yaw) for k in range(n_yaw)]
     out = np.zeros(len(poses), bool)
     for i, p in enumerate(poses):
         for r in yaws:

@@ -28,6 +28,7 @@ __all__ = [
     "ArmTimeline",
     "CollisionReport",
     "arm_timeline",
+    "chain_arrays",
     "check_plan",
     "clearance",
     "PAIR_CLASSES",
@@ -109,7 +110,7 @@ class CollisionReport:
 
 
 # ------------------------------------------------------------------------------------------- kinematics
-def _chain_arrays(robot: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def chain_arrays(robot: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(pre (dof, 4, 4), axes (dof, 3), tip (4, 4)) of the robot's URDF chain for :func:`_fk.capsule_points`."""
     cached = getattr(robot, "_collision_chain", None)
     if cached is not None:
@@ -143,7 +144,7 @@ def capsule_points(
     idx = (
         np.zeros(len(q), np.int64) if base_idx is None else np.ascontiguousarray(base_idx, np.int64)
     )
-    pre, axes, tip = _chain_arrays(robot)
+    pre, axes, tip = chain_arrays(robot)
     return _fk.capsule_points(
         q,
         pre,

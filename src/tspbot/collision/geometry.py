@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from tspbot.errors import InputError, ParameterError
+from tspbot.geometry import inv_pose
 
 __all__ = [
     "PEN_TIP_M",
@@ -331,7 +332,7 @@ def collision_model(cell: Any, robots: dict[str, Any] | None = None) -> Collisio
         # a fixed arm stands on whatever box its base origin lies on
         for b in boxes:
             if b.kind == "obstacle":
-                rel = np.linalg.inv(b.pose) @ np.append(spec.base[:3, 3], 1.0)
+                rel = inv_pose(b.pose) @ np.append(spec.base[:3, 3], 1.0)
                 if np.all(np.abs(rel[:3]) <= b.half + 1e-6):
                     mounted[spec.name].add(b.name)
     return CollisionModel(

@@ -10,6 +10,7 @@ A palette file lists the pens one owns, one ``[[pen]]`` table each::
     color = "#00a0e0"            # "#rrggbb", or [r, g, b] as 0-255 integers or 0-1 floats
     width_mm = 0.3               # optional, default 0.3
     points = 12000               # optional: this pen's point count, instead of its share of --points
+    max_length_m = 150           # optional: metres of ink the pen lasts; longer paths get fresh pens
 
 Presets live in ``tspbot/data/palettes/<name>.toml``; :func:`preset_names` lists them.
 """
@@ -37,7 +38,7 @@ __all__ = ["Palette", "list_palettes", "load_palette", "palette_to_toml", "parse
 
 #: Most pens in one palette.
 MAX_PENS = 64
-_PEN_KEYS = {"name", "color", "colour", "width_mm", "points"}
+_PEN_KEYS = {"name", "color", "colour", "width_mm", "points", "max_length_m"}
 _TOP_KEYS = {"pen", "paper", "name", "description"}
 #: A pen whose strongest optical density (natural log) is below this leaves no visible mark on white
 #: paper (linear transmittance above ~0.9 in every channel, e.g. #f4f4f4).
@@ -54,6 +55,9 @@ class Palette:
         In file order (the drawing order).
     overrides : dict of str to int
         Per-pen point counts given in the file (``points = ...``).
+    pen_lengths : dict of str to float
+        Metres of ink a pen lasts (``max_length_m = ...``): plotter and robot outputs cut its path
+        into runs no longer, with a fresh pen between them.
     paper : str
         Paper colour ``"#rrggbb"``.
     source : str
@@ -64,6 +68,7 @@ class Palette:
     overrides: dict[str, int] = field(default_factory=dict)
     paper: str = "#ffffff"
     source: str = "<palette>"
+    pen_lengths: dict[str, float] = field(default_factory=dict)
 
 
 def preset_names() -> list[str]:
@@ -130,6 +135,7 @@ def parse_palette(data: Mapping[str, Any], *, source: str = "<palette>") -> Pale
                          "(each pen is a separate tour and a pen change); merge similar colours")
     pens: list[Pen] = []
     overrides: dict[str, int] = {}
+    lengths: dict[str, float] = {}
     seen: set[str] = set()
     paper_d = pen_densities(np.array([[int(paper[i:i + 2], 16) / 255 for i in (1, 3, 5)]]))[:, 0]
     for n, e in enumerate(entries, 1):
@@ -144,7 +150,7 @@ def parse_palette(data: Mapping[str, Any], *, source: str = "<palette>") -> Pale
         bad = set(e) - _PEN_KEYS
         if bad:
             raise InputError(f"{where}: unknown key(s) {', '.join(sorted(bad))}; allowed: name, color, "
-                             "width_mm, points")
+                             "width_mm, points, max_length_m")
         if name in seen:
             raise InputError(f"palette {source}: duplicate pen name {name!r}; pen names must be unique")
         seen.add(name)
@@ -166,8 +172,15 @@ def parse_palette(data: Mapping[str, Any], *, source: str = "<palette>") -> Pale
             if isinstance(pts, bool) or not isinstance(pts, int) or pts < 0:
                 raise InputError(f"{where}: points must be a non-negative integer, got {pts!r}")
             overrides[name] = int(pts)
+        if "max_length_m" in e:
+            ml = e["max_length_m"]
+            if isinstance(ml, bool) or not isinstance(ml, (int, float)) or not math.isfinite(ml) \
+                    or not ml > 0:
+                raise InputError(f"{where}: max_length_m must be a positive number of metres (the ink "
+                                 f"a pen lasts), got {ml!r}")
+            lengths[name] = float(ml)
         pens.append(Pen(name=name, color=color, width_mm=float(width)))
-    return Palette(pens=pens, overrides=overrides, paper=paper, source=source)
+    return Palette(pens=pens, overrides=overrides, paper=paper, source=source, pen_lengths=lengths)
 
 
 def load_palette(source: str | Path) -> Palette:
@@ -210,7 +223,8 @@ def _toml_str(s: str) -> str:
 
 def palette_to_toml(pens: Sequence[Pen], *, overrides: Mapping[str, int] | None = None,
                     paper: str = "#ffffff", comments: Sequence[str] = (),
-                    pen_comments: Mapping[str, str] | None = None) -> str:
+                    pen_comments: Mapping[str, str] | None = None,
+                    pen_lengths: Mapping[str, float] | None = None) -> str:
     """The TOML text of a palette, in the format :func:`load_palette` reads.
 
     Parameters
@@ -223,6 +237,8 @@ def palette_to_toml(pens: Sequence[Pen], *, overrides: Mapping[str, int] | None 
         Lines written as ``#`` comments at the top.
     pen_comments : mapping of pen name to str, optional
         A comment written above each pen's table.
+    pen_lengths : mapping of pen name to metres, optional
+        ``max_length_m`` of each pen.
     """
     lines = [f"# {c}" for c in comments]
     lines.append(f"paper = {_toml_str(paper)}")
@@ -234,4 +250,6 @@ def palette_to_toml(pens: Sequence[Pen], *, overrides: Mapping[str, int] | None 
                   f"width_mm = {float(pen.width_mm)!r}"]
         if overrides and pen.name in overrides:
             lines.append(f"points = {int(overrides[pen.name])}")
+        if pen_lengths and pen.name in pen_lengths:
+            lines.append(f"max_length_m = {float(pen_lengths[pen.name])!r}")
     return "\n".join(lines) + "\n"

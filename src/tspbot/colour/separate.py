@@ -39,6 +39,8 @@ class Separation:
         Coverage (darkness) of each pen in [0, 1], in image pixels.
     overrides : dict of str to int
         Per-pen point counts from the palette file.
+    pen_lengths : dict of str to float
+        Metres of ink each pen lasts, from the palette file (``max_length_m``).
     dropped : list of dict
         Pens too light to matter: ``{"pen": name, "reason": str, "ink_share": float}``.
         :func:`allocate_points` adds the pens it gives no points.
@@ -60,6 +62,7 @@ class Separation:
     mode: str = "ink"
     paper: str = "#ffffff"
     stats: dict[str, Any] = field(default_factory=dict)
+    pen_lengths: dict[str, float] = field(default_factory=dict)
 
     @property
     def ink(self) -> np.ndarray:
@@ -140,8 +143,9 @@ def separate(rgb: np.ndarray, palette: str | Path | Sequence[Pen] = "cmyk", *,
         assert isinstance(pal, Palette)
         pens, overrides, paper = pal.pens, pal.overrides, pal.paper
         channels = ink_coverages(rgb, pens, paper=paper)
+    lengths = dict(pal.pen_lengths) if isinstance(pal, Palette) else {}
     sep = Separation(pens=list(pens), channels=channels, overrides=dict(overrides),
-                     palette_toml=palette_toml, mode=mode, paper=paper)
+                     palette_toml=palette_toml, mode=mode, paper=paper, pen_lengths=lengths)
     ink = sep.ink
     total = float(ink.sum())
     for pen, m in zip(sep.pens, ink):

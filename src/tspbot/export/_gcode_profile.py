@@ -9,6 +9,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from tspbot.errors import InputError, ParameterError
 
 _KNOWN = {
@@ -31,8 +33,22 @@ _KNOWN = {
     "footer",
     "pen_change",
     "layer_start",
+    "pen_refresh",
     "vars",
+    "firmware",
+    "lift",
+    "requires",
+    "travel_mm",
+    "rapid_mm_min",
+    "max_rate_mm_min",
+    "accel_mm_s2",
+    "junction_deviation_mm",
+    "planner_blocks",
+    "pen_move_s",
 }
+
+FIRMWARES = ("generic", "grbl", "marlin", "linuxcnc")
+LIFTS = ("z", "servo")
 
 
 @dataclass(frozen=True)
@@ -66,8 +82,30 @@ class GcodeProfile:
         ``{units_code}``, ``{origin_x}``, ``{origin_y}`` and every key of ``vars``).
     dwell_s : float
         Pause after each pen move, seconds (0: none).
+    pen_refresh : str
+        Template of the pause where a worn pen is swapped for a fresh one of the same colour (see
+        ``max_length_m``; fields as ``pen_change`` plus ``{run}``, ``{runs}`` and ``{ink_m}``).
     vars : dict
         Free values used by the templates (Z heights, servo angles, ...).
+    firmware : {"generic", "grbl", "marlin", "linuxcnc"}
+        The firmware the header, footer and pauses are written for (stated in the file header).
+    lift : {"z", "servo"}
+        How the pen moves: a Z axis, or a servo (stated in the file header).
+    requires : str
+        What the machine needs beyond stock firmware (e.g. a servo-enabled GRBL build).
+    travel_mm : tuple of float, optional
+        The machine's X and Y travel; a drawing that does not fit is refused (see
+        :func:`tspbot.export.layout.layout_drawing`).
+    rapid_mm_min, max_rate_mm_min : float
+        ``G0`` speed, and the per-axis speed limit (one value or ``[x, y]``), mm/min.
+    accel_mm_s2 : float or pair of float
+        Per-axis acceleration (GRBL ``$120``/``$121``, Marlin ``M201``), mm/s².
+    junction_deviation_mm : float
+        Corner rule of the planner (GRBL ``$11``, Marlin ``M205 J``), mm.
+    planner_blocks : int
+        Look-ahead of the firmware's planner in blocks (GRBL 16, Marlin 16; 0: unlimited).
+    pen_move_s : float
+        Time of one pen move, up or down, before the dwell (for the time estimate), seconds.
     """
 
     name: str
@@ -89,7 +127,18 @@ class GcodeProfile:
     footer: str = ""
     pen_change: str = "M0 ; change to pen {index} {pen}"
     layer_start: str = ""
+    pen_refresh: str = "M0 ; fit a fresh {pen} pen ({ink_m} m drawn), then resume"
     vars: dict[str, Any] = field(default_factory=dict)
+    firmware: str = "generic"
+    lift: str = "z"
+    requires: str = ""
+    travel_mm: tuple[float, float] | None = None
+    rapid_mm_min: float = 5000.0
+    max_rate_mm_min: float | tuple[float, float] = 10000.0
+    accel_mm_s2: float | tuple[float, float] = 1000.0
+    junction_deviation_mm: float = 0.01
+    planner_blocks: int = 16
+    pen_move_s: float = 0.1
 
     def __post_init__(self) -> None:
         if self.units not in ("mm", "inch"):
@@ -106,6 +155,48 @@ class GcodeProfile:
                 raise ParameterError(
                     f"G-code profile {self.name!r}: {key} must be a positive number, got {v!r}"
                 )
+        if self.firmware not in FIRMWARES:
+            raise ParameterError(
+                f"G-code profile {self.name!r}: firmware must be one of {', '.join(FIRMWARES)}, "
+                f"got {self.firmware!r}"
+            )
+        if self.lift not in LIFTS:
+            raise ParameterError(
+                f"G-code profile {self.name!r}: lift must be 'z' or 'servo', got {self.lift!r}"
+            )
+        for key in ("rapid_mm_min", "max_rate_mm_min", "accel_mm_s2"):
+            v = getattr(self, key)
+            vals = list(v) if isinstance(v, (list, tuple)) else [v]
+            if len(vals) not in (1, 2) or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) and x > 0
+                for x in vals
+            ):
+                raise ParameterError(
+                    f"G-code profile {self.name!r}: {key} must be a positive number or [x, y], "
+                    f"got {v!r}"
+                )
+            if isinstance(v, list):
+                object.__setattr__(self, key, tuple(float(x) for x in v))
+        for key in ("junction_deviation_mm", "pen_move_s"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
+                raise ParameterError(
+                    f"G-code profile {self.name!r}: {key} must be a number >= 0, got {v!r}"
+                )
+        if isinstance(self.planner_blocks, bool) or not isinstance(self.planner_blocks, int) \
+                or self.planner_blocks < 0:
+            raise ParameterError(
+                f"G-code profile {self.name!r}: planner_blocks must be an integer >= 0"
+            )
+        if self.travel_mm is not None:
+            t = self.travel_mm
+            if not isinstance(t, (list, tuple)) or len(t) != 2 or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and x > 0 for x in t
+            ):
+                raise ParameterError(
+                    f"G-code profile {self.name!r}: travel_mm must be [x, y] in mm, got {t!r}"
+                )
+            object.__setattr__(self, "travel_mm", (float(t[0]), float(t[1])))
         if not isinstance(self.dwell_s, (int, float)) or self.dwell_s < 0:
             raise ParameterError(f"G-code profile {self.name!r}: dwell_s must be >= 0 seconds")
         if self.dwell_s > 0 and not self.dwell.strip():
@@ -132,6 +223,7 @@ class GcodeProfile:
                 self.footer,
                 self.pen_change,
                 self.layer_start,
+                self.pen_refresh,
             )
             for _, f, _, _ in string.Formatter().parse(t)
             if f
@@ -152,6 +244,9 @@ class GcodeProfile:
             "units_code",
             "origin_x",
             "origin_y",
+            "run",
+            "runs",
+            "ink_m",
         }
         unknown = sorted(
             f for f in fields if f.split(".")[0].split("[")[0].split(":")[0] not in known

@@ -9,6 +9,7 @@ import numpy as np
 
 from tspbot.errors import InputError, ParameterError, ValidationError
 from tspbot.export import _plan
+from tspbot.motion.trajectory import ArmTrajectory, Segment, SyncPoint
 
 UR_JOINTS = (
     "shoulder_pan_joint",
@@ -18,12 +19,8 @@ UR_JOINTS = (
     "wrist_2_joint",
     "wrist_3_joint",
 )
-# UR5e joint ranges (rad) and speeds (rad/s) from the UR5e technical specifications
-UR5E_LOWER = np.array([-2 * np.pi] * 6)
-UR5E_UPPER = np.array([2 * np.pi] * 6)
-UR5E_VMAX = np.array([np.pi] * 6)
-# not published by UR; the value ur_moveit_config uses and the planner plans with (rad/s^2)
-UR5E_AMAX = np.array([5.0] * 6)
+#: The joint limits every exported stream is checked against (each ``(dof,)``, from the robot model).
+LIMIT_NAMES = ("lower", "upper", "vmax", "amax")
 
 #: Default sample period (s) of the exported streams per robot family: the UR controller's
 #: 125 Hz servo period (``servoj`` ``t``), and the 200 Hz ``update_rate`` of lbr_fri_ros2_stack's
@@ -60,80 +57,67 @@ class Track:
     base: list[dict[str, Any]] = field(default_factory=list)
 
 
-def _model_name(traj: Any) -> str:
-    m = getattr(traj, "model", None)
-    if isinstance(m, str):
-        return m
-    return str(getattr(m, "name", "") or "")
+def _model_name(traj: ArmTrajectory) -> str:
+    m = traj.model
+    return m if isinstance(m, str) else str(getattr(m, "name", "") or "")
 
 
-def _seg_dict(seg: Any, t: np.ndarray) -> dict[str, Any]:
-    i0, i1 = _plan.segment_span(seg, t)
+def _seg_dict(seg: Segment, t: np.ndarray) -> dict[str, Any]:
+    """A segment on the samples ``[i0, i1)`` of ``t``; ``pen`` is its layer (pen name) if it has one."""
+    i0, i1 = _plan.segment_span(seg)
     i0, i1 = max(i0, 0), min(i1, len(t))
-    d = {
-        "kind": _plan.segment_kind(seg),
+    d: dict[str, Any] = {
+        "kind": str(seg.kind),
         "i0": int(i0),
         "i1": int(i1),
         "t0": float(t[i0]) if i0 < len(t) else float(t[-1]),
         "t1": float(t[i1 - 1]) if i1 > 0 else float(t[0]),
     }
-    p = _plan.segment_pen(seg)
-    if p is not None:
-        d["pen"] = p if isinstance(p, (int, str)) else str(p)
+    if seg.layer is not None:
+        d["pen"] = str(seg.layer)
     return d
 
 
-def _sync_dict(sp: Any) -> dict[str, Any]:
-    """A sync point (``tspbot.motion.SyncPoint`` or any object of that shape) as a plain dict.
+def _sync_dict(sp: SyncPoint) -> dict[str, Any]:
+    """A :class:`~tspbot.motion.SyncPoint` as a plain dict.
 
     The sample index ``i`` is left out: it refers to the planner's samples, and the exporters
     resample, so the time ``t`` places the sync point.
     """
-    d = _plan._as_dict(sp)
-    try:
-        return {
-            "t": float(d["t"]),
-            "index": int(d["index"]),
-            "other": str(d.get("other", "") or ""),
-            "wait_for": int(d.get("wait_for", 0) or 0),
-            "reason": str(d.get("reason", "") or ""),
-        }
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(
-            f"sync point {sp!r} needs a time t, an integer index and an integer wait_for"
-        ) from exc
+    if not isinstance(sp, SyncPoint):
+        raise InputError(f"sync point {sp!r} is not a tspbot.motion.SyncPoint")
+    return {"t": float(sp.t), "index": int(sp.index), "other": str(sp.other),
+            "wait_for": int(sp.wait_for), "reason": str(sp.reason)}
 
 
-def track(traj: Any) -> Track:
-    """Arrays, names and limits of one arm trajectory (see :mod:`tspbot.export._plan`)."""
+def plan_arms(plan: Any) -> list[ArmTrajectory | Track]:
+    """The arm trajectories of a plan (:func:`tspbot.export._plan.arm_trajectories`), or the tracks
+    of a plan directory (:func:`tspbot.export.trajectories.read_plan_dir`, a list of :class:`Track`)."""
+    if isinstance(plan, Track):
+        return [plan]
+    if isinstance(plan, (list, tuple)) and plan and all(isinstance(p, Track) for p in plan):
+        return list(plan)
+    return _plan.arm_trajectories(plan)
+
+
+def track(traj: ArmTrajectory | Track) -> Track:
+    """Arrays, names and limits (:func:`model_limits`) of one arm trajectory."""
     if isinstance(traj, Track):  # e.g. read back from a plan directory
         return replace(traj, segments=[dict(s) for s in traj.segments],
                        events=[dict(e) for e in traj.events], syncs=[dict(sp) for sp in traj.syncs],
                        base=[dict(b) for b in traj.base])
+    if not isinstance(traj, ArmTrajectory):
+        raise InputError(f"{type(traj).__name__} is not an arm trajectory (tspbot.motion.ArmTrajectory)")
     t, q, pen = _plan.trajectory_arrays(traj)
     names = _plan.joint_names(traj, q.shape[1])
-    model = getattr(traj, "model", None)
-    if isinstance(model, str):
-        model = _load_model(model)
-    lim = {}
-    for k in ("lower", "upper", "vmax", "amax"):
-        v = getattr(model, k, None) if model is not None and not isinstance(model, str) else None
-        lim[k] = None if v is None else np.asarray(v, dtype=np.float64).reshape(-1)
+    lim = model_limits(traj, q.shape[1])
     name = _model_name(traj)
-    if name.lower().startswith("ur5e"):
-        lim = {
-            "lower": UR5E_LOWER if lim["lower"] is None else lim["lower"],
-            "upper": UR5E_UPPER if lim["upper"] is None else lim["upper"],
-            "vmax": UR5E_VMAX if lim["vmax"] is None else lim["vmax"],
-            "amax": UR5E_AMAX if lim["amax"] is None else lim["amax"],
-        }
-    segs = [_seg_dict(s, t) for s in (getattr(traj, "segments", None) or [])]
-    qd = getattr(traj, "qd", None)
-    qd = None if qd is None else np.asarray(qd, dtype=np.float64)
-    if qd is not None and qd.shape != q.shape:
-        qd = None
+    segs = [_seg_dict(s, t) for s in traj.segments]
+    qd = np.asarray(traj.qd, dtype=np.float64)
+    if qd.shape != q.shape:
+        raise InputError(f"trajectory of arm {traj.arm!r}: qd has shape {qd.shape}, q {q.shape}")
     return Track(
-        str(getattr(traj, "arm", "arm")),
+        str(traj.arm),
         name,
         names,
         t,
@@ -145,22 +129,68 @@ def track(traj: Any) -> Track:
         qd,
         segs,
         _plan.gripper_events(traj),
-        [_sync_dict(sp) for sp in (getattr(traj, "syncs", None) or [])],
+        [_sync_dict(sp) for sp in traj.syncs],
         lim["amax"],
-        float(getattr(traj, "speed_scale", 1.0) or 1.0),
-        float(getattr(traj, "accel_scale", 1.0) or 1.0),
+        float(traj.speed_scale),
+        float(traj.accel_scale),
         _plan.base_moves(traj),
     )
 
 
-def _load_model(name: str) -> Any:
-    """The robot model called ``name`` for its limits, or None when it cannot be loaded."""
-    try:
-        from tspbot import robot
+def model_limits(traj: Any, dof: int) -> dict[str, np.ndarray]:
+    """The joint limits (:data:`LIMIT_NAMES`, each ``(dof,)``) of a trajectory's robot model.
 
-        return robot.load(name)
-    except Exception:  # noqa: BLE001 - limits then come from the UR5e defaults or are not checked
-        return None
+    ``traj.model`` is a robot name (what :class:`tspbot.motion.ArmTrajectory` holds), loaded with
+    :func:`tspbot.robot.load`, or a :class:`tspbot.robot.RobotModel`. The limits come from that model
+    only: nothing is assumed for a model tspbot does not know.
+
+    Raises
+    ------
+    InputError
+        The model is not one of :mod:`tspbot.robot`'s, or its limits do not fit the ``dof`` joints.
+    """
+    from tspbot import robot
+
+    arm = getattr(traj, "arm", "?")
+    model = getattr(traj, "model", None)
+    if isinstance(model, str):
+        try:
+            model = robot.load(model)
+        except ParameterError as exc:
+            raise InputError(f"arm {arm}: {exc}; without its model's joint limits the trajectory "
+                             "cannot be checked, so it is not exported") from exc
+    if not isinstance(model, robot.RobotModel):
+        raise InputError(f"arm {arm}: its model {model!r} is neither a robot name nor a "
+                         "tspbot.robot.RobotModel, so its joint limits are unknown; nothing is exported")
+    out = {}
+    for k in LIMIT_NAMES:
+        v = np.asarray(getattr(model, k), dtype=np.float64).reshape(-1)
+        if len(v) != dof:
+            raise InputError(f"arm {arm}: robot {model.name} has {len(v)} {k} limits for the "
+                             f"trajectory's {dof} joints")
+        out[k] = v
+    return out
+
+
+def require_limits(tr: Track) -> None:
+    """Refuse a track that lacks one of :data:`LIMIT_NAMES` or has one of the wrong length.
+
+    Raises
+    ------
+    ValidationError
+        Naming the arm and the limits that are missing: an unknown limit is never skipped.
+    """
+    dof = tr.q.shape[1] if tr.q.ndim == 2 else 0
+    missing = [k for k in LIMIT_NAMES if getattr(tr, k) is None]
+    if missing:
+        raise ValidationError(
+            f"arm {tr.arm}: the {', '.join(missing)} joint limit(s) of model {tr.model_name or '?'} "
+            "are unknown, so the stream cannot be checked against them; nothing is exported (plan "
+            "again, or give a robot model tspbot knows)")
+    for k in LIMIT_NAMES:
+        n = len(np.asarray(getattr(tr, k)).reshape(-1))
+        if n != dof:
+            raise ValidationError(f"arm {tr.arm}: {n} {k} joint limits for {dof} joints")
 
 
 def prepare(traj: Any, dt: float | None) -> Track:
@@ -307,17 +337,18 @@ def check_stream(tr: Track, *, tol: float = LIMIT_TOL, what: str = "stream") -> 
     Positions within ``lower``/``upper``; velocities (first divided differences) within
     ``speed_scale * vmax`` and accelerations (second divided differences) within
     ``accel_scale * amax``, each up to the relative tolerance ``tol`` (the motion validator's).
-    Limits the track does not know are not checked.
+    Every limit must be known (:func:`require_limits`).
 
     Returns
     -------
     dict
-        ``max_velocity_ratio`` and ``max_accel_ratio`` (to the plan's limits; 0 when unknown).
+        ``max_velocity_ratio`` and ``max_accel_ratio`` (to the plan's limits).
 
     Raises
     ------
     ValidationError
-        Naming the arm, joint, time and value of the first sample beyond a limit.
+        Naming the arm, joint, time and value of the first sample beyond a limit, or the limits
+        that are unknown.
     """
     check_limits(tr, speed_margin=np.inf)
     t, q = tr.t, tr.q
@@ -328,18 +359,14 @@ def check_stream(tr: Track, *, tol: float = LIMIT_TOL, what: str = "stream") -> 
     pos = dt > 0
     v = np.zeros((len(dt), q.shape[1]))
     v[pos] = np.diff(q, axis=0)[pos] / dt[pos, None]
-    checks = []
-    if tr.vmax is not None:
-        checks.append(("max_velocity_ratio", "speed", "rad/s", np.abs(v), tr.vmax * tr.speed_scale, 1))
-    if tr.amax is not None and len(dt) >= 2:
+    checks = [("max_velocity_ratio", "speed", "rad/s", np.abs(v), tr.vmax * tr.speed_scale, 1)]
+    if len(dt) >= 2:
         span = dt[:-1] + dt[1:]
         ok = span > 0
         a = np.zeros((len(span), q.shape[1]))
         a[ok] = 2.0 * (v[1:][ok] - v[:-1][ok]) / span[ok, None]
         checks.append(("max_accel_ratio", "acceleration", "rad/s^2", np.abs(a), tr.amax * tr.accel_scale, 1))
     for key, name, unit, val, lim, off in checks:
-        if len(lim) != q.shape[1]:
-            continue
         ratio = val / lim
         out[key] = float(ratio.max(initial=0.0))
         if out[key] > 1.0 + tol:
@@ -362,18 +389,14 @@ def uniform_dt(t: np.ndarray, rtol: float = 1e-6) -> float | None:
 
 
 def check_limits(tr: Track, *, speed_margin: float = 1.05) -> None:
-    """Raise :class:`ValidationError` naming the first sample outside the joint limits or speeds."""
+    """Raise :class:`ValidationError` naming the first sample outside the joint limits or speeds
+    (or the limits that are unknown: :func:`require_limits`)."""
+    require_limits(tr)
     q = tr.q
     for bound, name, bad in (
         (tr.lower, "lower", lambda q, b: q < b - 1e-9),
         (tr.upper, "upper", lambda q, b: q > b + 1e-9),
     ):
-        if bound is None:
-            continue
-        if len(bound) != q.shape[1]:
-            raise ValidationError(
-                f"arm {tr.arm}: {len(bound)} joint limits for {q.shape[1]} joints"
-            )
         mask = bad(q, bound)
         if mask.any():
             i, j = np.argwhere(mask)[0]
@@ -381,7 +404,7 @@ def check_limits(tr: Track, *, speed_margin: float = 1.05) -> None:
                 f"arm {tr.arm}: joint {tr.joint_names[j]} = {q[i, j]:.4f} rad at "
                 f"t = {tr.t[i]:.3f} s is beyond its {name} limit {bound[j]:.4f} rad"
             )
-    if tr.vmax is not None and len(q) > 1:
+    if len(q) > 1:
         dt = np.diff(tr.t)[:, None]
         v = np.abs(np.diff(q, axis=0)) / np.where(dt > 0, dt, np.inf)
         mask = v > tr.vmax * speed_margin
@@ -413,7 +436,7 @@ def reorder_ur(tr: Track) -> Track:
     if tr.qd is not None:
         tr.qd = tr.qd[:, order]
     tr.joint_names = [tr.joint_names[k] for k in order]
-    for lim in ("lower", "upper", "vmax"):
+    for lim in LIMIT_NAMES:
         v = getattr(tr, lim)
         if v is not None:
             setattr(tr, lim, v[order])

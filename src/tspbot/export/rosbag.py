@@ -45,8 +45,7 @@ import numpy as np
 
 from tspbot import fsutil, names
 from tspbot.errors import InputError, ParameterError
-from tspbot.export import _plan
-from tspbot.export._traj import Track, family, stream_dt, track
+from tspbot.export._traj import Track, family, plan_arms, stream_dt, track
 from tspbot.export.trajectories import arm_stream
 
 __all__ = [
@@ -199,7 +198,7 @@ class _ArmOut:
 def _prepare(plan: Any, dt: Any, topics: dict[str, str] | None,
              joint_names: dict[str, list[str]] | None, max_points: int,
              check: bool) -> tuple[list[Any], list[_ArmOut]]:
-    trajs = _plan.arm_trajectories(plan)
+    trajs = plan_arms(plan)
     if not trajs:
         raise ParameterError("the plan has no arm trajectories to write")
     raw = [track(t) for t in trajs]

@@ -34,8 +34,7 @@ import numpy as np
 
 from tspbot import fsutil, names
 from tspbot.errors import InputError, ParameterError
-from tspbot.export import _plan
-from tspbot.export._traj import Track, check_stream, prepare, stream_dt, track
+from tspbot.export._traj import Track, check_stream, plan_arms, prepare, stream_dt, track
 
 __all__ = [
     "FORMAT_VERSION",
@@ -78,18 +77,14 @@ def arm_stream(traj: Any, dt: Any = None, *, check: bool = True) -> Track:
     return tr
 
 
-class _Segments:
-    """The resampled track's segments and the trajectory's ``pen_name``: what
-    :func:`tspbot.export._plan.sample_pens` reads."""
-
-    def __init__(self, traj: Any, tr: Track) -> None:
-        self.segments = tr.segments
-        self.pen_name = getattr(traj, "pen_name", None)
-
-
 def _pen_names(traj: Any, tr: Track) -> list[str]:
-    pens = _plan.sample_pens(_Segments(traj, tr), tr.t)
-    return ["" if p is None else str(p) for p in pens] if pens is not None else [""] * len(tr.t)
+    """Per sample of the (resampled) track, the pen its segments work for; "" where none does."""
+    out = [""] * len(tr.t)
+    for seg in tr.segments:
+        if seg.get("pen") is not None:
+            i0, i1 = max(int(seg["i0"]), 0), min(int(seg["i1"]), len(tr.t))
+            out[i0:i1] = [str(seg["pen"])] * max(i1 - i0, 0)
+    return out
 
 
 def _columns(tr: Track) -> list[dict[str, Any]]:
@@ -232,8 +227,8 @@ def write_trajectories(
         raise ParameterError(
             f"unknown trajectory format(s) {', '.join(sorted(bad))}; use csv and/or json"
         )
-    trajs = _plan.arm_trajectories(plan)
-    stems = names.unique_slugs([str(getattr(tr, "arm", "arm")) for tr in trajs], "arm")
+    trajs = plan_arms(plan)
+    stems = names.unique_slugs([str(tr.arm) for tr in trajs], "arm")
     out = []
     for traj, stem in zip(trajs, stems):
         tr = arm_stream(traj, dt, check=check)

@@ -33,11 +33,11 @@ import numpy as np
 
 from tspbot import fsutil, names
 from tspbot.errors import InputError, ParameterError
-from tspbot.export import _plan
 from tspbot.export._numfmt import compact
 from tspbot.export._traj import (
     Track,
     check_stream,
+    plan_arms,
     prepare,
     reorder_ur,
     track,
@@ -812,7 +812,7 @@ def write_urscript(
     list of Path
         The files written (empty when the plan has no UR arm).
     """
-    trajs = _plan.arm_trajectories(plan)
+    trajs = plan_arms(plan)
     tracks = [track(traj) for traj in trajs]
     syncs = {tr.arm: tr.syncs for tr in tracks if tr.syncs}
     if syncs:

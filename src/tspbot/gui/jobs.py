@@ -48,8 +48,9 @@ from typing import Any
 import numpy as np
 
 from tspbot import fsutil
-from tspbot.errors import InputError, ParameterError, TspBotError
+from tspbot.errors import InputError, ParameterError, TspBotError, os_error_message
 from tspbot.names import check_name, slug
+from tspbot.progress import ArtEstimate, Rates, drawn_pens
 
 __all__ = ["JobCancelled", "Job", "JobQueue", "Run", "RunStore", "check_upload", "error_line",
            "UPLOAD_FORMATS", "DEFAULT_MAX_UPLOAD_BYTES"]
@@ -63,9 +64,6 @@ _RUN_ID = re.compile(r"^[0-9a-f]{12}-[A-Za-z0-9._-]{1,48}$")
 _RUN_ID_LEN = 12
 #: Seconds per stipple of each stage on 2 shared cores (Starry Night at 20,000 points, `tspbot art`
 #: beside other jobs), the estimate before a run of this server has measured its own.
-_DEFAULT_RATES = {"stipple": 2.5e-4, "tour": 1.3e-3, "path": 1.1e-4}
-_DEFAULT_COLOUR_S = 2.0
-_DEFAULT_FINISH_S = 10.0
 
 
 class JobCancelled(BaseException):
@@ -74,8 +72,6 @@ class JobCancelled(BaseException):
 
 def error_line(exc: BaseException) -> str:
     """The one line the CLI prints for ``exc`` (see ``tspbot.cli._Group.invoke``)."""
-    from tspbot.cli import os_error_message
-
     if isinstance(exc, TspBotError):
         return f"error: {exc}"
     if isinstance(exc, MemoryError):
@@ -476,37 +472,6 @@ class JobQueue:
 
 
 # --- the art job's progress: stages, estimates, live pictures ------------------------------------
-class Rates:
-    """Seconds per stipple of each stage, learnt from this server's finished runs (median of the
-    last few), for the progress bar and the time remaining."""
-
-    def __init__(self) -> None:
-        self._seen: dict[str, list[float]] = {k: [] for k in _DEFAULT_RATES}
-        self.colour_s = _DEFAULT_COLOUR_S
-        self.finish_s = _DEFAULT_FINISH_S
-        self._lock = threading.Lock()
-
-    def rate(self, stage: str) -> float:
-        with self._lock:
-            seen = sorted(self._seen[stage][-5:])
-        return seen[len(seen) // 2] if seen else _DEFAULT_RATES[stage]
-
-    def learn(self, report: dict[str, Any], finish_s: float) -> None:
-        t = report.get("totals", {})
-        n = max(1, int(t.get("points") or 0))
-        with self._lock:
-            if n >= 500:
-                self._seen["stipple"].append(float(t.get("stipple_wall_s", 0.0)) / n)
-                self._seen["tour"].append(float(t.get("tsp_s", 0.0)) / n)
-                path_s = sum(float(la.get("path_s", 0.0)) for la in report.get("layers", []))
-                self._seen["path"].append(path_s / n)
-            self.colour_s = float(t.get("colour_s", self.colour_s))
-            self.finish_s = finish_s
-
-
-_STAGE_LINE = re.compile(r"^(colour|stipple|tour|path|wrote)\s")
-
-
 class ArtProgress:
     """The art job's progress callback: turns each stage line of :func:`tspbot.pipeline.art` into an
     event with the share of the estimated work done, the next stage with its estimated time and the
@@ -520,12 +485,9 @@ class ArtProgress:
 
     def __init__(self, job: Job, live_dir: Path, rates: Rates, points_hint: int | None):
         self.job, self.rates = job, rates
-        self.t0 = time.perf_counter()
-        self.n = points_hint
-        self.counts: dict[str, int] = {}  # points per drawn pen, in drawing order
-        self.done: dict[str, set[str]] = {"stipple": set(), "tour": set(), "path": set()}
+        self.est = ArtEstimate(rates, points_hint)
+        self.t0 = self.est.t0
         self.painter = Painter(job, live_dir, self.t0)
-        self._frac = 0.0
 
     @property
     def first_preview_s(self) -> float | None:
@@ -535,55 +497,24 @@ class ArtProgress:
     @property
     def fraction(self) -> float:
         """The share of the estimated work done so far (never decreasing)."""
-        return self._frac
+        return self.est.fraction
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return self.est.counts
 
     def close(self) -> None:
         self.painter.close()
 
     def __call__(self, msg: str) -> None:
         self.job.check()
-        m = _STAGE_LINE.match(msg)
-        stage = m.group(1) if m else None
-        elapsed = time.perf_counter() - self.t0
-        nxt, nxt_s = self._next(stage, msg)
-        remaining = max(0.0, self._remaining())
-        frac = elapsed / (elapsed + remaining) if remaining > 0 else 0.99
-        self._frac = max(self._frac, min(0.99, frac))  # the bar never goes back
+        stage = self.est.line(msg)
+        nxt, nxt_s = self.est.next_stage(stage)
         self.job.emit("stage" if stage else "log", stage=stage, message=msg.rstrip(),
-                      elapsed_s=round(elapsed, 2), fraction=round(self._frac, 3),
-                      remaining_s=round(remaining, 1), next=nxt,
+                      elapsed_s=round(self.est.elapsed_s(), 2), fraction=round(self.est.fraction, 3),
+                      remaining_s=round(self.est.remaining_s(), 1), next=nxt,
                       next_s=None if nxt_s is None else round(nxt_s, 1))
         self.job.check()
-
-    # --- the estimate: per-point rates of this server's earlier runs ----------------------------
-    def _n(self) -> int:
-        return sum(self.counts.values()) or self.n or 20_000
-
-    def _remaining(self) -> float:
-        r, n = self.rates, self._n()
-        if not self.counts:  # before the colour stage has reported
-            return (r.colour_s + n * (r.rate("stipple") + r.rate("tour") + r.rate("path"))
-                    + r.finish_s)
-        left = r.finish_s
-        if not self.done["stipple"]:
-            left += n * r.rate("stipple")
-        for pen, c in self.counts.items():
-            left += c * ((pen not in self.done["tour"]) * r.rate("tour")
-                         + (pen not in self.done["path"]) * r.rate("path"))
-        return left
-
-    def _next(self, stage: str | None, msg: str) -> tuple[str | None, float | None]:
-        r = self.rates
-        if stage == "colour":
-            return "stipple every pen", self._n() * r.rate("stipple")
-        if stage not in ("stipple", "tour", "path"):
-            return None, None
-        for pen, c in self.counts.items():  # the first pen whose tour or path is still to do
-            if pen not in self.done["tour"]:
-                return f"tour {pen}", c * r.rate("tour")
-            if pen not in self.done["path"]:
-                return f"path {pen}", c * r.rate("path")
-        return "fidelity and files", r.finish_s
 
     # --- pictures --------------------------------------------------------------------------------
     def on_stage(self, ev: Any) -> None:
@@ -592,17 +523,14 @@ class ArtProgress:
             self._capture(ev)
 
     def _capture(self, ev: Any) -> None:
-        stage, sep, pen, counts = ev.stage, ev.separation, ev.pen, ev.counts
+        self.est.stage_event(ev)
+        stage, sep, counts = ev.stage, ev.separation, ev.counts
         loc = {"stipples_px": ev.stipples_px, "tours_mm": ev.tours_mm, "layers": ev.layers,
                "canvas": ev.canvas_mm}
-        drawn = _drawn(sep, counts)
+        drawn = drawn_pens(sep, counts)
         if stage == "colour":
-            self.counts = {sep.pens[k].name: int(counts[k]) if counts is not None else 0
-                           for k in drawn}
             self.painter.paint("channels", {"sep": _Sep(list(sep.pens), sep.channels)})
             return
-        if pen is not None and stage in self.done:
-            self.done[stage].add(pen.name)
         if stage == "stipple":
             pts = list(loc.get("stipples_px") or [])
             ks = drawn[:len(pts)]
@@ -617,13 +545,6 @@ class ArtProgress:
             layers = list(loc["layers"])
             self.painter.paint("preview", {"canvas": loc["canvas"], "layers": layers,
                                            "complete": len(layers) >= len(self.counts)})
-
-
-def _drawn(sep: Any, counts: Any) -> list[int]:
-    """Indices of the pens that get points (those art() stipples and tours, in order)."""
-    if counts is None:
-        return list(range(len(sep.pens)))
-    return [k for k, c in enumerate(counts) if int(c) > 0]
 
 
 class Painter:

@@ -51,7 +51,6 @@ from tspbot.gui.jobs import (
     ArtProgress,
     Job,
     JobQueue,
-    Rates,
     Run,
     RunStore,
     check_upload,
@@ -60,6 +59,7 @@ from tspbot.gui.jobs import (
     palette_toml_from_pens,
 )
 from tspbot.names import slug
+from tspbot.progress import Rates
 
 __all__ = ["create_app", "Settings"]
 

@@ -5,57 +5,14 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from tspbot.errors import IKError
+from tspbot.geometry import ordered_distance
 
 from . import toolchange as tc
 from .timing import TimedPath, ptp, time_path
 from .trajectory import Event, GripperEvent, Segment, SyncPoint
-
-
-@numba.njit(cache=True, nogil=True)
-def ordered_distance(points: np.ndarray, curve: np.ndarray, window: int = 16) -> np.ndarray:
-    """Distance of each of ``points`` (M, D), taken in order along ``curve`` (N, D), to the curve.
-
-    Both run along the same path, so each point is searched among the ``window`` segments on either
-    side of the previous point's nearest one: O(M) instead of a tree query. A point that strays from its
-    expected place finds a farther segment, never a nearer one than exists, so the figure is an upper
-    bound of the true distance (safe for a tolerance check).
-    """
-    m, dim = points.shape
-    nseg = curve.shape[0] - 1
-    out = np.empty(m)
-    if nseg < 1:
-        for i in range(m):
-            acc = 0.0
-            for c in range(dim):
-                acc += (points[i, c] - curve[0, c]) ** 2
-            out[i] = np.sqrt(acc)
-        return out
-    j = 0
-    for i in range(m):
-        best = np.inf
-        bj = j
-        for s in range(max(0, j - window), min(nseg, j + window + 1)):
-            l2 = 0.0
-            dot = 0.0
-            for c in range(dim):
-                ab = curve[s + 1, c] - curve[s, c]
-                l2 += ab * ab
-                dot += (points[i, c] - curve[s, c]) * ab
-            f = 0.0 if l2 <= 0.0 else min(1.0, max(0.0, dot / l2))
-            d2 = 0.0
-            for c in range(dim):
-                dc = points[i, c] - (curve[s, c] + f * (curve[s + 1, c] - curve[s, c]))
-                d2 += dc * dc
-            if d2 < best:
-                best = d2
-                bj = s
-        out[i] = np.sqrt(best)
-        j = bj
-    return out
 
 
 @dataclass(frozen=True)
@@ -156,7 +113,7 @@ class Timeline:
         return t, q, qd, pen, base
 
 
-def _translate(poses: np.ndarray, offset: np.ndarray) -> np.ndarray:
+def translate_poses(poses: np.ndarray, offset: np.ndarray) -> np.ndarray:
     out = np.array(poses, float, copy=True)
     out[..., :3, 3] += offset
     return out
@@ -303,7 +260,7 @@ class Clearance:
         self.fingers = 1 if command == "closed" else 0
 
 
-def _ik_near(robot, pose: np.ndarray, seed: np.ndarray, what: str, clear: Clearance | None = None) -> np.ndarray:
+def ik_near(robot, pose: np.ndarray, seed: np.ndarray, what: str, clear: Clearance | None = None) -> np.ndarray:
     """The IK solution nearest ``seed`` among those that keep the safety margin (if any do)."""
     sols = clear_seeds(robot, pose, clear, seed)
     if not sols:
@@ -373,7 +330,7 @@ class ArmPlanner:
         h = self.o.heights
         if first_to_ready:
             ready = tc.stage_pose(dock, h["ready"])
-            self.clear_ptp(_ik_near(self.robot, ready, self.tl.q_end, f"tool change {pen!r}, ready pose",
+            self.clear_ptp(ik_near(self.robot, ready, self.tl.q_end, f"tool change {pen!r}, ready pose",
                                     self.clear), self.tl.region, "toolchange", layer=pen)
         if self.clear is not None:
             self.clear.dock = dock_index
@@ -440,8 +397,8 @@ class ArmPlanner:
         C = self.canvas[region]
         a, b = self.fk(self.tl.q_end), self.fk(q1)
         for extra in (0.05, 0.1, 0.2, 0.35):
-            lift_a = _translate(a, max(extra, 0.0) * C[:3, 2])
-            lift_b = _translate(b, max(extra, 0.0) * C[:3, 2])
+            lift_a = translate_poses(a, max(extra, 0.0) * C[:3, 2])
+            lift_b = translate_poses(b, max(extra, 0.0) * C[:3, 2])
             try:
                 qa = follow(self.robot, _line(a, lift_a, self.o.step_m), self.tl.q_end, free_yaw=True, what="")
                 qb = follow(self.robot, _line(b, lift_b, self.o.step_m), q1, free_yaw=True, what="")
@@ -514,7 +471,7 @@ class ArmPlanner:
                 self.lift(self.o.lift_m, pen, sid - 1, n_up)
             far = k == 0 and from_far
             h = self.o.travel_m if far else self.height
-            top_pose = _translate(poses[0], h * n_up)
+            top_pose = translate_poses(poses[0], h * n_up)
             chain = None
             if not far:
                 # Cartesian hop at the current height, descent, stroke: all continuous from here
@@ -523,7 +480,7 @@ class ArmPlanner:
                     top_pose[:3, :3] = here[:3, :3]
                     q_t = follow(self.robot, _line(here, top_pose, self.o.step_m), self.tl.q_end,
                                  free_yaw=True, what="")
-                    q_d = follow(self.robot, _line(self.fk(q_t[-1]), _translate(self.fk(q_t[-1]), -h * n_up),
+                    q_d = follow(self.robot, _line(self.fk(q_t[-1]), translate_poses(self.fk(q_t[-1]), -h * n_up),
                                                    self.o.step_m), q_t[-1], free_yaw=True, what="")
                     q_s = follow(self.robot, poses, q_d[-1], free_yaw=True, what="")
                     chain = (q_t, q_d, q_s)
@@ -537,10 +494,19 @@ class ArmPlanner:
                                  clear=self.clear)
                 q_s = unwrap_to(q_s, self.tl.q_end, np.asarray(self.robot.lower), np.asarray(self.robot.upper))
                 contact = self.fk(q_s[0])
-                q_up = follow(self.robot, _line(contact, _translate(contact, h * n_up), self.o.step_m), q_s[0],
-                              free_yaw=True, what=f"pen {pen!r}, stroke {sid} approach")
-                q_up[0] = q_s[0]
-                q_d = q_up[::-1].copy()
+                try:
+                    q_up = follow(self.robot, _line(contact, translate_poses(contact, h * n_up), self.o.step_m),
+                                  q_s[0], free_yaw=True, what=f"pen {pen!r}, stroke {sid} approach")
+                    q_up[0] = q_s[0]
+                    q_d = q_up[::-1].copy()
+                except IKError:
+                    # that branch of the stroke does not reach up to the approach height (near the
+                    # edge of the reach an arm has fewer IK branches lifted than at contact): come
+                    # down on a branch of the top pose and draw on from there
+                    found = self.from_above(poses, h, n_up)
+                    if found is None:
+                        raise
+                    q_d, q_s = found
                 self.clear_ptp(q_d[0], region, "travel", layer=pen)
             else:
                 q_t, q_d, q_s = chain
@@ -550,6 +516,23 @@ class ArmPlanner:
                 self.move_joint(q_s[0], "approach", layer=pen)
             self.draw_pieces(q_s, poses, pen, sid)
             down = self.lift_after(strokes, k, poses, pen, sid, n_up)
+
+    def from_above(self, poses: np.ndarray, h: float, n_up: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Descent (from ``h`` above the stroke's first pose) and stroke on one IK branch of the top
+        pose, nearest the current configuration first; None when no branch gets down and through."""
+        top = translate_poses(poses[0], h * n_up)
+        lo, hi = np.asarray(self.robot.lower), np.asarray(self.robot.upper)
+        for seed in clear_seeds(self.robot, top, self.clear, self.tl.q_end):
+            try:
+                q_d = follow(self.robot, _line(top, poses[0], self.o.step_m), seed, free_yaw=True, what="")
+                q_s = follow(self.robot, poses, q_d[-1], free_yaw=True, what="")
+            except IKError:
+                continue
+            if np.max(np.abs(q_s[0] - q_d[-1])) > 1e-6 or not self.ok(q_s):
+                continue
+            both = unwrap_to(np.vstack([q_d, q_s]), self.tl.q_end, lo, hi)  # same turns for both
+            return both[: len(q_d)], both[len(q_d):]
+        return None
 
     def draw_pieces(self, q_s: np.ndarray, poses: np.ndarray, pen: str, sid: int) -> None:
         """Draw a followed stroke from where the arm is (its first sample is the current pose)."""
@@ -582,7 +565,7 @@ class ArmPlanner:
     def lift(self, h: float, pen: str, sid: int, n_up: np.ndarray) -> None:
         """Lift the pen by ``h`` (m) along the canvas normal."""
         here = self.fk(self.tl.q_end)
-        q = follow(self.robot, _line(here, _translate(here, h * n_up), self.o.step_m), self.tl.q_end,
+        q = follow(self.robot, _line(here, translate_poses(here, h * n_up), self.o.step_m), self.tl.q_end,
                    free_yaw=True, what=f"pen {pen!r}, stroke {sid} lift")
         self.move_path(q, "lift", layer=pen, stroke=sid)
         self.height = h

@@ -31,9 +31,19 @@ from typing import Any
 import numpy as np
 
 from tspbot.errors import IKError, ParameterError
+from tspbot.geometry import inv_pose
 
 from . import toolchange as tc
-from ._job import ArmPlanner, Clearance, Options, Timeline, _ik_near, _translate, follow_any, wrap_centre
+from ._job import (
+    ArmPlanner,
+    Clearance,
+    Options,
+    Timeline,
+    follow_any,
+    ik_near,
+    translate_poses,
+    wrap_centre,
+)
 from .trajectory import ArmTrajectory, Event, MotionPlan
 
 __all__ = ["ArmTask", "PenTask", "assign_pens", "plan_motion", "plan_tasks", "tasks_from_placement"]
@@ -249,7 +259,7 @@ def _park_q(task: ArmTask, opts: Options, clear: Clearance | None = None) -> np.
                 seed = wrap_centre(seed, lo, hi)
             except IKError:
                 seed = None
-        q = _ik_near(task.robot, tc.stage_pose(docks[0], opts.heights["ready"]), seed,
+        q = ik_near(task.robot, tc.stage_pose(docks[0], opts.heights["ready"]), seed,
                      f"arm {task.arm}: park pose above its first dock", clear)
         return q if seed is not None else wrap_centre(q, lo, hi)
     for p in task.pens:
@@ -262,7 +272,7 @@ def _park_q(task: ArmTask, opts: Options, clear: Clearance | None = None) -> np.
             for extra in (0.12, 0.08, 0.04, 0.0):
                 for T in (s[len(s) // 2], s[0], s[-1]):
                     try:
-                        q = _ik_near(task.robot, _translate(T.copy(), (opts.travel_m + extra) * n_up), None,
+                        q = ik_near(task.robot, translate_poses(T.copy(), (opts.travel_m + extra) * n_up), None,
                                      f"arm {task.arm}: park pose above the canvas", clear)
                     except IKError as exc:
                         last = exc
@@ -520,7 +530,7 @@ def tasks_from_placement(placement, cell) -> tuple[list[ArmTask], list[str], tup
                 dock=None if pw.dock_pose is None or cell.tool.gripper == "fixed" else np.asarray(pw.dock_pose),
                 canvas_mm=[s.canvas_mm for s in pw.strokes], dock_index=dock_index))
         rest = [] if pens or cell.tool.gripper == "fixed" else [
-            np.linalg.inv(np.asarray(aw.base)) @ np.asarray(d.pose) for d in cell.docks if d.arm == aw.name]
+            inv_pose(aw.base) @ np.asarray(d.pose) for d in cell.docks if d.arm == aw.name]
         tasks.append(ArmTask(arm=aw.name, robot=robot, pens=pens, canvas_in_base=np.stack(aw.canvas_in_base),
                              base_poses=np.stack(aw.region_bases), rest_docks=rest))
     order = sorted(layer_of, key=layer_of.get)

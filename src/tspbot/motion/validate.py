@@ -25,13 +25,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from tspbot.errors import ParameterError, ValidationError
+from tspbot.geometry import polyline_distance
 
 from .trajectory import ArmTrajectory, MotionPlan
 
-__all__ = ["ValidationReport", "polyline_distance", "validate"]
+__all__ = ["ValidationReport", "validate"]
 
 
 @dataclass
@@ -60,64 +60,6 @@ class ValidationReport:
     violations: list[str] = field(default_factory=list)
     tolerances: dict[str, float] = field(default_factory=dict)
     collision: dict[str, Any] | None = None
-
-
-def polyline_distance(points: np.ndarray, curve: np.ndarray, *, k: int = 4) -> np.ndarray:
-    """Distance of each point to the nearest part of a polyline (same units), shape (M,).
-
-    Parameters
-    ----------
-    points : ndarray, shape (M, D)
-    curve : ndarray, shape (N, D)
-        Polyline vertices in order.
-    k : int
-        Nearest vertices whose two adjacent segments are tested first. The result is exact: where the
-        nearest segment could have both ends outside those ``k`` vertices (a long segment passing a
-        dense cluster), every vertex within reach of it is tested too.
-    """
-    points = np.asarray(points, float)
-    curve = np.asarray(curve, float)
-    if len(curve) == 1:
-        return np.linalg.norm(points - curve[0], axis=1)
-    if len(curve) * len(points) <= 20_000:  # small: every segment, no tree
-        A, AB = curve[:-1], np.diff(curve, axis=0)
-        L2 = np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-300)
-        f = np.clip(np.einsum("mij,ij->mi", points[:, None, :] - A[None], AB) / L2, 0.0, 1.0)
-        return np.linalg.norm(points[:, None, :] - (A[None] + f[..., None] * AB[None]), axis=2).min(axis=1)
-    kk = min(k, len(curve))
-    tree = cKDTree(curve)
-    rk, idx = tree.query(points, k=kk)
-    idx = np.asarray(idx).reshape(len(points), kk)
-    rk = np.asarray(rk).reshape(len(points), kk)[:, -1]
-    best = np.full(len(points), np.inf)
-    for j in range(kk):
-        best = np.minimum(best, _segment_distance(points, curve, idx[:, j]))
-    # A segment at distance d with length L has an end within d + L/2 of the point: if the k-th
-    # nearest vertex is nearer than best + L_max/2, a segment with both ends farther may be nearer.
-    half = 0.5 * float(np.sqrt(np.max(np.einsum("ij,ij->i", np.diff(curve, axis=0), np.diff(curve, axis=0)))))
-    unsure = np.flatnonzero((rk < best + half) & (kk < len(curve)))
-    while len(unsure) and kk < len(curve):  # more neighbours for those points only, vectorised
-        kk = min(4 * kk, len(curve))
-        rk, idx = tree.query(points[unsure], k=kk)
-        for j in range(kk):
-            best[unsure] = np.minimum(best[unsure], _segment_distance(points[unsure], curve, idx[:, j]))
-        unsure = unsure[rk[:, -1] < best[unsure] + half]
-    return best
-
-
-def _segment_distance(points: np.ndarray, curve: np.ndarray, vertex: np.ndarray) -> np.ndarray:
-    """Distance of ``points[i]`` to the two curve segments at ``vertex[i]`` (the nearer of them)."""
-    out = np.full(len(points), np.inf)
-    for off in (-1, 0):
-        a = np.clip(vertex + off, 0, len(curve) - 2)
-        A, B = curve[a], curve[a + 1]
-        AB = B - A
-        L2 = np.einsum("ij,ij->i", AB, AB)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            f = np.where(L2 > 0, np.einsum("ij,ij->i", points - A, AB) / np.where(L2 > 0, L2, 1.0), 0.0)
-        f = np.clip(f, 0.0, 1.0)
-        out = np.minimum(out, np.linalg.norm(points - (A + f[:, None] * AB), axis=1))
-    return out
 
 
 def _where(arm: ArmTrajectory, i: int) -> str:

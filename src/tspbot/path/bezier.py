@@ -116,7 +116,7 @@ def dedupe(points: np.ndarray, *, closed: bool = False, tol: float = 1e-9) -> np
     return idx.astype(np.int64)
 
 
-def _deviation_figures(beziers: np.ndarray, polyline: np.ndarray, closed: bool, limit: float, *,
+def deviation_figures(beziers: np.ndarray, polyline: np.ndarray, closed: bool, limit: float, *,
                       step: float = 0.1) -> dict[str, float]:
     """Distances between a Bézier chain and a polyline, both ways, against a limit (compiled, exact).
 
@@ -232,7 +232,7 @@ def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
     q = np.ascontiguousarray(p[keep])
     stats: dict[str, Any] = {"points": len(p), "duplicates_removed": len(p) - len(q)}
     if len(q) < 2:
-        fig = _deviation_figures(np.zeros((0, 4, 2)), q, closed, float(max_deviation))
+        fig = deviation_figures(np.zeros((0, 4, 2)), q, closed, float(max_deviation))
         stats.update({f"deviation_{k}": v for k, v in fig.items()})
         stats.update(max_curvature_per_mm=0.0, max_deviation_mm=0.0, joints_adjusted_share=0.0,
                      corners_rounded=0, corners_over_curvature=0, crossings_polyline=0,
@@ -242,7 +242,7 @@ def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
     bz, fit_stats = smooth_polyline(q, float(kappa_eps), float(max_deviation), bool(closed))
     km = fit_stats.pop("_segment_curvature")  # 257 samples per segment, from the curvature pass
     stats.update(fit_stats)
-    fig = _deviation_figures(bz, q, closed, float(max_deviation), step=0.2)
+    fig = deviation_figures(bz, q, closed, float(max_deviation), step=0.2)
     stats.update({f"deviation_{k}": v for k, v in fig.items()})
     stats.update(max_curvature_per_mm=float(km.max(initial=0.0)), max_deviation_mm=fig["max_mm"],
                  deviation_beyond_share=fig["curve_beyond_share"],

@@ -10,10 +10,10 @@ import numpy as np
 
 from tspbot.errors import ParameterError
 from tspbot.path import _geom
-from tspbot.path.bezier import DEFAULT_MAX_DEVIATION_MM, _deviation_figures, dedupe, smooth
+from tspbot.path.bezier import DEFAULT_MAX_DEVIATION_MM, dedupe, deviation_figures, smooth
 from tspbot.path.simplify import check_points, simplify
 
-__all__ = ["PathResult", "count_crossings", "optimize_path"]
+__all__ = ["PathResult", "count_crossings", "optimize_path", "warm_up"]
 
 
 @dataclass
@@ -141,7 +141,7 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
     stats.update({"simplified_" + k[len("deviation_"):]: v for k, v in st.items()
                   if k.startswith("deviation_") and k != "deviation_beyond_share"})
     if measure:
-        fig = _deviation_figures(sm.beziers, q, closed, float(d_eps) + lim, step=0.1)
+        fig = deviation_figures(sm.beziers, q, closed, float(d_eps) + lim, step=0.1)
         stats.update({f"tour_{k}": v for k, v in fig.items()})
         stats["max_deviation_mm"] = fig["max_mm"]
         stats["deviation_beyond_share"] = fig["curve_beyond_share"]
@@ -154,3 +154,16 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
         stats["crossings_before"] = None
     stats["seconds"] = time.perf_counter() - t_start
     return PathResult(kept.astype(np.int64), p[kept], sm.beziers, stats)
+
+
+def warm_up() -> None:
+    """Load (or compile, on the very first run) the path stage's kernels.
+
+    A smooth loop, then stipple-like points in a random order (sharp corners, crossings, hairpins),
+    so that every branch runs: corner rounding, Dubins connections, crossing checks.
+    """
+    t = np.linspace(0.0, 2.0 * np.pi, 120, endpoint=False)
+    r = 20.0 + 3.0 * np.sin(7.0 * t)
+    optimize_path(np.column_stack([50.0 + r * np.cos(t), 50.0 + r * np.sin(t)]), closed=True)
+    rng = np.random.default_rng(0)
+    optimize_path(rng.random((150, 2)) * 12.0, closed=False)

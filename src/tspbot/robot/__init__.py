@@ -20,6 +20,7 @@ FollowResult: q, yaw, branch, arm_angle, stats
 
 from __future__ import annotations
 
-from ._model import DEFAULT_TCP_M, ROBOT_NAMES, FollowResult, RobotModel, load
+from ._follow import FollowResult
+from ._model import DEFAULT_TCP_M, ROBOT_NAMES, RobotModel, load
 
 __all__ = ["DEFAULT_TCP_M", "ROBOT_NAMES", "FollowResult", "RobotModel", "load"]

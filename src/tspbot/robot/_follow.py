@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -10,13 +11,44 @@ import numpy as np
 from ..errors import IKError, ParameterError
 from . import _kin
 
-if TYPE_CHECKING:
-    from ._model import FollowResult, RobotModel
+if TYPE_CHECKING:  # the model calls follow(); follow only reads the model it is given
+    from ._model import RobotModel
 
 _TWO_PI = 2.0 * np.pi
 _N_PROBE = 256  # poses sampled along the path to rank branches before following it
 _TOL_POS = 1e-7  # m; the closed forms reach ~1e-15, this only catches numerical breakdown
 _TOL_ROT = 1e-7  # rad
+
+
+@dataclass(frozen=True)
+class FollowResult:
+    """Path-wise IK result.
+
+    Attributes
+    ----------
+    q : ndarray, shape (N, dof)
+        Joint angles (rad), continuous along the path, within the joint limits.
+    yaw : ndarray, shape (N,)
+        Rotation (rad) about the tool z axis applied to each pose: the arm reaches
+        ``poses[i] @ Rz(yaw[i])`` (all zero with ``free_yaw=False``); continuous.
+    branch : int
+        IK branch used for the whole path (see :meth:`RobotModel.ik`).
+    arm_angle : ndarray, shape (N,) or None
+        iiwa only: the elbow (arm) angle psi (rad) chosen per pose.
+    stats : dict
+        ``max_joint_step`` (rad), ``max_joint_step_per_joint`` (list, rad), ``branch_flips`` (always 0:
+        a flip raises instead), ``min_singularity_margin`` (rad; UR: wrist |q5| from 0/pi, iiwa: |A6|),
+        ``min_elbow_margin`` / ``min_shoulder_margin`` (rad; UR shoulder: metres), ``min_limit_margin``
+        (rad, the free A7 / wrist_3 excluded under free yaw), ``limit_margin_per_joint`` (list, rad),
+        ``max_yaw_step`` (rad), ``max_position_error_m``, ``max_rotation_error_rad``,
+        ``seconds``, ``cpu_seconds``, ``n_poses``.
+    """
+
+    q: np.ndarray
+    yaw: np.ndarray
+    branch: int
+    arm_angle: np.ndarray | None
+    stats: dict[str, Any] = field(default_factory=dict)
 
 
 def _ik_error(model: RobotModel, poses: np.ndarray, i: int, why: str) -> IKError:
@@ -73,7 +105,6 @@ def follow(
     ParameterError
         Malformed poses, q0 or max_step.
     """
-    from ._model import FollowResult
 
     t0 = time.perf_counter()
     c0 = time.process_time()

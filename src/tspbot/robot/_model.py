@@ -12,7 +12,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError, ParameterError
+from ..geometry import inv_pose, rot_z
 from . import _kin
+from ._follow import FollowResult, follow
 from ._urdf import ChainJoint, chain_frames, read_chain
 
 __all__ = ["DEFAULT_TCP_M", "ROBOT_NAMES", "FollowResult", "RobotModel", "load"]
@@ -42,56 +44,10 @@ def _chain(urdf: str, base: str, tip: str) -> tuple[ChainJoint, ...]:
     return tuple(read_chain(_data_dir() / urdf, base, tip))
 
 
-def _rz(theta: float) -> np.ndarray:
-    c, s = np.cos(theta), np.sin(theta)
-    T = np.eye(4)
-    T[:2, :2] = [[c, -s], [s, c]]
-    return T
-
-
-def _rigid_inv(T: np.ndarray) -> np.ndarray:
-    """Inverse of a rigid (4, 4) transform."""
-    out = np.eye(4)
-    out[:3, :3] = T[:3, :3].T
-    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return out
-
-
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)
     a.setflags(write=False)
     return a
-
-
-@dataclass(frozen=True)
-class FollowResult:
-    """Path-wise IK result.
-
-    Attributes
-    ----------
-    q : ndarray, shape (N, dof)
-        Joint angles (rad), continuous along the path, within the joint limits.
-    yaw : ndarray, shape (N,)
-        Rotation (rad) about the tool z axis applied to each pose: the arm reaches
-        ``poses[i] @ Rz(yaw[i])`` (all zero with ``free_yaw=False``); continuous.
-    branch : int
-        IK branch used for the whole path (see :meth:`RobotModel.ik`).
-    arm_angle : ndarray, shape (N,) or None
-        iiwa only: the elbow (arm) angle psi (rad) chosen per pose.
-    stats : dict
-        ``max_joint_step`` (rad), ``max_joint_step_per_joint`` (list, rad), ``branch_flips`` (always 0:
-        a flip raises instead), ``min_singularity_margin`` (rad; UR: wrist |q5| from 0/pi, iiwa: |A6|),
-        ``min_elbow_margin`` / ``min_shoulder_margin`` (rad; UR shoulder: metres), ``min_limit_margin``
-        (rad, the free A7 / wrist_3 excluded under free yaw), ``limit_margin_per_joint`` (list, rad),
-        ``max_yaw_step`` (rad), ``max_position_error_m``, ``max_rotation_error_rad``,
-        ``seconds``, ``cpu_seconds``, ``n_poses``.
-    """
-
-    q: np.ndarray
-    yaw: np.ndarray
-    branch: int
-    arm_angle: np.ndarray | None
-    stats: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,7 +117,7 @@ class RobotModel:
         UR5e: the controller's ``base`` is ``base_link`` turned 180 degrees about z, so a pose ``T`` in
         ``base_link`` is ``controller_base_T_base_link @ T`` in URScript / ur_rtde. iiwa: identity.
         """
-        return np.linalg.inv(self.base_T_dh)
+        return inv_pose(self.base_T_dh)
 
     @property
     def tcp_is_axial(self) -> bool:
@@ -210,7 +166,7 @@ class RobotModel:
             wrist = np.arcsin(np.clip(np.abs(np.sin(q[..., 4])), 0.0, 1.0))
             elbow = np.arcsin(np.clip(np.abs(np.sin(q[..., 2])), 0.0, 1.0))
             links = self.fk_flange(q)
-            dh = np.linalg.inv(self.base_T_dh) @ links
+            dh = inv_pose(self.base_T_dh) @ links
             w = dh[..., :2, 3] - self.dh_d[5] * dh[..., :2, 2]
             shoulder = np.hypot(w[..., 0], w[..., 1]) - self.dh_d[3]
         else:
@@ -226,11 +182,11 @@ class RobotModel:
 
     @property
     def _dh_T_base(self) -> np.ndarray:
-        return _rigid_inv(self.base_T_dh)
+        return inv_pose(self.base_T_dh)
 
     @property
     def _tcp_inv(self) -> np.ndarray:
-        return _rigid_inv(self.tcp)
+        return inv_pose(self.tcp)
 
     def _check_poses(self, poses: Any, what: str = "poses") -> np.ndarray:
         P = np.asarray(poses, dtype=float)
@@ -397,8 +353,6 @@ class RobotModel:
         max_step: float = 0.25,
     ) -> FollowResult:
         """Continuous path-wise IK along pen-tip poses; see :func:`tspbot.robot.follow`."""
-        from ._follow import follow
-
         return follow(self, poses, q0, free_yaw=free_yaw, max_step=max_step)
 
 
@@ -468,7 +422,7 @@ def load(
         raise ParameterError("singularity_margin must be in [0, 0.5) rad")
     if not (0.0 < limit_comfort < 1.5 and 0.0 < singularity_comfort < 1.5):
         raise ParameterError("limit_comfort and singularity_comfort must be in (0, 1.5) rad")
-    base_T_dh = _rz(float(p["dh_base_yaw"]))
+    base_T_dh = rot_z(float(p["dh_base_yaw"]))
     if key == "ur5e":
         link_names = ("base_link", "shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link",
                       "wrist_2_link", "wrist_3_link")

@@ -1,9 +1,11 @@
-"""See the result before drawing: render, replay, animate, report.
+"""See the result before drawing: render, replay, view in 3D, plot, report.
 
 :func:`render_drawing` paints a drawing as ink on paper (the preview); :func:`replay` runs a motion
 plan's joint trajectories through forward kinematics and returns what the pen tips draw, :func:`compare`
-measures it against the plan and :func:`simulate` does both and renders ``sim.png``;
-:func:`animation_html` is a standalone 3D animation; :func:`report_html` the run's report page.
+measures it against the plan and :func:`simulate` does both; :func:`animation_html` is the standalone
+3D cell viewer (three.js, inlined; data from :func:`tspbot.sim.viewer.viewer_data`);
+:mod:`tspbot.sim.figures` draws the run's figures (reachability, timeline, joint limits, pens, tone,
+the simulated drawing) with matplotlib; :func:`report_html` is the run's report page.
 """
 
 from __future__ import annotations
@@ -14,8 +16,8 @@ from tspbot.sim.replay import (
     ReplayResult,
     SimResult,
     compare,
+    drawing_frame,
     fidelity,
-    placement_frame,
     replay,
     simulate,
     tip_in_canvas,
@@ -28,8 +30,8 @@ __all__ = [
     "SimResult",
     "animation_html",
     "compare",
+    "drawing_frame",
     "fidelity",
-    "placement_frame",
     "render",
     "render_drawing",
     "render_traces",

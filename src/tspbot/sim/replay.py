@@ -26,8 +26,9 @@ __all__ = [
     "ReplayResult",
     "SimResult",
     "compare",
+    "drawing_extent",
+    "drawing_frame",
     "fidelity",
-    "placement_frame",
     "replay",
     "simulate",
     "tip_in_canvas",
@@ -77,29 +78,44 @@ def tip_in_canvas(traj: Any, cell: Any, *, model: Any = None) -> np.ndarray:
     return (world[:, :3, 3] - o) @ r * 1e3
 
 
-def placement_frame(placement: Any) -> tuple[float, float, float]:
-    """``(x0, y0, scale)``: canvas point (mm) = (x0, y0) + scale · drawing point (mm).
+class _Unplaced:
+    """The frame of a drawing that was never placed: drawing mm = canvas mm (plans built in canvas mm)."""
 
-    ``placement`` is a :class:`tspbot.cell.Placement` (its ``origin_mm`` — the canvas corner, moved
-    to centre a drawing of another aspect — and ``scale``), such a tuple, or None (the drawing sits
-    at the canvas origin at scale 1).
+    scale = 1.0
+
+    def to_canvas(self, pts_mm: Any) -> np.ndarray:
+        return np.array(pts_mm, dtype=np.float64).reshape(-1, 2)
+
+    to_drawing = to_canvas
+
+
+def drawing_frame(placement: Any) -> Any:
+    """The drawing-to-canvas mapping of ``placement``: an object with ``to_canvas(pts)`` (drawing mm ->
+    canvas mm, (N, 2)), its inverse ``to_drawing(pts)`` and ``scale`` (canvas mm per drawing mm).
+
+    ``placement`` is a :class:`tspbot.cell.Placement` (which mirrors the drawing onto the canvas
+    so that it reads right from the pen's side; see there), or None: the drawing lies on the canvas as
+    it is, at the canvas origin and scale 1.
     """
     if placement is None:
-        return (0.0, 0.0, 1.0)
-    if isinstance(placement, (tuple, list)) and len(placement) == 3:
-        x0, y0, s = map(float, placement)
-    else:
-        rect, s = getattr(placement, "canvas", None), getattr(placement, "scale", None)
-        if rect is None or s is None:
-            raise ParameterError("placement must be a Placement (canvas, scale) or (x0, y0, scale)")
-        origin = getattr(placement, "origin_mm", None)
-        x0, y0 = (float(rect.x), float(rect.y)) if origin is None else map(float, origin)
-        s = float(s)
-    if not (np.isfinite(s) and s > 0 and np.isfinite(x0) and np.isfinite(y0)):
+        return _Unplaced()
+    if not all(hasattr(placement, a) for a in ("to_canvas", "to_drawing", "scale")):
         raise ParameterError(
-            f"placement scale must be positive and offsets finite, got {(x0, y0, s)}"
+            f"placement must be a tspbot.cell.Placement or None, got {type(placement).__name__}"
         )
-    return (x0, y0, s)
+    s = float(placement.scale)
+    if not (np.isfinite(s) and s > 0):
+        raise ParameterError(f"placement scale must be positive, got {s!r}")
+    return placement
+
+
+def drawing_extent(frame: Any, width_mm: float, height_mm: float) -> tuple[float, float, float, float]:
+    """Canvas x of the drawing's left and right edges and canvas y of its bottom and top edges (mm),
+    ``(left, right, bottom, top)`` as matplotlib's ``imshow(extent=...)`` takes them for an image in
+    the drawing's frame (left > right where the placement mirrors the drawing in x, top > bottom where
+    it mirrors it in y)."""
+    c = frame.to_canvas(np.array([[0.0, 0.0], [width_mm, height_mm]]))
+    return (float(c[0, 0]), float(c[1, 0]), float(c[1, 1]), float(c[0, 1]))
 
 
 def _pen_key(p: Any, drawing: Drawing | None) -> str:
@@ -186,7 +202,8 @@ def compare(
 ) -> dict[str, Any]:
     """Deviation of the replayed ink from the planned drawing (canvas mm).
 
-    The drawing is first put where the placement put it on the canvas (see :func:`placement_frame`).
+    The drawing is first put where the placement put it on the canvas (``placement.to_canvas``, see
+    :func:`drawing_frame`; None: the drawing's own coordinates are canvas mm).
 
     The planned strokes are sampled every ``step_mm`` (so distances are exact to ``step_mm / 2``), the
     replayed polylines every ``4 · step_mm``; per pen, ``max_deviation_mm`` is the largest distance from
@@ -196,10 +213,11 @@ def compare(
     """
     if not (np.isfinite(step_mm) and step_mm > 0):
         raise ParameterError(f"step_mm must be positive, got {step_mm!r}")
-    x0, y0, sc = placement_frame(placement)
+    frame = drawing_frame(placement)
+    sc = float(frame.scale)
     planned = {
         layer.pen.name: stack_dense(
-            [stroke_polyline(s, step_mm / 4 / sc) * sc + (x0, y0) for s in layer.strokes], step_mm
+            [frame.to_canvas(stroke_polyline(s, step_mm / 4 / sc)) for s in layer.strokes], step_mm
         )
         for layer in drawing.layers
     }
@@ -238,6 +256,16 @@ def compare(
         "step_mm": float(step_mm),
         "per_pen": per_pen,
     }
+
+
+def _placement_stats(frame: Any, drawing: Drawing) -> dict[str, Any]:
+    """Where the drawing lies on the canvas: its rectangle's smallest corner, the scale, and the
+    canvas axis it is mirrored along (drawing x along canvas -x: ``"x"``; drawing y, down, along
+    canvas -y: ``"y"``; None: not mirrored)."""
+    left, right, bottom, top = drawing_extent(frame, drawing.width_mm, drawing.height_mm)
+    mirror = "x" if right < left else "y" if top > bottom else None
+    return {"x0_mm": min(left, right), "y0_mm": min(top, bottom), "scale": float(frame.scale),
+            "mirror": mirror}
 
 
 def _default_blur_mm(drawing: Drawing) -> float:
@@ -282,9 +310,10 @@ def simulate(
         As for :func:`replay`.
     drawing : Drawing
         The planned drawing: pens (colours, widths), canvas size, and the curves to compare with.
-    placement : Placement or (x0, y0, scale), optional
-        Where the drawing lies on the canvas plane (:func:`placement_frame`). The image is rendered in
-        the drawing's frame, pixel for pixel like the preview, but with each pen's physical width: a
+    placement : Placement, optional
+        Where the drawing lies on the canvas plane (:func:`drawing_frame`). The image is rendered in
+        the drawing's frame (the ink mapped back by ``placement.to_drawing``), pixel for pixel like the
+        preview, i.e. the canvas as seen from the pen's side, but with each pen's physical width: a
         drawing enlarged by ``scale`` on the canvas shows lines ``scale`` times thinner than the preview.
     reference_rgb : ndarray (H, W, 3), optional
         The input image (float in [0, 1] or uint8) covering the canvas, for tone/colour fidelity.
@@ -307,7 +336,8 @@ def simulate(
     pens = {layer.pen.name: layer.pen for layer in drawing.layers}
     fallback = drawing.layers[0].pen if drawing.layers else Pen("ink", "#000000", 0.3)
     order = [n for n in pens if n in res.traces] + [n for n in res.traces if n not in pens]
-    x0, y0, sc = placement_frame(placement)
+    frame = drawing_frame(placement)
+    sc = float(frame.scale)
     items = []
     for n in order:
         pen = pens.get(n, Pen(n if n != _UNKNOWN else "unknown", fallback.color, fallback.width_mm))
@@ -315,7 +345,7 @@ def simulate(
         items.append(
             (
                 Pen(pen.name, pen.color, pen.width_mm / sc),
-                [(p - (x0, y0)) / sc for p in res.traces[n]],
+                [frame.to_drawing(p) for p in res.traces[n]],
             )
         )
     image = render_traces(items, drawing.width_mm, drawing.height_mm, px_per_mm=ppm)
@@ -323,7 +353,7 @@ def simulate(
         "deviation": compare(res, drawing, placement=placement, step_mm=step_mm),
         "arms": res.arms,
         "contact_tol_mm": res.contact_tol_mm,
-        "placement": {"x0_mm": x0, "y0_mm": y0, "scale": sc},
+        "placement": _placement_stats(frame, drawing),
     }
     stats["max_deviation_mm"] = stats["deviation"]["max_deviation_mm"]
     if reference_rgb is not None:

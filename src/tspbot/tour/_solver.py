@@ -85,6 +85,23 @@ _SCHEDULES = {  # kind: (floor, top, kicks per node from which tau grows from fl
     "plateau": (4.0, 4.0, 8.0, 25.0),
 }
 _LARGE_MIN = 20_000  # points from which a set that is not a plateau gets the "large" schedule
+# candidate lists: "delaunay" (Delaunay + 5 nearest, cut to k by distance, the engine before issue
+# 27), "alpha" (alpha-nearness over the Delaunay + 10 nearest graph after a short subgradient
+# ascent, _construct.alpha_candidate_lists) or "auto": alpha on clustered sets, those whose minimum
+# spanning tree has at least _CLUSTERED of its length in edges over 10 times its median edge
+# (20k-point Gaussian blobs of spread 0.005 / 0.02 / 0.05: 0.18 / 0.026 / 0.004; stipples at
+# density ~ darkness^2, d18512, ml10k, pla33810, mona-lisa100K: at most 0.001). Fixed 40k kicks,
+# seed 1 (benchmarks/_clustered.py sets): spread 0.005, alpha (30 ascent iterations) 21.371e6
+# against 22.096e6 for delaunay, the engine before (-3.3 %; no ascent: 21.854e6); spread 0.02 at
+# 80k kicks, seeds 1 / 2: 57.884 / 57.872e6 against 57.830 / 57.810e6 (alpha 0.1 % worse; keeping
+# 5 nearest instead of 3: 58.225 / 57.878e6); the stipple set 6.1753e6 against 6.1748e6. Hence the
+# threshold leaves such sets on the Delaunay lists (their lists, and tours, are the engine's before:
+# same tours at fixed kicks on ml10k, mona-lisa100K, pla85900). LKH (elkai, Delaunay candidates,
+# 30 s limit) on spread 0.005: 21.489e6; this engine at 10 s 21.456 / 21.604e6 (seeds 1 / 2).
+_CANDIDATES = "auto"
+_ASCENT = 30  # subgradient iterations before the alpha rating
+_CLUSTERED = 0.05
+_ALPHA_KEEP = 3  # nearest neighbours kept in every alpha list whatever their alpha
 _PLATEAU_TIES = 0.25  # share of points with tied nearest distances that makes a plateau set
 _ACCEPT_END = 0.7
 _LS_DEPTH = 3  # edges exchanged per move in the first local search (before the kicks)
@@ -119,6 +136,8 @@ class TourResult:
         and the largest tau used: a kick that lengthens the tour by less than tau times the mean
         of the edges it removed is kept),
         ``kicks_restored`` (whether the shortest tour of the kick phase had to be put back),
+        ``candidate_kind`` (``"delaunay"`` or ``"alpha"``) and ``long_edge_share`` (the clustered-set
+        test, see ``_construct.auto_candidate_lists``),
         ``greedy_length``, ``local_search_length``, ``crossings_fixed``, ``compile_s``, ``backend``...
     """
 
@@ -233,6 +252,8 @@ def warm_up(parallel: bool = True) -> float:
     pts = np.random.default_rng(0).random((40, 2))
     if _compile_seconds is None:
         _solve(pts, time_limit=None, seed=0, closed=False, max_kicks=20, progress=None, k=8)
+        # the alpha-nearness kernels, which only clustered sets reach
+        _construct.alpha_candidate_lists(pts, 8, ascent=2)
         _compile_seconds = time.perf_counter() - t
         t = time.perf_counter()
     if parallel and not _parallel_ready:
@@ -350,7 +371,20 @@ def _solve(
         res.seconds = time.perf_counter() - t0
         return res
     deadline = None if time_limit is None else t0 + time_limit
-    neigh = _construct.candidate_lists(points, k)
+    if _CANDIDATES == "auto":
+        neigh, info = _construct.auto_candidate_lists(
+            points, k, ascent=_ASCENT, clustered=_CLUSTERED, keep_nearest=_ALPHA_KEEP
+        )
+        stats["candidate_kind"] = info["kind"]
+        stats["long_edge_share"] = info.get("long_edge_share")
+    elif _CANDIDATES == "alpha":
+        neigh = _construct.alpha_candidate_lists(
+            points, k, ascent=_ASCENT, keep_nearest=_ALPHA_KEEP
+        )
+        stats["candidate_kind"] = "alpha"
+    else:
+        neigh = _construct.candidate_lists(points, k)
+        stats["candidate_kind"] = "delaunay"
     t1 = time.perf_counter()
     stats["candidates_s"] = t1 - t0
     order = _construct.greedy_tour(points, neigh)
