@@ -85,19 +85,10 @@ _SCHEDULES = {  # kind: (floor, top, kicks per node from which tau grows from fl
     "plateau": (4.0, 4.0, 8.0, 25.0),
 }
 _LARGE_MIN = 20_000  # points from which a set that is not a plateau gets the "large" schedule
-# candidate lists: "delaunay" (Delaunay + 5 nearest, cut to k by distance, the engine before issue
-# 27), "alpha" (alpha-nearness over the Delaunay + 10 nearest graph after a short subgradient
-# ascent, _construct.alpha_candidate_lists) or "auto": alpha on clustered sets, those whose minimum
-# spanning tree has at least _CLUSTERED of its length in edges over 10 times its median edge
-# (20k-point Gaussian blobs of spread 0.005 / 0.02 / 0.05: 0.18 / 0.026 / 0.004; stipples at
-# density ~ darkness^2, d18512, ml10k, pla33810, mona-lisa100K: at most 0.001). Fixed 40k kicks,
-# seed 1 (benchmarks/_clustered.py sets): spread 0.005, alpha (30 ascent iterations) 21.371e6
-# against 22.096e6 for delaunay, the engine before (-3.3 %; no ascent: 21.854e6); spread 0.02 at
-# 80k kicks, seeds 1 / 2: 57.884 / 57.872e6 against 57.830 / 57.810e6 (alpha 0.1 % worse; keeping
-# 5 nearest instead of 3: 58.225 / 57.878e6); the stipple set 6.1753e6 against 6.1748e6. Hence the
-# threshold leaves such sets on the Delaunay lists (their lists, and tours, are the engine's before:
-# same tours at fixed kicks on ml10k, mona-lisa100K, pla85900). LKH (elkai, Delaunay candidates,
-# 30 s limit) on spread 0.005: 21.489e6; this engine at 10 s 21.456 / 21.604e6 (seeds 1 / 2).
+# candidate lists: "delaunay" (Delaunay + 5 nearest, the engine before issue 27), "alpha"
+# (alpha-nearness after a short subgradient ascent, _construct.alpha_candidate_lists) or "auto":
+# alpha on clustered sets, those whose minimum spanning tree has at least _CLUSTERED of its length in
+# edges over 10 times its median edge. Measurements behind the threshold: docs/tour-candidates.md.
 _CANDIDATES = "auto"
 _ASCENT = 30  # subgradient iterations before the alpha rating
 _CLUSTERED = 0.05
