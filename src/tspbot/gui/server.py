@@ -476,18 +476,14 @@ def create_app(settings: Settings) -> Starlette:
             return _error(404, "no such cell preset")
 
         def build() -> bytes:
-            import io
-
-            from PIL import Image
-
             from tspbot.cell import largest_canvas, load_cell, reachability_map
+            from tspbot.sim.figures import png_bytes, reach_figure
 
             cell = load_cell(name)
             reach = reachability_map(cell)
             rect = largest_canvas(reach, margin_mm=cell.canvas.margin_mm)
-            buf = io.BytesIO()
-            Image.fromarray(reach.to_image(rect=rect, scale=2)).save(buf, format="PNG")
-            return buf.getvalue()
+            return png_bytes(reach_figure(reach, cell, canvas=rect,
+                                          title=f"{name}: what the arms reach, and the largest canvas"))
 
         if name not in reach_png:
             reach_png[name] = await run_in_threadpool(build)

@@ -27,6 +27,7 @@ import numpy as np
 __all__ = [
     "joints_figure",
     "pens_figure",
+    "png_bytes",
     "reach_figure",
     "save_figure",
     "sim_figure",
@@ -55,18 +56,23 @@ def _figure(w_in: float, h_in: float) -> Any:
     return Figure(figsize=(w_in, h_in), dpi=DPI, layout="constrained")
 
 
-def save_figure(fig: Any, path: str | Path, *, dpi: float = DPI) -> Path:
-    """Write ``fig`` as PNG atomically (Agg) at ``dpi`` and return the path."""
+def png_bytes(fig: Any, *, dpi: float = DPI) -> bytes:
+    """``fig`` as PNG (Agg) at ``dpi``."""
     import io
 
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from tspbot import fsutil
-
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    return fsutil.write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def save_figure(fig: Any, path: str | Path, *, dpi: float = DPI) -> Path:
+    """Write ``fig`` as PNG atomically (Agg) at ``dpi`` and return the path."""
+    from tspbot import fsutil
+
+    return fsutil.write_bytes(path, png_bytes(fig, dpi=dpi))
 
 
 def _canvas_xy(cell: Any, xyz: np.ndarray) -> np.ndarray:
