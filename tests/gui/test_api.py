@@ -61,7 +61,11 @@ def test_queue_runs_jobs_in_order_and_cancels_at_a_boundary():
     assert order == ["fast"]  # the slow job stopped, the next ones ran after it
     assert b.result == {"ok": True}
     assert c.error == "error: --points must be positive"  # the CLI's one line
+    deadline = time.time() + 10
     seen, ended = a.wait_events(0, 0.1)
+    while not ended and time.time() < deadline:  # "end" follows the state change by a moment
+        seen, ended = a.wait_events(len(seen), 0.1)
+        seen = a.events
     assert ended and seen[-1]["type"] == "end" and seen[-1]["state"] == "cancelled"
     q.close()
 
@@ -189,6 +193,33 @@ def test_gcode_per_profile_and_unknown_profiles(two_tabs):
     assert any(line.command == ("G", 1) for line in GcodeParser(text).lines)
     r = client.post(f"/api/runs/{rid}/gcode", json={"profile": "../../etc/profile.toml"})
     assert r.status_code == 400 and r.json()["error"].startswith("error: unknown G-code profile")
+
+
+def test_gcode_on_a_page_with_pen_wear_and_its_estimate(two_tabs):
+    from gcodeparser import parse_gcode_lines
+
+    client, _runs, (a, _), _ = two_tabs
+    rid = a["run"]["id"]
+    r = client.post(f"/api/runs/{rid}/gcode", json={"profile": "marlin", "paper": "a5", "fit": True,
+                                                   "pen_length_m": 0.5})
+    assert r.status_code == 200, r.text
+    est = r.json()["estimate"]
+    assert est["plotter_min"] >= est["naive_min"] > 0 and est["pens"]
+    files = [f for f in r.json()["files"] if f.endswith(".gcode")]
+    xs, ys = [], []
+    for f in files:
+        text = client.get(f"/api/runs/{rid}/files/{f}").text
+        for ln in parse_gcode_lines(text):
+            if ln.command in (("G", 0), ("G", 1)) and "X" in ln.params:
+                xs.append(ln.params["X"])
+                ys.append(ln.params["Y"])
+    assert 0 <= min(xs) and max(xs) <= 148 and 0 <= min(ys) and max(ys) <= 210  # on the A5 page
+    inks = [p["ink_m"] for p in est["pens"]]
+    text = "".join(client.get(f"/api/runs/{rid}/files/{f}").text for f in files)
+    assert text.count("fit a fresh") >= sum(int(m // 0.5) for m in inks) - len(inks)
+    for bad in ({"paper": "huge"}, {"pen_length_m": -1}, {"fit": "yes"}):
+        r = client.post(f"/api/runs/{rid}/gcode", json={"profile": "grbl", **bad})
+        assert r.status_code == 400 and r.json()["error"].startswith("error:")
 
 
 def test_a_restarted_server_lists_the_earlier_runs(two_tabs):

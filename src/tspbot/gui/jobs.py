@@ -369,9 +369,13 @@ class Job:
         """Events from index ``since`` (waiting up to ``timeout`` for one), and whether the job
         has ended."""
         with self._cond:
-            if len(self.events) <= since and self.state in ("queued", "running"):
+            if len(self.events) <= since and not self._ended():
                 self._cond.wait(timeout)
-            return list(self.events[since:]), self.state not in ("queued", "running")
+            return list(self.events[since:]), self._ended()
+
+    def _ended(self) -> bool:
+        # the "end" event, not the state: the state changes a moment before "end" is emitted
+        return bool(self.events) and self.events[-1]["type"] == "end"
 
     def snapshot(self) -> dict[str, Any]:
         """State, error and the last event (without the result a run's summary already holds)."""

@@ -533,7 +533,10 @@ def create_app(settings: Settings) -> Starlette:
 
     async def run_gcode(request: Request) -> Response:
         from tspbot.drawing import Drawing
-        from tspbot.export.gcode import list_profiles, write_gcode
+        from tspbot.export.gcode import list_profiles, load_profile, write_gcode
+        from tspbot.export.plotter import pen_lengths, plotter_job
+        from tspbot.export.plotter_time import plot_time
+        from tspbot.units import parse_size
 
         try:
             run = _run(request)
@@ -545,19 +548,33 @@ def create_app(settings: Settings) -> Starlette:
             if profile not in list_profiles():
                 raise ParameterError(f"unknown G-code profile {str(profile)[:40]!r}; profiles: "
                                      f"{', '.join(list_profiles())}")
+            paper = body.get("paper")
+            paper_mm = None if paper in (None, "") else parse_size(str(paper)[:40])
+            fit = body.get("fit", False)
+            pen_m = body.get("pen_length_m")
+            if not isinstance(fit, bool) or (pen_m is not None and (
+                    isinstance(pen_m, bool) or not isinstance(pen_m, (int, float)) or not pen_m > 0)):
+                raise ParameterError("fit must be true or false, and pen_length_m a positive number "
+                                     "of metres")
             art_dir = run.folder / "art"
             out = run.folder / f"gcode-{slug(profile, 'profile')}"
 
-            def write() -> list[str]:
+            def write() -> tuple[list[str], dict[str, Any]]:
+                prof = load_profile(profile)
                 drawing = Drawing.load(art_dir)
+                job = plotter_job(drawing, paper_mm=paper_mm, fit=fit, profile=prof)
+                lengths = pen_lengths(job.page, None if pen_m is None else float(pen_m))
                 with fsutil.output_dir(out, "gcode", protect=(art_dir,)) as tmp:
-                    written = write_gcode(drawing, tmp, profile=profile)
-                return [f"{out.name}/{p.name}" for p in written]
+                    written = write_gcode(job.page, tmp, profile=prof, max_length_m=lengths,
+                                          index_extra=job.options)
+                home = (0.0, job.page.height_mm) if prof.flip_y else (0.0, 0.0)
+                est = plot_time(job.page, prof, origin_mm=home).as_dict()
+                return [f"{out.name}/{p.name}" for p in written], est
 
-            files = await run_in_threadpool(write)
+            files, est = await run_in_threadpool(write)
         except (TspBotError, OSError) as exc:
             return _user_error(exc)
-        return JSONResponse({"files": files})
+        return JSONResponse({"files": files, "estimate": est})
 
     def _job(request: Request) -> Job:
         return jobs.get(request.path_params["job"])
@@ -586,8 +603,9 @@ def create_app(settings: Settings) -> Starlette:
         async def stream() -> Any:
             nonlocal since
             while True:
+                # the job's last event is "end" (its state changes a moment before it is emitted)
+                ended = bool(job.events) and job.events[-1]["type"] == "end"
                 events = job.events[since:]
-                ended = job.state not in ("queued", "running")
                 for ev in events:
                     yield {"id": str(ev["seq"]), "event": ev["type"], "data": json.dumps(ev)}
                 since += len(events)

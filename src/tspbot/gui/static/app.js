@@ -313,9 +313,17 @@ function view(runId, rel) {
 async function makeGcode() {
   $("#run-error").textContent = "";
   try {
-    const res = await api("POST", `/api/runs/${encodeURIComponent(state.run.id)}/gcode`, { profile: $("#gcode-profile").value });
+    const body = { profile: $("#gcode-profile").value, fit: $("#gcode-fit").checked };
+    const paper = $("#gcode-paper").value.trim();
+    if (paper) body.paper = paper;
+    const penM = parseFloat($("#gcode-pen-m").value);
+    if (penM > 0) body.pen_length_m = penM;
+    const res = await api("POST", `/api/runs/${encodeURIComponent(state.run.id)}/gcode`, body);
     const gf = $("#gcode-files");
     gf.replaceChildren(...res.files.map((g) => el("a", { class: "button", href: fileUrl(state.run.id, g, true), text: g })));
+    const est = res.estimate;
+    $("#gcode-estimate").textContent = est ? `about ${est.plotter_min.toFixed(0)} min of plotting (length / feed says ${est.naive_min.toFixed(0)} min), `
+      + est.pens.map((p) => `${p.pen} ${p.ink_m.toFixed(1)} m`).join(", ") : "";
   } catch (e) { $("#run-error").textContent = e.message; }
 }
 
