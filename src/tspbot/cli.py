@@ -489,10 +489,12 @@ def export_gcode(art_dir, profile, single_file, paper, margin, fit, rotate, pen_
     planner). A .resume.json index beside the files lets `--from FILE:LINE` continue a plot that
     stopped at a line.
     """
+    import json
+
     from tspbot import fsutil
     from tspbot.export.gcode import load_profile, write_gcode
     from tspbot.export.plotter import pen_lengths
-    from tspbot.export.plotter_time import format_duration, plot_time
+    from tspbot.export.plotter_time import format_duration
 
     prof = load_profile(profile)
     _drawing, job = _plotter_job(art_dir, paper, margin, fit, rotate, start, prof)
@@ -501,15 +503,20 @@ def export_gcode(art_dir, profile, single_file, paper, margin, fit, rotate, pen_
     with fsutil.output_dir(out_dir, "gcode", force=force, protect=(art_dir,)) as tmp:
         written = write_gcode(job.page, tmp, profile=prof, single_file=single_file,
                               max_length_m=lengths, index_extra=job.options)
-    est = plot_time(job.page, prof, origin_mm=(0.0, job.page.height_mm) if prof.flip_y else (0, 0))
-    for p in est.pens:
+    index = json.loads((out_dir / written[-1].name).read_text(encoding="utf-8"))
+    est = index["estimate"]
+    runs_of = {}  # pen -> pens used (runs), from the index
+    for entries in index["files"].values():
+        for e in entries:
+            runs_of[e["pen"]] = max(runs_of.get(e["pen"], 1), e["run"])
+    for p in est["pens"]:
         runs = ""
-        if lengths and p.pen in lengths:
-            runs = f", {int(-(-p.draw_mm // (lengths[p.pen] * 1000)))} pen(s) of {lengths[p.pen]:g} m"
-        click.echo(f"{p.pen:12s} ink {p.draw_mm / 1000:8.2f} m  {format_duration(p.total_s):>8s}"
-                   f"{runs}", err=True)
-    click.echo(f"{'total':12s} estimated {format_duration(est.total_s)} (length/feed says "
-               f"{format_duration(est.naive_s)}), pen changes not counted", err=True)
+        if lengths and p["pen"] in lengths:
+            runs = f", {runs_of.get(p['pen'], 1)} pen(s) of {lengths[p['pen']]:g} m"
+        click.echo(f"{p['pen']:12s} ink {p['ink_m']:8.2f} m  "
+                   f"{format_duration(60 * p['plotter_min']):>8s}{runs}", err=True)
+    click.echo(f"{'total':12s} estimated {format_duration(60 * est['plotter_min'])} (length/feed says "
+               f"{format_duration(60 * est['naive_min'])}), pen changes not counted", err=True)
     for p in written:
         click.echo(str(out_dir / p.name))
 

@@ -773,8 +773,7 @@ def write_art(result: ArtResult, out_dir: str | Path, *, progress: Progress | No
         from tspbot.export.gcode import load_profile
         from tspbot.export.plotter_time import plot_time
 
-        est = plot_time(result.drawing, load_profile(PLOTTER_PROFILE),
-                        origin_mm=(0.0, result.drawing.height_mm))
+        est = plot_time(result.drawing, load_profile(PLOTTER_PROFILE))
         report["plotter"] = {"profile": PLOTTER_PROFILE, **est.as_dict()}
         report["totals"]["plotter_min"] = report["plotter"]["plotter_min"]
         report["totals"]["write_s"] = round(time.perf_counter() - t0, 4)

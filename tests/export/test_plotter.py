@@ -61,9 +61,8 @@ def art():
     ])
 
 
-def _polylines(text: str, prof: GcodeProfile) -> list[np.ndarray]:
-    """Pen-down polylines of a program, read with gcodeparser (machine units)."""
-    up, down = prof.pen_up.split()[0:2], prof.pen_down.split()[0:2]
+def _polylines(text: str) -> list[np.ndarray]:
+    """Pen-down polylines of a program of a Z-lift profile, read with gcodeparser (machine units)."""
     out, cur, pen, x, y = [], [], False, 0.0, 0.0
     for ln in parse_gcode_lines(text):
         word = f"{ln.command[0]}{ln.command[1]}"
@@ -85,7 +84,6 @@ def _polylines(text: str, prof: GcodeProfile) -> list[np.ndarray]:
                 assert word == "G1"
                 cur.append((x, y))
     assert not pen, "the program ends with the pen down"
-    del up, down
     return out
 
 
@@ -133,7 +131,7 @@ def test_layout_keeps_xy_inside_the_paper_and_margins(art):
     assert lay.rotated  # a landscape drawing on a portrait page
     assert (page.width_mm, page.height_mm) == (210.0, 297.0)
     prof = load_profile("grbl")
-    pts = np.vstack(_polylines(drawing_to_gcode(page, profile=prof), prof))
+    pts = np.vstack(_polylines(drawing_to_gcode(page, profile=prof)))
     assert pts[:, 0].min() >= 12 - 1e-6 and pts[:, 0].max() <= 210 - 12 + 1e-6
     assert pts[:, 1].min() >= 12 - 1e-6 and pts[:, 1].max() <= 297 - 12 + 1e-6
     # the canvas (120 x 80 mm, turned) fills the page inside the margins along its long side
@@ -269,8 +267,8 @@ def _densify(p: np.ndarray, step: float) -> np.ndarray:
     return np.vstack(out)
 
 
-def _draw_lines(text: str, prof: GcodeProfile) -> list[np.ndarray]:
-    return [p for p in _polylines(text, prof) if len(p) > 1]
+def _draw_lines(text: str) -> list[np.ndarray]:
+    return [p for p in _polylines(text) if len(p) > 1]
 
 
 @pytest.mark.parametrize("spec", ["1", "35%", "0:20", "LINE"])
@@ -286,10 +284,10 @@ def test_resumed_export_joined_with_its_prefix_reproduces_the_path(art, tmp_path
         assert pos.layer == 0 and pos.stroke == 0 and pos.offset_mm > 0
     else:
         pos = resume_position(art, spec, profile=prof)
-    head = _draw_lines(drawing_to_gcode(drawing_until(art, pos), profile=prof), prof)
+    head = _draw_lines(drawing_to_gcode(drawing_until(art, pos), profile=prof))
     tail_text = drawing_to_gcode(drawing_from(art, pos), profile=prof)
-    tail = _draw_lines(tail_text, prof)
-    full = _draw_lines(written[0].read_text(), prof)
+    tail = _draw_lines(tail_text)
+    full = _draw_lines(written[0].read_text())
     length = lambda ps: sum(float(np.hypot(*np.diff(p, axis=0).T).sum()) for p in ps)
     assert length(head) + length(tail) == pytest.approx(length(full), rel=2e-4)
     from scipy.spatial import cKDTree

@@ -274,11 +274,6 @@ def pen_limits(drawing: Drawing, max_length_m: float | Mapping[str, float] | Non
     return out
 
 
-def _home(drawing: Drawing, prof: GcodeProfile) -> tuple[float, float]:
-    """Where the footer parks the pen (machine origin + offset), in drawing mm."""
-    return (0.0, float(drawing.height_mm)) if prof.flip_y else (0.0, 0.0)
-
-
 def _chosen(drawing: Drawing, pens: Sequence[str] | None) -> list[tuple[int, int, Layer]]:
     chosen = [(li, li + 1, layer) for li, layer in enumerate(drawing.layers)
               if pens is None or layer.pen.name in pens]
@@ -293,12 +288,11 @@ def _chosen(drawing: Drawing, pens: Sequence[str] | None) -> list[tuple[int, int
 
 
 def _program(drawing: Drawing, prof: GcodeProfile, pens: Sequence[str] | None, pen_changes: bool,
-             max_mm: dict[str, float] | None) -> tuple[str, list[dict[str, Any]]]:
+             max_mm: dict[str, float] | None, est: PlotTime) -> tuple[str, list[dict[str, Any]]]:
+    """The program of ``pens`` and its resume index; ``est`` is the whole drawing's estimate."""
     chosen = _chosen(drawing, pens)
-    sub = Drawing(drawing.width_mm, drawing.height_mm, [layer for _, _, layer in chosen],
-                  drawing.metadata)
-    est = plot_time(sub, prof, origin_mm=_home(drawing, prof))
-    info = _info_lines(drawing, prof, est, [layer.pen.name for _, _, layer in chosen])
+    names = [layer.pen.name for _, _, layer in chosen]
+    info = _info_lines(drawing, prof, est.subset(names), names)
     w = _Writer(drawing, prof, len(chosen))
     resumed = "resumed_from" in drawing.metadata
     text = w.document(chosen, pen_changes, info=info, max_mm=max_mm, first_prompt=resumed)
@@ -341,7 +335,8 @@ def drawing_to_gcode(
         draw moves, pen up (+ dwell).
     """
     prof = load_profile(profile)
-    return _program(drawing, prof, pens, pen_changes, pen_limits(drawing, max_length_m))[0]
+    return _program(drawing, prof, pens, pen_changes, pen_limits(drawing, max_length_m),
+                    plot_time(drawing, prof))[0]
 
 
 def write_gcode(
@@ -378,14 +373,16 @@ def write_gcode(
     -------
     list of Path
         The files written, in drawing order; the index ``<stem>.resume.json`` last (for each file,
-        the line where every stroke's travel and drawing start, so that a plot that stopped at a
-        line can be resumed there: ``tspbot export gcode --from FILE:LINE``).
+        the line where every stroke's travel and drawing start and the run of the pen it belongs
+        to, so that a plot that stopped at a line can be resumed there: ``tspbot export gcode
+        --from FILE:LINE``; and the time estimate, :meth:`PlotTime.as_dict`).
     """
     out_dir = Path(out_dir)
     if not drawing.layers:
         raise ParameterError("the drawing has no layers: nothing to write as G-code")
     prof = load_profile(profile)
     limits = pen_limits(drawing, max_length_m)
+    est = plot_time(drawing, prof)
     base = slug(stem, "drawing")
     if single_file:
         jobs = [(f"{base}.gcode", None, True)]
@@ -394,7 +391,7 @@ def write_gcode(
                 for i, layer in enumerate(drawing.layers, start=1)]
     paths, files = [], {}
     for name, pens, changes in jobs:
-        text, index = _program(drawing, prof, pens, changes, limits)
+        text, index = _program(drawing, prof, pens, changes, limits, est)
         paths.append(fsutil.write_text(out_dir / name, text))
         files[name] = index
     index_doc = {
@@ -405,6 +402,7 @@ def write_gcode(
         "resumed_from": drawing.metadata.get("resumed_from"),
         "max_length_m": None if limits is None else {k: v / 1000 for k, v in limits.items()},
         "options": dict(index_extra or {}),
+        "estimate": est.as_dict(),
         "files": files,
     }
     paths.append(fsutil.write_json(out_dir / f"{base}.resume.json", index_doc))
@@ -454,7 +452,7 @@ def resume_position(drawing: Drawing, spec: str, *, profile: str | Path | GcodeP
         raise ParameterError(f"--from {spec}: give the G-code file with the line, e.g. "
                              "--from out/drawing-01-cyan.gcode:5120")
     prof = load_profile(profile)
-    times = stroke_times(page, prof, origin_mm=_home(page, prof))
+    times = stroke_times(page, prof)
     for li, rows in enumerate(times):
         for si, (_t0, vt) in enumerate(rows):
             if len(vt) and fs.value < vt[-1]:
@@ -462,11 +460,11 @@ def resume_position(drawing: Drawing, spec: str, *, profile: str | Path | GcodeP
                 v = max(0, int(np.searchsorted(vt, fs.value, side="right")) - 1)
                 off = float(vertex_offsets(s, prof.tolerance_mm)[v])
                 return DrawPosition(li, si, off / scale)
-    raise ParameterError(f"--from {spec}: the job takes {format_duration(times_end(times))} by "
+    raise ParameterError(f"--from {spec}: the job takes {format_duration(_times_end(times))} by "
                          "the time model; give an earlier time")
 
 
-def times_end(times: list[list[tuple[float, np.ndarray]]]) -> float:
+def _times_end(times: list[list[tuple[float, np.ndarray]]]) -> float:
     """The last vertex time of :func:`~tspbot.export.plotter_time.stroke_times`' result."""
     ends = [float(vt[-1]) for rows in times for _t0, vt in rows if len(vt)]
     return max(ends) if ends else 0.0

@@ -4,7 +4,6 @@ CLI and web app on top of them)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -124,14 +123,3 @@ def plotter_job(
         page = layout_drawing(rest, paper_mm, margin_mm=margin_mm, fit=fit, rotate=rotate)[0] \
             if paper_mm is not None else rest
     return PlotterJob(page, lay, pos, options)
-
-
-def job_summary(job: PlotterJob) -> Mapping[str, Any]:
-    """Plain figures of a job for the CLI and reports."""
-    out: dict[str, Any] = {"page_mm": [job.page.width_mm, job.page.height_mm]}
-    if job.layout is not None:
-        out["layout"] = job.layout.as_dict()
-    if job.resumed_at is not None:
-        out["resumed_at"] = {"layer": job.resumed_at.layer, "stroke": job.resumed_at.stroke,
-                             "offset_mm": round(job.resumed_at.offset_mm, 3)}
-    return out

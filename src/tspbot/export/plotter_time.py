@@ -76,6 +76,10 @@ class PlotTime:
         """Whole program, seconds (pen changes by the operator not counted)."""
         return float(sum(p.total_s for p in self.pens))
 
+    def subset(self, pens: Sequence[str]) -> PlotTime:
+        """The estimate of only ``pens`` (those of one per-pen file)."""
+        return PlotTime([p for p in self.pens if p.pen in set(pens)], dict(self.model))
+
     @property
     def naive_s(self) -> float:
         """``length / feed`` for drawing and travel plus the dwells: what a simple estimate says."""
@@ -246,12 +250,12 @@ def polyline_time(points: np.ndarray, profile: object, *, travel: bool = False) 
 
 
 def stroke_times(drawing: Drawing, profile: object, *,
-                 origin_mm: Sequence[float] = (0.0, 0.0)) -> list[list[tuple[float, np.ndarray]]]:
+                 origin_mm: Sequence[float] | None = None) -> list[list[tuple[float, np.ndarray]]]:
     """When the pen passes each vertex: per layer, per stroke, (time the stroke's travel starts,
     times at the vertices of its flattened polyline), seconds from the program's start, in the
     model of :func:`plot_time` (layers follow one another; pen changes take no time)."""
     m = _Machine.of(profile)
-    home = np.asarray(origin_mm, dtype=np.float64)
+    home = _start(drawing, profile, origin_mm)
     out = []
     t = 0.0
     for layer in drawing.layers:
@@ -273,7 +277,16 @@ def stroke_times(drawing: Drawing, profile: object, *,
     return out
 
 
-def plot_time(drawing: Drawing, profile: object, *, origin_mm: Sequence[float] = (0.0, 0.0)) -> PlotTime:
+def _start(drawing: Drawing, profile: object, origin_mm: Sequence[float] | None) -> np.ndarray:
+    """``origin_mm``, or where the profile's machine origin lies on the page (the page's
+    bottom-left corner with ``flip_y``, where the footer parks the pen)."""
+    if origin_mm is None:
+        flip = bool(getattr(profile, "flip_y", True))
+        origin_mm = (0.0, float(drawing.height_mm) if flip else 0.0)
+    return np.asarray(origin_mm, dtype=np.float64)
+
+
+def plot_time(drawing: Drawing, profile: object, *, origin_mm: Sequence[float] | None = None) -> PlotTime:
     """Estimate how long ``profile``'s plotter takes for ``drawing`` (see the module docstring).
 
     Parameters
@@ -282,8 +295,9 @@ def plot_time(drawing: Drawing, profile: object, *, origin_mm: Sequence[float] =
         Strokes in mm; Bézier chains are flattened at the profile's tolerance, as in the G-code.
     profile : GcodeProfile
         Feeds, acceleration, junction deviation, look-ahead, pen-move time and dwell.
-    origin_mm : pair of float
-        Where the pen starts (drawing mm); each pen's layer returns there at its end.
+    origin_mm : pair of float, optional
+        Where the pen starts (drawing mm); each pen's layer returns there at its end. Default: the
+        profile's machine origin (the page's bottom-left corner with ``flip_y``).
 
     Returns
     -------
@@ -291,7 +305,7 @@ def plot_time(drawing: Drawing, profile: object, *, origin_mm: Sequence[float] =
         Per pen: drawing, travel and pen-move seconds, and the ``length / feed`` estimate.
     """
     m = _Machine.of(profile)
-    home = np.asarray(origin_mm, dtype=np.float64)
+    home = _start(drawing, profile, origin_mm)
     pens = []
     for layer in drawing.layers:
         here = home

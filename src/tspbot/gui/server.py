@@ -535,7 +535,6 @@ def create_app(settings: Settings) -> Starlette:
         from tspbot.drawing import Drawing
         from tspbot.export.gcode import list_profiles, load_profile, write_gcode
         from tspbot.export.plotter import pen_lengths, plotter_job
-        from tspbot.export.plotter_time import plot_time
         from tspbot.units import parse_size
 
         try:
@@ -567,9 +566,8 @@ def create_app(settings: Settings) -> Starlette:
                 with fsutil.output_dir(out, "gcode", protect=(art_dir,)) as tmp:
                     written = write_gcode(job.page, tmp, profile=prof, max_length_m=lengths,
                                           index_extra=job.options)
-                home = (0.0, job.page.height_mm) if prof.flip_y else (0.0, 0.0)
-                est = plot_time(job.page, prof, origin_mm=home).as_dict()
-                return [f"{out.name}/{p.name}" for p in written], est
+                index = json.loads((out / written[-1].name).read_text(encoding="utf-8"))
+                return [f"{out.name}/{p.name}" for p in written], index["estimate"]
 
             files, est = await run_in_threadpool(write)
         except (TspBotError, OSError) as exc:

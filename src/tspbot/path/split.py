@@ -95,8 +95,8 @@ def split_drawing(drawing: Drawing, max_length_mm: float) -> Drawing:
 
 # --- pens that run dry ---------------------------------------------------------------------------
 def stroke_pieces(stroke: Stroke) -> tuple[np.ndarray, np.ndarray]:
-    """What ``stroke`` draws as pieces: (lengths (M,), kind) where kind is ``"bezier"`` with the chain
-    (closing edge appended as a straight cubic) or ``"line"`` with the polyline."""
+    """What ``stroke`` draws as pieces: (lengths (M,), geometry), the geometry being its Bézier chain
+    (M, 4, 2), a closed stroke's closing edge appended as a straight cubic, or its polyline (M + 1, 2)."""
     bz = stroke.beziers
     if bz is not None and len(bz):
         if stroke.closed and np.any(bz[0, 0] != bz[-1, 3]):
