@@ -21,7 +21,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 STAGES = ["colour", "stipple", "tour", "path", "robot", "cell", "motion", "collision", "export", "fidelity",
-          "params", "table1"]
+          "params", "gui", "table1"]
 
 
 def _load(stage: str):

@@ -1,13 +1,23 @@
 """Collision gate benchmark: a dual-arm timeline of a million samples through the whole check.
 
-Run ``python benchmarks/bench_collision.py [--quick]``; figures go to ``benchmarks/results/collision.json``.
+Run ``python -m benchmarks collision [--quick]``; figures go to ``benchmarks/results/collision.json``.
 
 The timeline is a real ``dual-ur5e`` plan (a small two-pen drawing, both arms working in turn) sampled on
-the gate's 10 ms grid and repeated to ``--samples`` samples per arm: forward kinematics of every capsule,
-the motion bound between samples, self, environment and arm-arm pairs, with the cell's boxes (table,
-docks, dock pens). The baseline, timed in the same process on the same arrays, is the arm-arm pair
-kernel without its bounding-sphere pruning (``pairs_min_noprune``): every one of the 144 capsule pairs
-exact at every sample.
+the gate's 10 ms grid (joints, base pose, gripper state, tool-change dock per sample) and repeated to
+``--samples`` samples per arm. Timed, medians of ``--repeats``, wall and CPU (all threads):
+
+- **streamed gate** (:func:`~tspbot.collision.check.check_samples`, what ``check_plan`` runs): forward
+  kinematics of every capsule, the motion bound between samples and the self, environment and arm-arm
+  pairs, block by block, from the joint samples to the report;
+- **materialised**: the same from whole-timeline arrays, capsule end points and bounds of every sample
+  first (``capsule_points`` + ``motion_bound``), then :func:`~tspbot.collision.check_timelines`;
+- **baseline, unfused reference** (:func:`~tspbot.collision.check.check_timelines_ref`, one run):
+  every allowed pair's exact distance at every sample, one pair at a time, on the materialised arrays;
+  about 80 times the streamed gate's CPU, so by default on the first ``--baseline-samples`` samples
+  (100,000), with the streamed gate timed on the same slice. The reports must be identical, or the
+  run fails;
+- **from the plan** (``check_plan`` with the grid step that gives the plan ``--samples`` samples):
+  the gate end to end, the Hermite sampling of the trajectories included.
 """
 
 from __future__ import annotations
@@ -20,14 +30,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _timing import timed  # noqa: E402
+from _timing import timed
 
 
-def _timelines(n: int):
+def _plan():
     from tspbot import robot as robot_mod
     from tspbot.cell import load_cell, place
-    from tspbot.collision import collision_model, plan_timelines
-    from tspbot.collision.check import ArmTimeline
+    from tspbot.collision import collision_model
     from tspbot.drawing import Drawing, Layer, Pen, Stroke
     from tspbot.motion import plan_motion
 
@@ -49,16 +58,44 @@ def _timelines(n: int):
     pl = place(d, cell, canvas=d.size_mm)
     plan = plan_motion(pl, cell)
     robots = {x.name: robot_mod.load(x.model, tcp=x.tcp_m) for x in pl.arms}
-    model = collision_model(cell, robots)
-    tls = plan_timelines(plan, cell, robots, model)
-    reps = int(np.ceil(n / len(tls[0].t)))
+    return cell, plan, robots, collision_model(cell, robots)
+
+
+def _samples(cell, plan, robots, model, n: int):
+    """Each arm's samples on the 10 ms grid, repeated to ``n``."""
+    from tspbot.collision.check import DEFAULT_DT, ArmSamples, arm_samples
+
+    t = np.arange(int(np.ceil(plan.duration / DEFAULT_DT)) + 1) * DEFAULT_DT
+    reps = int(np.ceil(n / len(t)))
+
+    def tile(x):
+        return np.ascontiguousarray(np.tile(x, (reps,) + (1,) * (x.ndim - 1))[:n])
+
     out = []
-    for tl in tls:
-        pts = np.ascontiguousarray(np.tile(tl.points, (reps, 1, 1, 1))[:n])
-        infl = np.ascontiguousarray(np.tile(tl.inflation, (reps, 1))[:n])
-        ctx = np.tile(tl.context, reps)[:n]
-        out.append(ArmTimeline(tl.arm, tl.bodies, np.arange(n) * 0.01, pts, infl, ctx))
-    return cell, plan, robots, model, out
+    for a, tr in plan.arms.items():
+        s = arm_samples(tr, robots[a], model.arms[a], model, list(cell.docks), t,
+                        gripper=cell.tool.gripper, base_world=model.bases[a])
+        out.append(ArmSamples(tile(s.q), s.bases, tile(s.base_idx), tile(s.fingers), tile(s.pen),
+                              tile(s.context), s.cushion, s.riding))
+    return out
+
+
+def _materialise(model, robots, names, samples, t):
+    from tspbot.collision import capsule_points
+    from tspbot.collision.check import ArmTimeline, _switch_off, motion_bound
+
+    out = []
+    for a, s in zip(names, samples):
+        b = model.arms[a]
+        pts = capsule_points(robots[a], b, s.q, s.bases, s.base_idx)
+        infl = motion_bound(b, pts, s.q, s.cushion)
+        _switch_off(b, infl, s.fingers, s.pen)
+        out.append(ArmTimeline(a, b, t, pts, infl, s.context))
+    return out
+
+
+def _same(a, b) -> bool:
+    return a.classes == b.classes and a.violations == b.violations
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -68,89 +105,78 @@ def main(argv: list[str] | None = None) -> dict:
     )
     ap.add_argument("--samples", type=int, default=None, help="samples per arm (default 1,000,000)")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-baseline", action="store_true", help="skip the unfused reference")
+    ap.add_argument("--baseline-samples", type=int, default=100_000,
+                    help="samples per arm of the reference run (default 100,000; 0: all)")
     ap.add_argument(
         "--out", default=str(Path(__file__).resolve().parent / "results" / "collision.json")
     )
     args = ap.parse_args(argv)
     n = args.samples or (200_000 if args.quick else 1_000_000)
-    from tspbot.collision import _fk, _kernels, check_timelines
-    from tspbot.collision.check import chain_arrays, motion_bound
+    from tspbot.collision import check_plan, check_timelines
+    from tspbot.collision.check import check_samples, check_timelines_ref
 
-    cell, plan, robots, model, tls = _timelines(n)
-    # warm the compiled kernels on a small slice
-    small = [
-        type(t)(t.arm, t.bodies, t.t[:1000], t.points[:1000], t.inflation[:1000], t.context[:1000])
-        for t in tls
-    ]
-    check_timelines(model, small)
-    rep, wall, cpu = timed(lambda: check_timelines(model, tls), args.repeats)
-    # the kinematics part: capsule end points and motion bounds of both arms from joint samples
-    qs = {}
-    for tl in tls:
-        tr = plan.arms[tl.arm]
-        q = np.tile(np.asarray(tr.q), (int(np.ceil(n / len(tr.q))), 1))[:n]
-        qs[tl.arm] = np.ascontiguousarray(q)
+    cell, plan, robots, model = _plan()
+    names = list(plan.arms)
+    samples = _samples(cell, plan, robots, model, n)
+    t = np.arange(n) * 0.01
+    rob = [robots[a] for a in names]
+    bod = [model.arms[a] for a in names]
+    margin = model.margin_m
 
-    def kin():
-        for tl in tls:
-            rob, b = robots[tl.arm], tl.bodies
-            pre, axes, tip = chain_arrays(rob)
-            P = _fk.capsule_points(
-                qs[tl.arm],
-                pre,
-                axes,
-                tip,
-                model.bases[tl.arm][None].copy(),
-                np.zeros(n, np.int64),
-                b.frames.astype(np.int64),
-                np.ascontiguousarray(b.local),
-            )
-            motion_bound(b, P, qs[tl.arm])
+    def streamed():
+        return check_samples(model, rob, bod, samples, t, margin)
 
-    kin()
-    _, kwall, kcpu = timed(kin, args.repeats)
-    A, B = tls
-    pairs = np.array(
-        [(x, y) for x in range(len(A.bodies.capsules)) for y in range(len(B.bodies.capsules))],
-        np.int64,
-    )
+    def materialised():
+        return check_timelines(model, _materialise(model, robots, names, samples, t))
 
-    def arm_arm(fn):
-        return fn(
-            A.points, A.bodies.radius, A.inflation, B.points, B.bodies.radius, B.inflation, pairs
-        )
+    dt_plan = plan.duration / (n - 1)
 
-    arm_arm(_kernels.pairs_min)
-    arm_arm(_kernels.pairs_min_noprune)
-    d_fast, fwall, fcpu = timed(lambda: arm_arm(_kernels.pairs_min), args.repeats)
-    d_slow, swall, scpu = timed(lambda: arm_arm(_kernels.pairs_min_noprune), args.repeats)
-    assert np.allclose(d_fast[0], d_slow[0])
+    def from_plan():
+        return check_plan(plan, cell, robots, model=model, dt=dt_plan)
+
+    # compile and warm on a slice
+    small = [type(s)(s.q[:1000], s.bases, s.base_idx[:1000], s.fingers[:1000], s.pen[:1000],
+                     s.context[:1000], s.cushion, s.riding) for s in samples]
+    check_samples(model, rob, bod, small, t[:1000], margin)
+    check_timelines(model, _materialise(model, robots, names, small, t[:1000]))
+    rep, wall, cpu = timed(streamed, args.repeats)
+    rep_m, mwall, mcpu = timed(materialised, args.repeats)
+    rep_p, pwall, pcpu = timed(from_plan, args.repeats)
+    if not _same(rep, rep_m):
+        raise SystemExit("the streamed and the materialised check disagree")
     res = {
         "samples_per_arm": n,
-        "arms": 2,
-        "pairs_arm_arm": int(len(pairs)),
-        "check_wall_s": wall,
-        "check_cpu_s": cpu,
-        "kinematics_wall_s": kwall,
-        "kinematics_cpu_s": kcpu,
-        "gate_plus_kinematics_cpu_s": cpu + kcpu,
-        "arm_arm_wall_s": fwall,
-        "arm_arm_cpu_s": fcpu,
-        "baseline_arm_arm_noprune_wall_s": swall,
-        "baseline_arm_arm_noprune_cpu_s": scpu,
-        "speedup_vs_noprune_wall": swall / fwall,
+        "arms": len(names),
+        "machine_note": "2-core machine shared with other jobs: wall times are contended",
+        "streamed_wall_s": wall,
+        "streamed_cpu_s": cpu,
+        "materialised_wall_s": mwall,
+        "materialised_cpu_s": mcpu,
+        "from_plan_wall_s": pwall,
+        "from_plan_cpu_s": pcpu,
+        "from_plan_samples": rep_p.samples,
         "min_distance_mm": {k: (v or {}).get("min_mm") for k, v in rep.classes.items()},
     }
-    print(f"collision gate, {n:,} samples x 2 arms (median of {args.repeats}):")
-    print(f"  check (self + environment + arm-arm)  wall {wall:6.2f} s  CPU {cpu:6.2f} s")
-    print(f"  kinematics (capsules + motion bound)  wall {kwall:6.2f} s  CPU {kcpu:6.2f} s")
-    print(
-        f"  total                                  wall {wall + kwall:6.2f} s  CPU {cpu + kcpu:6.2f} s"
-    )
-    print(
-        f"  arm-arm pairs: pruned {fwall:.2f} s wall ({fcpu:.2f} CPU) vs baseline without pruning "
-        f"{swall:.2f} s ({scpu:.2f} CPU): x{swall / fwall:.1f}"
-    )
+    print(f"collision gate, {n:,} samples x {len(names)} arms (median of {args.repeats}):")
+    print(f"  streamed gate (kinematics + bound + pairs)    wall {wall:6.2f} s  CPU {cpu:6.2f} s")
+    print(f"  materialised (whole arrays, then the check)   wall {mwall:6.2f} s  CPU {mcpu:6.2f} s")
+    print(f"  check_plan end to end ({rep_p.samples:,} samples,"
+          f" dt {dt_plan * 1e6:.1f} us)  wall {pwall:6.2f} s  CPU {pcpu:6.2f} s")
+    if not args.no_baseline:
+        nb = min(n, args.baseline_samples or n)
+        part = [type(s)(s.q[:nb], s.bases, s.base_idx[:nb], s.fingers[:nb], s.pen[:nb],
+                        s.context[:nb], s.cushion, s.riding) for s in samples]
+        rep_s, swall, scpu = timed(lambda: check_samples(model, rob, bod, part, t[:nb], margin), 1)
+        tls = _materialise(model, robots, names, part, t[:nb])
+        rep_r, rwall, rcpu = timed(lambda: check_timelines_ref(model, tls), 1)
+        if not _same(rep_s, rep_r):
+            raise SystemExit("the streamed check and the unfused reference disagree")
+        res.update(baseline_samples=nb, baseline_reference_wall_s=rwall, baseline_reference_cpu_s=rcpu,
+                   baseline_streamed_wall_s=swall, baseline_streamed_cpu_s=scpu)
+        print(f"  baseline on {nb:,} samples: unfused reference  wall {rwall:6.2f} s  CPU {rcpu:6.2f} s;"
+              f" streamed gate wall {swall:5.2f} s  CPU {scpu:5.2f} s (x{rcpu / scpu:.0f} CPU);"
+              " reports identical")
     print(f"  min distances (mm): {res['min_distance_mm']}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=2))

@@ -2,6 +2,14 @@
 
     python benchmarks/bench_export.py            # 100k points, 5 repeats
     python benchmarks/bench_export.py --quick    # 100k points, 3 repeats (well under a minute)
+    python benchmarks/bench_export.py --robot    # the robot writers on a 20-minute UR5e stream
+
+``--robot`` (issue 26): one UR5e arm, a seeded slow multi-sine (inside the joint limits, never at
+rest) sampled every 3 ms for ``--minutes`` (default 20; 8 ms streams of 150k rows), written by each
+robot writer: CSV and ``csv.gz``, the ROS 2 bag with and without zstd chunks, the goals as
+``.json.gz`` and ``.json``. Per case the median wall and CPU time, the bytes, and the peak of
+``tracemalloc`` during the write (Python and numpy allocations above what the plan already holds).
+Writes ``benchmarks/results/export_robot.json``.
 
 Drawing: 4 pens (C, M, Y, K, 0.3 mm) on a 300 x 300 mm canvas, 25k points each in strokes of ~2.5k
 points (seeded random walks, steps ~1 mm), every stroke also as a C1 Bézier chain through its points.
@@ -100,9 +108,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--robot", action="store_true", help="Benchmark the robot writers instead.")
+    ap.add_argument("--minutes", type=float, default=20.0, help="--robot: length of the stream.")
     ap.add_argument("--points", type=int, default=100_000)
     args = ap.parse_args(argv)
     repeats = 3 if args.quick else 5
+    if args.robot:
+        return robot_main(args.minutes, repeats)
 
     from tspbot.export._bezier import stroke_polyline
     from tspbot.export.gcode import drawing_to_gcode
@@ -202,6 +214,68 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     }
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "export.json").write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+def robot_plan(minutes: float = 20.0, *, seed: int = 0, dt: float = 0.003) -> Any:
+    """One UR5e arm on a seeded multi-sine for ``minutes`` (peaks 0.6 rad/s, 0.7 rad/s^2)."""
+    from tspbot.motion.trajectory import ArmTrajectory, MotionPlan, Segment
+    from tspbot.robot import load
+
+    model = load("ur5e")
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(minutes * 60 / dt) + 1) * dt
+    home = np.array([0.0, -1.2, 1.4, -1.7, -1.57, 0.0])
+    w = rng.uniform(0.5, 1.2, (3, 6))
+    ph = rng.uniform(0, 2 * np.pi, (3, 6))
+    amp = 0.2
+    q = home + amp * np.sin(w[None] * t[:, None, None] + ph[None]).sum(axis=1)
+    qd = amp * (w[None] * np.cos(w[None] * t[:, None, None] + ph[None])).sum(axis=1)
+    pen = (np.sin(0.3 * t) > 0).astype(np.int8)
+    seg = Segment("draw", 0.0, float(t[-1]), 1, 0, 0, len(t) - 1, layer="black")
+    arm = ArmTrajectory("left", "ur5e", list(model.joint_names), t, q, qd, pen, [seg],
+                        speed_scale=1.0)
+    return MotionPlan({"left": arm}, order=[], drawing_min={}, other_min=minutes,
+                      total_min=minutes, speed_scale=1.0)
+
+
+def robot_main(minutes: float, repeats: int) -> dict[str, Any]:
+    import tracemalloc
+
+    from tspbot.export.rosbag import write_goals, write_rosbag
+    from tspbot.export.trajectories import write_trajectories
+
+    plan = robot_plan(minutes)
+    cases: dict[str, Callable[[Path], Any]] = {
+        "csv": lambda d: write_trajectories(plan, d, formats=("csv",)),
+        "csv.gz": lambda d: write_trajectories(plan, d, formats=("csv.gz",)),
+        "bag (mcap, zstd chunks)": lambda d: write_rosbag(plan, d / "bag"),
+        "bag (mcap, uncompressed)": lambda d: write_rosbag(plan, d / "bag", compress=False),
+        "goals (.json.gz)": lambda d: write_goals(plan, d),
+        "goals (.json)": lambda d: write_goals(plan, d, compress=False),
+    }
+    rows: dict[str, dict[str, float]] = {}
+    for name, fn in cases.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            def run(fn: Callable[[Path], Any] = fn, tmp: str = tmp) -> None:
+                fn(Path(tmp))
+            r = timed(run, repeats)
+            size = sum(f.stat().st_size for f in Path(tmp).rglob("*") if f.is_file())
+            tracemalloc.start()
+            run()
+            peak = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+        rows[name] = r | {"bytes": size, "tracemalloc_peak_mb": peak / 2**20}
+    n = len(plan.arms["left"].t)
+    print(f"robot writers: one UR5e arm, {minutes:g} min, {n:,} plan samples at 3 ms, 8 ms streams "
+          f"of {int(minutes * 60 / 0.008) + 1:,} rows, median of {repeats}")
+    print(f"{'case':28s} {'wall s':>8s} {'CPU s':>8s} {'MB':>9s} {'peak MB':>9s}")
+    for name, r in rows.items():
+        print(f"{name:28s} {r['wall_s']:8.3f} {r['cpu_s']:8.3f} {r['bytes'] / 1e6:9.2f} "
+              f"{r['tracemalloc_peak_mb']:9.1f}")
+    out = {"minutes": minutes, "plan_samples": n, "repeats": repeats, "rows": rows}
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "export_robot.json").write_text(json.dumps(out, indent=2) + "\n")
     return out
 
 

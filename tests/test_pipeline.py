@@ -74,9 +74,15 @@ def test_every_tour_visits_each_stipple_once():
 
 def test_same_seed_same_output():
     a = art(SAMPLE, ArtOptions(points=600, seed=11, tsp_kicks_per_point=5))
-    b = art(SAMPLE, ArtOptions(points=600, seed=11, tsp_kicks_per_point=5))
+    # the same, with the pens' tours solved at once by worker processes
+    b = art(SAMPLE, ArtOptions(points=600, seed=11, tsp_kicks_per_point=5, workers=2))
+    assert len(a.drawing.layers) >= 2
     for la, lb in zip(a.drawing.layers, b.drawing.layers, strict=True):
         assert np.array_equal(la.strokes[0].points, lb.strokes[0].points)
+    with pytest.raises(ParameterError, match="--workers"):
+        art(SAMPLE, ArtOptions(points=600, workers=0))
+    with pytest.raises(ParameterError, match="--scheduler"):
+        art(SAMPLE, ArtOptions(points=600, scheduler="somewhere"))
 
 
 def test_preview_resolution_is_chosen_for_the_canvas():

@@ -80,3 +80,39 @@ def test_cli_progress_is_silent_when_quiet(capsys):
         say("colour    cmyk: 1 pen(s) in 0.1 s")
     err = capsys.readouterr().err
     assert "colour    cmyk" in err and "left" in err
+
+
+def test_plan_estimate_sizes_the_work_and_follows_the_planner():
+    from tspbot.progress import PLAN_RATES, PlanEstimate
+
+    est = PlanEstimate()
+    est.line("place     dual-ur5e: canvas 200 x 200 mm, 1 region(s), 100,000 poses in 1.08 s")
+    r = PLAN_RATES
+    after_place = est.remaining_s()
+    # motion, then the gates, replay and files for a plan of 100k poses x the per-pose duration
+    plan_s = 100_000 * r["plan_s_per_pose"]
+    expect = 100_000 * r["motion_per_pose"] + sum(r[f"{k}_s"] + plan_s * r[f"{k}_per_plan_s"]
+                                                 for k in ("validate", "simulate", "write"))
+    assert abs(after_place - expect) < 0.5
+    est.motion_fraction(0.5)
+    assert est.remaining_s() < after_place - 0.4 * 100_000 * r["motion_per_pose"]
+    f = est.fraction
+    est.motion_fraction(0.2)  # a late, smaller share does not move the estimate back
+    assert est.fraction >= f
+    est.line("motion    2 arm(s), 10.0 min of drawing, planned in 7.17 s")
+    assert abs(est.remaining_s() - sum(r[f"{k}_s"] + 600 * r[f"{k}_per_plan_s"]
+                                       for k in ("validate", "simulate", "write"))) < 0.5
+    for msg in ("validate  ok: limits", "simulate  max deviation 0.036 mm", "wrote     /tmp/x"):
+        est.line(msg)
+    assert est.remaining_s() == 0.0 and est.stage == "wrote"
+
+
+def test_plan_progress_lines_say_the_time_left():
+    out = io.StringIO()
+    bar = TerminalProgress(stream=out, tty=False, estimate="plan")
+    bar("place     dual-ur5e: canvas 200 x 200 mm, 1 region(s), 28,610 poses in 1.52 s")
+    bar.on_fraction(0.5)
+    bar("motion    2 arm(s), 4.6 min of drawing, planned in 7.17 s")
+    bar.close()
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 2 and all("left)" in line for line in lines)

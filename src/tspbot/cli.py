@@ -101,7 +101,7 @@ class _Group(click.Group):
 
 
 @contextlib.contextmanager
-def _progress(quiet: bool, *, art_points: int | None = None, estimate: bool = False):
+def _progress(quiet: bool, *, art_points: int | None = None, estimate: bool | str = False):
     """A progress callback for the run inside the ``with``: a bar with the time remaining on a
     terminal, time-stamped lines elsewhere, None with --quiet."""
     if quiet:
@@ -189,6 +189,13 @@ def _art_common(f):
                           "above 1 more contrast [default: 1]."),
         click.option("--white", type=float, default=None, expose_value=False, callback=tone_value,
                      help="Darkness below which the paper stays white (no pen) [default: 0.04]."),
+        click.option("--workers", type=int, default=None, expose_value=False, callback=tone_value,
+                     help="Tours solved at once, a pen per worker process [default: one per pen up "
+                          "to the cores, for 60,000 points or more]; the tours do not change."),
+        click.option("--scheduler", default=None, expose_value=False, callback=tone_value,
+                     metavar="local|tcp://HOST:PORT",
+                     help="Solve the tours on Dask: a local cluster of --workers processes, or the "
+                          "cluster behind a scheduler address (pip install \"tspbot[dask]\")."),
         click.option("--work-mp", type=float, default=None, expose_value=False, callback=work_value,
                      help="Megapixels the image is stippled at, at most (larger inputs are downscaled "
                           "first) [default: 1.5]; raise it for murals, up to 50."),
@@ -354,14 +361,16 @@ def tsp(instance, time_limit, seed, out, quiet):
 def _plan_cmd_impl(drawing_dir: Path, cell: str, out_dir: Path, *, speed: float, quiet: bool,
                    animate: bool, mode: str = "shared", json_too: bool = False,
                    canvas: Any = "drawing", force: bool = False, bag_storage: str = "mcap",
-                   max_run: float | None = None, start: str | None = None) -> None:
+                   max_run: float | None = None, start: str | None = None,
+                   pen_length: float | None = None, csv_format: str = "csv") -> None:
     from tspbot.pipeline import plan as run_plan
 
-    with _progress(quiet) as say:
+    with _progress(quiet, estimate="plan") as say:
         paths = run_plan(drawing_dir, cell, out_dir, speed_scale=speed, animate=animate, mode=mode,
                          canvas=canvas, force=force, bag_storage=bag_storage, max_run_mm=max_run,
-                         formats=("csv", "json") if json_too else ("csv",), progress=say,
-                         start=start)
+                         formats=(csv_format, "json") if json_too else (csv_format,), progress=say,
+                         start=start, pen_length_m=None if pen_length is None else pen_length / 1000.0,
+                         on_motion=None if say is None else say.on_fraction)
     for name, p in paths.items():
         click.echo(f"{name:12s} {p}")
 
@@ -382,6 +391,9 @@ def _plan_cmd_impl(drawing_dir: Path, cell: str, out_dir: Path, *, speed: float,
               help="Physical canvas: 'drawing' (the drawing's own size), 'max' (the largest the cell "
                    "reaches, same aspect) or a size such as 400x300mm.")
 @click.option("--json", "json_too", is_flag=True, help="Also write the trajectories as JSON.")
+@click.option("--csv-format", type=click.Choice(["csv", "csv.gz"]), default="csv", show_default=True,
+              help="Trajectory CSVs as text, or gzip-compressed (<arm>.csv.gz, a third of the size "
+                   "or less; numpy, pandas and `tspbot run` read it as it is).")
 @click.option("--no-animation", is_flag=True, help="Skip the 3D HTML animation.")
 @click.option("--bag-storage", type=click.Choice(["mcap", "sqlite3"]), default="mcap", show_default=True,
               help="Storage of the ROS 2 bag (MCAP, the default since ROS 2 Iron; Humble reads it with the rosbag2_storage_mcap plugin, or use sqlite3).")
@@ -390,17 +402,22 @@ def _plan_cmd_impl(drawing_dir: Path, cell: str, out_dir: Path, *, speed: float,
                    "to rest with the pen down: needed for URScript programs loaded on the pendant, "
                    "which must end at rest every 2,500 targets (e.g. --max-run 300mm).")
 @click.option("--from", "start", default=None, metavar="WHERE",
-              help="Resume part-way: plan only what is left from a stroke (120) or a share of the "
-                   "pen-down length (40%), each arm starting from home with the pen up.")
+              help="Resume part-way: plan only what is left from a stroke (120), a share of the "
+                   "pen-down length (40%) or where a run stopped (PLAN/run-checkpoint.json, written "
+                   "by tspbot run), each arm starting from home with the pen up.")
+@click.option("--pen-length", type=LENGTH, default=None,
+              help="Ink a pen lasts (e.g. 150m): the arm takes a fresh pen of the same colour after "
+                   "that much line, from a spare dock where the cell has one, else after a pause to "
+                   "refill the dock; a palette's max_length_m per pen wins.")
 @click.option("--quiet", "-q", is_flag=True)
 @_force_option
-def plan(drawing_dir, cell, out_dir, speed, mode, canvas, json_too, no_animation, bag_storage,
-         max_run, start, quiet, force):
+def plan(drawing_dir, cell, out_dir, speed, mode, canvas, json_too, csv_format, no_animation,
+         bag_storage, max_run, start, pen_length, quiet, force):
     """Plan the robot motion that draws DRAWING_DIR (the output of `tspbot art`) in a work cell.
 
     Writes trajectories/<arm>.csv (t s, joints rad, pen_down, pen_name; 8 ms UR / 5 ms iiwa; units
     in <arm>.csv-metadata.json), programs/<arm>_pNNN.script + RUN.txt (URScript parts),
-    rosbag2_plan/ (ROS 2 bag, MCAP), ros2_goals/<arm>.json (FollowJointTrajectory goals), sim.png,
+    rosbag2_plan/ (ROS 2 bag, MCAP), ros2_goals/<arm>.json.gz (FollowJointTrajectory goals), sim.png,
     reach.png, animation.html, report.json and report.html. Nothing is written for a plan that
     fails validation. Stream it to UR arms with `tspbot run`.
     """
@@ -413,7 +430,7 @@ def plan(drawing_dir, cell, out_dir, speed, mode, canvas, json_too, no_animation
         canvas = parse_size(canvas)
     _plan_cmd_impl(drawing_dir, cell, out_dir, speed=speed, quiet=quiet, animate=not no_animation,
                    mode=mode, json_too=json_too, canvas=canvas, force=force, bag_storage=bag_storage,
-                   max_run=max_run, start=start)
+                   max_run=max_run, start=start, pen_length=pen_length, csv_format=csv_format)
 
 
 @main.group(cls=_Group)
@@ -691,6 +708,7 @@ def run_cmd(plan_dir, arms, dry_run, realtime, quiet):
                        on_progress=progress, on_event=event)
     except KeyboardInterrupt:
         click.echo("\ninterrupted: the servo stream was stopped where the arms were", err=True)
+        _resume_hint(plan_dir)
         raise click.exceptions.Exit(EXIT_INTERRUPTED) from None
     finally:
         if previous is not None:
@@ -701,6 +719,18 @@ def run_cmd(plan_dir, arms, dry_run, realtime, quiet):
         click.echo(f"{arm:12s} {res.samples[arm]:8d} targets, last at {res.end_s[arm]:9.3f} s, "
                    f"waited {res.waited_s[arm]:.3f} s")
     click.echo(f"{res.state} ({'dry run' if dry_run else 'sent'}; servo period {res.dt * 1000:g} ms)")
+    if res.state != "done":
+        _resume_hint(plan_dir)
+
+
+def _resume_hint(plan_dir: Path) -> None:
+    from tspbot.export.checkpoint import CHECKPOINT_NAME
+
+    cp = plan_dir / CHECKPOINT_NAME
+    if cp.is_file():
+        click.echo(f"checkpoint   {cp}\nresume with: tspbot plan ART_DIR --from {cp} -o NEW_PLAN_DIR, "
+                   "then tspbot run NEW_PLAN_DIR (the rest is planned again, so that the arms' way "
+                   "back to the drawing passes every gate)", err=True)
 
 
 @export.command("rosbag")
@@ -712,7 +742,7 @@ def run_cmd(plan_dir, arms, dry_run, realtime, quiet):
 @click.option("--topic", "topics", multiple=True, metavar="ARM=TOPIC",
               help="JointTrajectory topic of an arm [default: its controller's]; repeatable.")
 @click.option("--goals", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Also write FollowJointTrajectory goals (<arm>.json) into this directory.")
+              help="Also write FollowJointTrajectory goals (<arm>.json.gz) into this directory.")
 @_force_option
 def export_rosbag(plan_dir, out, storage, topics, goals, force):
     """The ROS 2 bag of PLAN_DIR (the output of `tspbot plan`) again, from its trajectory CSVs.

@@ -95,6 +95,14 @@ class ArtOptions:
         ``tone="drawn"``: pixels lighter than this darkness stay paper white (no pen).
     max_auto_points : int
         Cap of ``points="auto"``.
+    workers : int or None
+        Tours solved at once, one pen per worker process (:mod:`tspbot.tour.distribute`); the
+        tours are the same for any number. ``None``: one per pen up to the cores, for drawings of
+        at least :data:`PARALLEL_TOUR_POINTS` points (below that, starting workers costs more than
+        it saves); 1: one after the other.
+    scheduler : str or None
+        Solve the tours on Dask instead: ``"local"`` (a cluster of ``workers`` processes here) or
+        a scheduler's address (``tcp://host:8786``), for walls beyond one machine.
     """
 
     palette: str = "cmyk"
@@ -114,6 +122,8 @@ class ArtOptions:
     contrast: float = 1.0
     white: float = 0.04
     max_auto_points: int = 400_000
+    workers: int | None = None
+    scheduler: str | None = None
 
     def check(self) -> None:
         """Raise :class:`ParameterError` for impossible values (numbers are made floats first)."""
@@ -143,6 +153,14 @@ class ArtOptions:
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
                 or not 0 <= self.seed < 2**63:
             raise ParameterError(f"--seed must be a whole number from 0 to 2**63 - 1, got {self.seed!r}")
+        if self.workers is not None and (isinstance(self.workers, bool)
+                                         or not isinstance(self.workers, (int, np.integer))
+                                         or not 1 <= self.workers <= 1024):
+            raise ParameterError(f"--workers must be a whole number from 1 to 1024, got {self.workers!r}")
+        if self.scheduler is not None and not (self.scheduler == "local" or (
+                isinstance(self.scheduler, str) and "://" in self.scheduler)):
+            raise ParameterError(f"--scheduler must be local or a Dask scheduler address such as "
+                                 f"tcp://host:8786, got {self.scheduler!r}")
         if not (np.isfinite(self.kappa_eps) and MIN_KAPPA_EPS <= self.kappa_eps <= MAX_KAPPA_EPS):
             raise ParameterError(
                 f"--kappa-eps must be a curvature from {MIN_KAPPA_EPS:g} to {MAX_KAPPA_EPS:g} per mm "
@@ -433,7 +451,7 @@ def art(
     from tspbot.imageio import darkness, load_image
     from tspbot.path import optimize_path
     from tspbot.stipple import stipple
-    from tspbot.tour import solve_tour
+    from tspbot.tour.distribute import TourBatch, TourJob
 
     opts = options or ArtOptions()
     opts.check()
@@ -536,86 +554,100 @@ def art(
                 stippled[k] = (pts, secs, False)
     t_stipple_wall = time.perf_counter() - t_stipple_wall
 
-    for k, (pen, count) in enumerate(zip(sep.pens, counts)):
-        rep: dict[str, Any] = {"pen": pen.name, "color": pen.color, "width_mm": pen.width_mm,
-                               "points_requested": int(count)}
+    # Every pen's stipples on the canvas, and its tour from the cache or from the workers, which
+    # solve the missing ones at once (the same tours as one after the other).
+    edge = min(2.0 * opts.d_eps, 0.25 * min(canvas))
+    lo_px = (edge - np.asarray(off)) / scale
+    hi_px = (np.asarray(canvas) - edge - np.asarray(off)) / scale
+    prep: dict[int, dict[str, Any]] = {}
+    jobs: list[TourJob] = []
+    for k, count in enumerate(counts):
         if count <= 0:
-            rep.update(points=0, stipple_s=0.0, tsp_s=0.0, tour_length_mm=0.0,
-                       points_after_simplify=0)
-            layer_reports.append(rep)
             continue
-        skey = skeys[k]
-        pts_px, stipple_s, cached = stippled[k]
         # Stipples within the path stage's deviation bound (2 d_eps) of the canvas edge are moved in
         # to it, so that the smoothed curve, which may swing out by that much, stays on the paper.
-        edge = min(2.0 * opts.d_eps, 0.25 * min(canvas))
-        lo_px = (edge - np.asarray(off)) / scale
-        hi_px = (np.asarray(canvas) - edge - np.asarray(off)) / scale
-        pts_px = np.clip(pts_px, np.minimum(lo_px, hi_px), np.maximum(lo_px, hi_px))
-        stipples_px.append(pts_px)
-        say(f"stipple   {pen.name}: {len(pts_px):,} points in {stipple_s:.2f} s"
-            + (" (cached)" if cached else ""))
-        emit("stipple", pen)
-        if len(pts_px) == 0:
-            rep.update(points=0, stipple_s=stipple_s, tsp_s=0.0, tour_length_mm=0.0,
-                       points_after_simplify=0)
-            layer_reports.append(rep)
-            continue
-
+        pts_px = np.clip(stippled[k][0], np.minimum(lo_px, hi_px), np.maximum(lo_px, hi_px))
         pts_mm = pts_px * scale + np.asarray(off)
         if tsp_total is not None:
             budget: float | None = tsp_total * len(pts_px) / n_total
             kicks = None
         else:
             budget, kicks = None, int(round(opts.tsp_kicks_per_point * len(pts_px)))
-        tkey = StageCache.key(skey, budget, kicks, opts.closed, child_seeds[k])
-        t0 = time.perf_counter()
-        hit = cache.get("tour", tkey, check=_tour_ok(len(pts_mm)))
-        if hit is not None:
-            order = hit["order"]
-            tsp_s = float(hit["seconds"])
-        else:
-            _await_tour_kernels()
-            tour = solve_tour(pts_mm, time_limit=budget, max_kicks=kicks, seed=child_seeds[k],
-                              closed=opts.closed)
-            order = tour.order
-            tsp_s = time.perf_counter() - t0
-            cache.put("tour", tkey, order=order, seconds=np.float64(tsp_s))
-        tour_pts = pts_mm[order]
-        tours_mm.append(tour_pts)
-        seg = np.diff(np.vstack([tour_pts, tour_pts[:1]]) if opts.closed else tour_pts, axis=0)
-        tour_len = float(np.hypot(seg[:, 0], seg[:, 1]).sum())
-        say(f"tour      {pen.name}: {tour_len / 1000:.2f} m in {tsp_s:.2f} s"
-            + (" (cached)" if hit is not None else ""))
-        emit("tour", pen)
+        tkey = StageCache.key(skeys[k], budget, kicks, opts.closed, child_seeds[k])
+        hit = cache.get("tour", tkey, check=_tour_ok(len(pts_mm))) if len(pts_px) else None
+        prep[k] = {"px": pts_px, "mm": pts_mm, "key": tkey, "hit": hit, "job": -1}
+        if len(pts_px) and hit is None:
+            prep[k]["job"] = len(jobs)
+            jobs.append(TourJob(pts_mm, time_limit=budget, max_kicks=kicks, seed=child_seeds[k],
+                                closed=opts.closed))
+    workers = opts.workers
+    if workers is None and opts.scheduler is None and sum(len(j.points) for j in jobs) < PARALLEL_TOUR_POINTS:
+        workers = 1
+    if jobs:
+        _await_tour_kernels()  # workers load the compiled kernels from the cache, not compile them
+    with TourBatch(jobs, workers=workers, scheduler=opts.scheduler) as batch:
+        for k, (pen, count) in enumerate(zip(sep.pens, counts)):
+            rep: dict[str, Any] = {"pen": pen.name, "color": pen.color, "width_mm": pen.width_mm,
+                                   "points_requested": int(count)}
+            if count <= 0:
+                rep.update(points=0, stipple_s=0.0, tsp_s=0.0, tour_length_mm=0.0,
+                           points_after_simplify=0)
+                layer_reports.append(rep)
+                continue
+            _pts, stipple_s, cached = stippled[k]
+            pts_px, pts_mm, hit = prep[k]["px"], prep[k]["mm"], prep[k]["hit"]
+            stipples_px.append(pts_px)
+            say(f"stipple   {pen.name}: {len(pts_px):,} points in {stipple_s:.2f} s"
+                + (" (cached)" if cached else ""))
+            emit("stipple", pen)
+            if len(pts_px) == 0:
+                rep.update(points=0, stipple_s=stipple_s, tsp_s=0.0, tour_length_mm=0.0,
+                           points_after_simplify=0)
+                layer_reports.append(rep)
+                continue
+            if hit is not None:
+                order = hit["order"]
+                tsp_s = float(hit["seconds"])
+            else:
+                order, tsp_s = batch.result(prep[k]["job"])
+                cache.put("tour", prep[k]["key"], order=order, seconds=np.float64(tsp_s))
+            tour_pts = pts_mm[order]
+            tours_mm.append(tour_pts)
+            seg = np.diff(np.vstack([tour_pts, tour_pts[:1]]) if opts.closed else tour_pts, axis=0)
+            tour_len = float(np.hypot(seg[:, 0], seg[:, 1]).sum())
+            say(f"tour      {pen.name}: {tour_len / 1000:.2f} m in {tsp_s:.2f} s"
+                + (" (cached)" if hit is not None else ""))
+            emit("tour", pen)
 
-        t0 = time.perf_counter()
-        path = optimize_path(tour_pts, d_eps=opts.d_eps, kappa_eps=opts.kappa_eps, closed=opts.closed)
-        path_s = time.perf_counter() - t0
-        stroke = Stroke(path.points, path.beziers, closed=opts.closed)
-        # line length the path stage drew against the tour's: the tone it gave up (or added)
-        from tspbot.export._bezier import stroke_polyline
+            t0 = time.perf_counter()
+            # the curve stays on the canvas (its control polygon inside it): any drawing that fits plans
+            path = optimize_path(tour_pts, d_eps=opts.d_eps, kappa_eps=opts.kappa_eps, closed=opts.closed,
+                                 bounds=(0.0, 0.0, float(canvas[0]), float(canvas[1])))
+            path_s = time.perf_counter() - t0
+            stroke = Stroke(path.points, path.beziers, closed=opts.closed)
+            # line length the path stage drew against the tour's: the tone it gave up (or added)
+            from tspbot.export._bezier import stroke_polyline
 
-        drawn = stroke_polyline(stroke, 0.02)
-        drawn_len = float(np.hypot(*np.diff(drawn, axis=0).T).sum()) if len(drawn) > 1 else 0.0
-        layers.append(Layer(pen, [stroke]))
-        pstats = dict(path.stats)
-        say(f"path      {pen.name}: {len(pts_px):,} -> {len(path.points):,} points, "
-            f"max curvature {pstats.get('max_curvature_per_mm', float('nan')):.2f}/mm "
-            f"in {path_s:.2f} s")
-        emit("path", pen)
-        rep.update(
-            points=int(len(pts_px)),
-            stipple_s=round(stipple_s, 4),
-            tsp_s=round(tsp_s, 4),
-            tour_length_mm=round(tour_len, 3),
-            points_after_simplify=int(len(path.points)),
-            path_s=round(path_s, 4),
-            path=pstats,
-            drawn_length_mm=round(drawn_len, 3),
-            length_lost_share=round(1.0 - drawn_len / tour_len, 4) if tour_len > 0 else 0.0,
-        )
-        layer_reports.append(rep)
+            drawn = stroke_polyline(stroke, 0.02)
+            drawn_len = float(np.hypot(*np.diff(drawn, axis=0).T).sum()) if len(drawn) > 1 else 0.0
+            layers.append(Layer(pen, [stroke]))
+            pstats = dict(path.stats)
+            say(f"path      {pen.name}: {len(pts_px):,} -> {len(path.points):,} points, "
+                f"max curvature {pstats.get('max_curvature_per_mm', float('nan')):.2f}/mm "
+                f"in {path_s:.2f} s")
+            emit("path", pen)
+            rep.update(
+                points=int(len(pts_px)),
+                stipple_s=round(stipple_s, 4),
+                tsp_s=round(tsp_s, 4),
+                tour_length_mm=round(tour_len, 3),
+                points_after_simplify=int(len(path.points)),
+                path_s=round(path_s, 4),
+                path=pstats,
+                drawn_length_mm=round(drawn_len, 3),
+                length_lost_share=round(1.0 - drawn_len / tour_len, 4) if tour_len > 0 else 0.0,
+            )
+            layer_reports.append(rep)
 
     drawing = Drawing(canvas[0], canvas[1], layers, metadata={
         "source": str(image) if not isinstance(image, np.ndarray) else "<array>",
@@ -667,6 +699,10 @@ def art(
     # (report.json color_fidelity.drawing), tspbot.sim._fidelity.art_fidelity on an ArtResult
     return ArtResult(drawing, report, work, sep, stipples_px, tours_mm, scale, off)
 
+
+#: Points over the tours to solve from which art() solves the pens' tours in worker processes by
+#: default (starting a worker and loading the compiled kernels takes a few seconds).
+PARALLEL_TOUR_POINTS = 60_000
 
 #: The largest image the stipple stage works on (``--work-mp``), as the image reader's own limit.
 MAX_WORK_PIXELS = 50_000_000
@@ -804,7 +840,8 @@ def _drawing_fidelity(result: ArtResult, preview: np.ndarray, spacing_px: float)
 # --- robot half ----------------------------------------------------------------------------------
 #: What `tspbot plan` wrote before output folders had manifests (adopted, not refused, on a rerun).
 PLAN_OUTPUTS = ("trajectories", "programs", "trajectories.bag", "rosbag2_plan", "ros2_goals", "sim.png",
-                "reach.png", "animation.html", "report.json", "report.html")
+                "reach.png", "animation.html", "report.json", "report.html", "drawn.npz",
+                "run-checkpoint.json")
 
 
 @dataclass
@@ -872,6 +909,8 @@ def plan_drawing(
     simulate: bool = True,
     progress: Progress | None = None,
     max_run_mm: float | None = None,
+    pen_length_m: float | None = None,
+    on_motion: Callable[[float], None] | None = None,
 ) -> PlanResult:
     """Place ``drawing`` in ``cell``, plan and time the robot motion, validate it and simulate it.
 
@@ -886,9 +925,10 @@ def plan_drawing(
     mode : {"shared", "split", "concurrent"}
         Dual-arm canvas: inside both arms' reach (the paper), split between them, or both arms
         drawing at once (see :func:`tspbot.cell.place` and :func:`tspbot.motion.coordinate.coordinate`).
-    canvas : "drawing", "max" or (w, h) mm
+    canvas : "drawing", "max", (w, h) mm or Rect
         Physical canvas size: the drawing's own size (default), the largest canvas of the drawing's
-        aspect that the cell reaches (``"max"``; mobile cells: the drawing's size), or a given size.
+        aspect that the cell reaches (``"max"``; mobile cells: the drawing's size), a given size, or
+        a :class:`tspbot.cell.Rect` that fixes where on the canvas plane too (a resumed plan's).
     step_mm : float
         Pose spacing along the strokes on the canvas (mm).
     simulate : bool
@@ -897,6 +937,13 @@ def plan_drawing(
         Cut every stroke into runs of at most this length on the drawing (mm), each drawn from
         rest to rest, the pen staying down between them (see :func:`tspbot.path.split.split_drawing`):
         the URScript parts for a pendant must end at rest every few thousand targets.
+    pen_length_m : float, optional
+        Metres of line a pen draws before it runs dry, for every pen the palette gives no
+        ``max_length_m`` (kept in the drawing's metadata): the arm puts the worn pen back and takes
+        a fresh one of the same colour, from a spare dock where the cell has one, else after a
+        pause for the operator to put a fresh pen in the dock (a fixed tool: a pause to change it).
+    on_motion : callable, optional
+        Called with the motion planner's share of strokes done (0..1), e.g. for a progress bar.
 
     Raises
     ------
@@ -904,7 +951,7 @@ def plan_drawing(
         Nothing is returned for a plan that is not safe to run.
     """
     from tspbot import robot as robot_mod
-    from tspbot.cell import Cell, load_cell, place
+    from tspbot.cell import Cell, Rect, load_cell, place
     from tspbot.motion import plan_motion, validate
 
     say = progress or (lambda _msg: None)
@@ -929,19 +976,26 @@ def plan_drawing(
         size = None
     elif isinstance(canvas, str):
         raise ParameterError(f"canvas must be 'drawing', 'max' or a size in mm, got {canvas!r}")
+    elif isinstance(canvas, Rect):
+        size = canvas
     else:
         size = (_real(canvas[0], "canvas width"), _real(canvas[1], "canvas height"))
         if not (np.isfinite(size).all() and MIN_CANVAS_MM <= min(size) and max(size) <= MAX_CANVAS_MM):
             raise ParameterError(f"canvas {size[0]:g} x {size[1]:g} mm is outside {MIN_CANVAS_MM:g} mm "
                                  f"to {MAX_CANVAS_MM / 1000:g} m per side; give a real canvas size")
-    placement = place(drawing, c, canvas=size, mode=mode, step_mm=step_mm)
+    from tspbot.export.plotter import pen_lengths
+
+    if pen_length_m is not None:
+        _real(pen_length_m, "--pen-length")
+    placement = place(drawing, c, canvas=size, mode=mode, step_mm=step_mm,
+                      pen_lengths_m=pen_lengths(drawing, pen_length_m))
     t_place = time.perf_counter() - t0
     rep_p = placement.report
     cw_mm, ch_mm = rep_p["canvas_mm"][-2:]
     say(f"place     {c.name}: canvas {cw_mm:.0f} x {ch_mm:.0f} mm, "
         f"{rep_p.get('n_regions', 1)} region(s), {rep_p.get('n_poses', 0):,} poses in {t_place:.2f} s")
     t0 = time.perf_counter()
-    motion = plan_motion(placement, c, speed_scale=speed_scale)
+    motion = plan_motion(placement, c, speed_scale=speed_scale, on_progress=on_motion)
     t_motion = time.perf_counter() - t0
     say(f"motion    {len(motion.arms)} arm(s), {motion.total_min:.1f} min of drawing, planned in "
         f"{t_motion:.2f} s")
@@ -1007,11 +1061,23 @@ def plan_drawing(
     return PlanResult(drawing, c, placement, motion, val, sim, report)
 
 
-def _resumed(drawing: Drawing, start: str) -> Drawing:
-    """What is left of ``drawing`` from ``start`` (a stroke or a share) on."""
+def _resumed(drawing: Drawing, start: str) -> tuple[Drawing, Any]:
+    """What is left of ``drawing`` from ``start`` (a stroke, a share, or a run checkpoint) on, and
+    the canvas to draw it on (a checkpoint's plan's; None: as asked)."""
     from tspbot.path.resume import parse_from, position_at_length, position_at_stroke, total_length
     from tspbot.path.split import drawing_from
 
+    if str(start).lower().endswith(".json"):
+        from tspbot.cell import Rect
+        from tspbot.export.checkpoint import remaining_drawing
+
+        if not Path(start).is_file():
+            raise InputError(f"--from {start}: no such run checkpoint (tspbot run writes "
+                             "run-checkpoint.json into the plan folder it runs)")
+        rest, (x, y, w, h) = remaining_drawing(start, drawing)
+        if not any(layer.strokes for layer in rest.layers):
+            raise ParameterError(f"--from {start}: that run drew everything; nothing is left to draw")
+        return rest, Rect(x, y, w, h)
     fs = parse_from(start)
     if fs.kind == "stroke":
         pos = position_at_stroke(drawing, int(fs.value))
@@ -1024,7 +1090,7 @@ def _resumed(drawing: Drawing, start: str) -> Drawing:
     rest = drawing_from(drawing, pos)
     if not any(layer.strokes for layer in rest.layers):
         raise ParameterError(f"--from {start} is at the end of the drawing: nothing is left to draw")
-    return rest
+    return rest, None
 
 
 def plan(
@@ -1042,6 +1108,8 @@ def plan(
     bag_storage: str = "mcap",
     max_run_mm: float | None = None,
     start: str | None = None,
+    pen_length_m: float | None = None,
+    on_motion: Callable[[float], None] | None = None,
 ) -> dict[str, Path]:
     """Plan ``drawing_dir`` (the output of ``tspbot art``) in ``cell`` and write the plan directory.
 
@@ -1075,7 +1143,9 @@ def plan(
         raise ParameterError(f"bag storage must be mcap or sqlite3, got {bag_storage!r}")
     drawing = Drawing.load(drawing_dir)
     if start is not None:
-        drawing = _resumed(drawing, start)
+        drawing, resume_canvas = _resumed(drawing, start)
+        if resume_canvas is not None:
+            canvas = resume_canvas
     # Refuse a folder we may not write before minutes of planning, not after.
     fsutil.claim_output(out_dir, "plan", force=force, protect=(drawing_dir,), legacy=PLAN_OUTPUTS)
     art_report: dict[str, Any] = {}
@@ -1086,7 +1156,8 @@ def plan(
         except ValueError:
             art_report = {}
     res = plan_drawing(drawing, cell, speed_scale=speed_scale, mode=mode, canvas=canvas,
-                       progress=progress, max_run_mm=max_run_mm)
+                       progress=progress, max_run_mm=max_run_mm, pen_length_m=pen_length_m,
+                       on_motion=on_motion)
     out = Path(out_dir)
     paths: dict[str, Path] = {}
     with fsutil.output_dir(out, "plan", force=force, protect=(drawing_dir,), legacy=PLAN_OUTPUTS) as tmp:
@@ -1098,6 +1169,10 @@ def plan(
         paths["rosbag"] = out / "rosbag2_plan"
         write_goals(res.motion, tmp / "ros2_goals")
         paths["ros2_goals"] = out / "ros2_goals"
+        from tspbot.export.checkpoint import INDEX_NAME, drawn_index, write_drawn_index
+
+        # what each arm draws when, so that a run that stops can resume where it stopped
+        write_drawn_index(tmp / INDEX_NAME, drawn_index(res.motion, res.cell, res.placement, drawing))
         if res.sim is not None:
             from tspbot.sim.figures import save_figure, sim_figure
 

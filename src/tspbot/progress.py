@@ -17,7 +17,7 @@ import threading
 import time
 from typing import Any, TextIO
 
-__all__ = ["ArtEstimate", "Rates", "TerminalProgress", "drawn_pens"]
+__all__ = ["ArtEstimate", "PlanEstimate", "Rates", "TerminalProgress", "drawn_pens"]
 
 #: Seconds per stipple of each stage on the 2-core reference machine (``tspbot demo``-sized runs).
 DEFAULT_RATES = {"stipple": 2.5e-4, "tour": 1.3e-3, "path": 1.1e-4}
@@ -63,7 +63,41 @@ def drawn_pens(sep: Any, counts: Any) -> list[int]:
     return [k for k, c in enumerate(counts) if int(c) > 0]
 
 
-class ArtEstimate:
+class _Estimate:
+    """Share done and seconds left of a run, from a model of the work left (:meth:`_remaining`),
+    renewed at each piece of news (:meth:`_update`) and counted down between them."""
+
+    def __init__(self) -> None:
+        self.t0 = time.perf_counter()
+        self.fraction = 0.0
+        self.stage: str | None = None
+        self._left_at = (self.t0, self._remaining())
+
+    def _remaining(self) -> float:
+        raise NotImplementedError
+
+    def _update(self) -> None:
+        left = max(0.0, self._remaining())
+        self._left_at = (time.perf_counter(), left)
+        elapsed = self.elapsed_s()
+        frac = elapsed / (elapsed + left) if left > 0 else 0.99
+        self.fraction = max(self.fraction, min(0.99, frac))  # the bar never goes back
+
+    def remaining_s(self) -> float:
+        """Seconds left: the estimate at the last news, less the time since (not below 0)."""
+        at, left = self._left_at
+        return max(0.0, left - (time.perf_counter() - at))
+
+    def elapsed_s(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def live_fraction(self) -> float:
+        """:attr:`fraction` moved on by the time spent since the last news (below 0.99)."""
+        e, left = self.elapsed_s(), self.remaining_s()
+        return max(self.fraction, min(0.99, e / (e + left) if left > 0 else 0.99))
+
+
+class ArtEstimate(_Estimate):
     """The state of one art run: which stages are done, and what is left.
 
     Feed it :func:`~tspbot.pipeline.art`'s progress lines (:meth:`line`) and stage events
@@ -73,13 +107,10 @@ class ArtEstimate:
 
     def __init__(self, rates: Rates | None = None, points_hint: int | None = None) -> None:
         self.rates = rates or Rates()
-        self.t0 = time.perf_counter()
         self.n = points_hint
         self.counts: dict[str, int] = {}  # points per drawn pen, in drawing order
         self.done: dict[str, set[str]] = {"stipple": set(), "tour": set(), "path": set()}
-        self.fraction = 0.0
-        self.stage: str | None = None
-        self._left_at = (self.t0, self._remaining())
+        super().__init__()
 
     def _n(self) -> int:
         return sum(self.counts.values()) or self.n or 20_000
@@ -97,30 +128,13 @@ class ArtEstimate:
                          + (pen not in self.done["path"]) * r.rate("path"))
         return left
 
-    def remaining_s(self) -> float:
-        """Seconds left: the estimate at the last stage, less the time since (not below 0)."""
-        at, left = self._left_at
-        return max(0.0, left - (time.perf_counter() - at))
-
-    def elapsed_s(self) -> float:
-        return time.perf_counter() - self.t0
-
-    def live_fraction(self) -> float:
-        """:attr:`fraction` moved on by the time spent since the last stage (below 0.99)."""
-        e, left = self.elapsed_s(), self.remaining_s()
-        return max(self.fraction, min(0.99, e / (e + left) if left > 0 else 0.99))
-
     def line(self, msg: str) -> str | None:
         """Take a progress line; returns its stage name (None for other lines)."""
         m = _STAGE_LINE.match(msg)
         stage = m.group(1) if m else None
         if stage:
             self.stage = stage
-        left = max(0.0, self._remaining())
-        self._left_at = (time.perf_counter(), left)
-        elapsed = self.elapsed_s()
-        frac = elapsed / (elapsed + left) if left > 0 else 0.99
-        self.fraction = max(self.fraction, min(0.99, frac))  # the bar never goes back
+        self._update()
         return stage
 
     def next_stage(self, stage: str | None) -> tuple[str | None, float | None]:
@@ -147,6 +161,75 @@ class ArtEstimate:
             self.done[ev.stage].add(ev.pen.name)
 
 
+#: Seconds of each robot-planning stage on the 2-core reference machine: per placed pose (placing,
+#: the motion), and a fixed part plus a part per second of the plan's own duration (gates, replay,
+#: writing the outputs); fitted to ``tspbot plan`` on dual-ur5e of a 3,000-point drawing (28.6k
+#: poses, 4.6 and 12.2 min plans) and of the 81k-point Starry Night (41 min).
+PLAN_RATES = {"place_per_pose": 4e-5, "motion_per_pose": 3.5e-4, "plan_s_per_pose": 0.026,
+              "validate_s": 0.5, "validate_per_plan_s": 6e-3, "simulate_s": 2.0,
+              "simulate_per_plan_s": 4e-3, "write_s": 3.0, "write_per_plan_s": 1.8e-2}
+_PLAN_LINE = re.compile(r"^(split|place|motion|validate|simulate|wrote)\s")
+_POSES = re.compile(r"([\d,]+) poses")
+_PLAN_MIN = re.compile(r"([\d.]+) min of drawing")
+
+
+class PlanEstimate(_Estimate):
+    """The state of one robot plan (``tspbot plan``): the stages done and the seconds left.
+
+    Same interface as :class:`ArtEstimate` (:meth:`line`, :meth:`remaining_s`, :meth:`live_fraction`,
+    :attr:`stage`) for :class:`TerminalProgress`. The work is sized by the placed poses (from the
+    ``place`` line) and the plan's duration (from the ``motion`` line); :meth:`motion_fraction`
+    (the planner's share of strokes done) moves the estimate on while the motion is planned.
+    """
+
+    def __init__(self, rates: dict[str, float] | None = None) -> None:
+        self.r = dict(PLAN_RATES, **(rates or {}))
+        self.poses: int | None = None
+        self.plan_s: float | None = None
+        self.done: set[str] = set()
+        self.motion_done = 0.0
+        super().__init__()
+
+    def _remaining(self) -> float:
+        r = self.r
+        n = self.poses or 20_000
+        plan_s = self.plan_s if self.plan_s is not None else n * r["plan_s_per_pose"]
+        left = 0.0
+        if "place" not in self.done:
+            left += n * r["place_per_pose"]
+        if "motion" not in self.done:
+            left += n * r["motion_per_pose"] * (1.0 - self.motion_done)
+        for stage in ("validate", "simulate", "write"):
+            if stage not in self.done:
+                left += r[f"{stage}_s"] + plan_s * r[f"{stage}_per_plan_s"]
+        return left
+
+    def line(self, msg: str) -> str | None:
+        """Take a progress line of :func:`tspbot.pipeline.plan`; returns its stage (or None)."""
+        m = _PLAN_LINE.match(msg)
+        stage = m.group(1) if m else None
+        if stage == "place":
+            p = _POSES.search(msg)
+            if p:
+                self.poses = int(p.group(1).replace(",", ""))
+        elif stage == "motion":
+            p = _PLAN_MIN.search(msg)
+            if p:
+                self.plan_s = 60.0 * float(p.group(1))
+            self.motion_done = 1.0
+        if stage:
+            self.stage = {"place": "motion", "motion": "validate", "validate": "simulate",
+                          "simulate": "write"}.get(stage, stage)
+            self.done.add("write" if stage == "wrote" else stage)
+        self._update()
+        return stage
+
+    def motion_fraction(self, f: float) -> None:
+        """The motion planner's share of its strokes done (0..1)."""
+        self.motion_done = min(max(float(f), self.motion_done), 1.0)
+        self._update()
+
+
 def _clock(s: float) -> str:
     s = max(0, round(s))
     return f"{s // 60}:{s % 60:02d}" if s < 3600 else f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
@@ -162,10 +245,11 @@ class TerminalProgress:
     """
 
     def __init__(self, *, points_hint: int | None = None, stream: TextIO | None = None,
-                 tty: bool | None = None, estimate: bool = True) -> None:
+                 tty: bool | None = None, estimate: bool | str = True) -> None:
         self.out = stream or sys.stderr
         self.tty = self.out.isatty() if tty is None else tty
-        self.est = ArtEstimate(points_hint=points_hint) if estimate else None
+        self.est: ArtEstimate | PlanEstimate | None = (
+            PlanEstimate() if estimate == "plan" else ArtEstimate(points_hint=points_hint) if estimate else None)
         self.t0 = time.perf_counter()
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -191,8 +275,13 @@ class TerminalProgress:
             self.out.flush()
 
     def on_stage(self, ev: Any) -> None:
-        if self.est is not None:
+        if isinstance(self.est, ArtEstimate):
             self.est.stage_event(ev)
+
+    def on_fraction(self, f: float) -> None:
+        """The robot planner's share of its strokes done (``tspbot plan``)."""
+        if isinstance(self.est, PlanEstimate):
+            self.est.motion_fraction(f)
 
     def _clear(self) -> None:
         if self._bar_shown:

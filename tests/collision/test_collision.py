@@ -241,3 +241,131 @@ def load_cell_text(name: str) -> str:
     from importlib import resources
 
     return (resources.files("tspbot.data") / "cells" / f"{name}.toml").read_text(encoding="utf-8")
+
+
+# ------------------------------------------------------------ the streamed check against a reference
+def _same_reports(got, want):
+    assert got.classes == want.classes
+    assert got.violations == want.violations
+    assert (got.ok, got.samples, got.margin_mm) == (want.ok, want.samples, want.margin_mm)
+
+
+def _same_distances(res, ref, margin):
+    """Wherever the streamed check gives a distance it is the reference's, with the same pair; it gives
+    every one below the margin and the first sample of each row's minimum."""
+    for k in (0, 2, 4):
+        got, want, kg, kw = res[k], ref[k], res[k + 1], ref[k + 1]
+        assert got.shape == want.shape
+        fin = np.isfinite(got)
+        np.testing.assert_allclose(got[fin], want[fin], rtol=0, atol=1e-12)
+        assert np.array_equal(kg[fin], kw[fin])
+        assert fin[want < margin].all()
+        for r in range(len(want)):
+            if np.isfinite(want[r]).any():
+                assert fin[r, int(np.argmin(want[r]))]
+
+
+def _ref_report(model, tls, ref, margin):
+    """check_timelines_ref's report for ``margin`` from its distances ``ref`` (computed once)."""
+    from tspbot.collision import check as ck
+
+    pr = ck._pairs(model, [tl.bodies for tl in tls], [tl.local_points is not None for tl in tls])
+    return ck._report(pr, tls[0].t, margin, ref, 0.0, 0.0)
+
+
+def _streamed(plan, cell, robots, model, dt, margin):
+    from tspbot.collision import check as ck
+
+    t = ck._grid(plan, dt)
+    names = list(plan.arms)
+    samples = [ck.arm_samples(plan.arms[a], robots[a], model.arms[a], model, list(cell.docks), t,
+                              gripper=cell.tool.gripper, base_world=model.bases[a]) for a in names]
+    return ck._joint_distances(model, [robots[a] for a in names], [model.arms[a] for a in names],
+                               samples, len(t), margin)[1]
+
+
+@pytest.mark.parametrize("dt, margin_mm", [(0.01, None), (0.01, 60.0), (0.004, 400.0)])
+def test_streamed_gate_matches_the_unfused_reference_on_a_real_plan(dual, dual_plan, dt, margin_mm):
+    from tspbot.collision import check as ck
+
+    pl, plan = dual_plan
+    robots = _robots(pl)
+    model = collision_model(dual, robots)
+    margin = model.margin_m if margin_mm is None else margin_mm * 1e-3
+    tls = ck.plan_timelines(plan, dual, robots, model, dt=dt)
+    ref = ck._ref_distances(model, tls)[1]
+    want = _ref_report(model, tls, ref, margin)
+    if margin_mm is None:
+        _same_reports(ck.check_timelines_ref(model, tls), want)
+    _same_reports(check_plan(plan, dual, robots, model=model, dt=dt, margin_mm=margin_mm), want)
+    _same_reports(ck.check_timelines(model, tls, margin_m=margin), want)
+    _same_distances(_streamed(plan, dual, robots, model, dt, margin), ref, margin)
+    if margin_mm == 400.0:  # stretches below the margin in every class, across parallel tasks
+        assert len(tls[0].t) > 8192
+        assert {v.split(": ")[1].split()[0] for v in want.violations} >= {"arm", "arms"}
+
+
+def test_streamed_gate_matches_the_reference_on_a_mobile_plan():
+    from tspbot.collision import check as ck
+    from tspbot.drawing import Drawing, Layer, Pen, Stroke
+
+    cell = load_cell("mobile-iiwa")
+    a = np.linspace(0.0, 2 * np.pi, 60)
+    circles = [Stroke(np.column_stack([40 + 480 * k + 12 * np.cos(a), 100 + 12 * np.sin(a)]))
+               for k in range(5)]
+    pl, plan = _plan(cell, Drawing(2000.0, 200.0, [Layer(Pen("black", "#000000", 0.4), circles)]))
+    robots = _robots(pl)
+    model = collision_model(cell, robots)
+    tls = ck.plan_timelines(plan, cell, robots, model)
+    assert tls[0].local_points is not None  # the Ridgeback's body rides with the arm
+    assert any(s.kind == "base_move" for tr in plan.arms.values() for s in tr.segments)
+    assert len(np.unique(tls[0].points[:, 0, 0], axis=0)) > 2  # the base moves between regions
+    ref = ck._ref_distances(model, tls)[1]
+    for margin in (model.margin_m, 0.3):
+        want = _ref_report(model, tls, ref, margin)
+        _same_reports(check_plan(plan, cell, robots, model=model, margin_mm=margin * 1e3), want)
+        _same_distances(_streamed(plan, cell, robots, model, 0.01, margin), ref, margin)
+
+
+@pytest.mark.parametrize("n", [1, 2, 257, 9000])
+def test_streamed_check_matches_the_reference_on_random_configurations(n):
+    from tspbot.collision import check as ck
+
+    text = (
+        load_cell_text("dual-ur5e")
+        .replace("xyz = [-0.45, 0.0, 0.0]", "xyz = [-0.28, 0.0, 0.0]")
+        .replace("xyz = [0.45, 0.0, 0.0]", "xyz = [0.28, 0.0, 0.0]")
+    )
+    cell = parse_cell(text, source="near")  # bases 0.56 m apart: the arms meet
+    model = collision_model(cell)
+    rob = robot_mod.load("ur5e", tcp=0.2)
+    rng = np.random.default_rng(n)
+    t = np.arange(n) * 0.01
+    samples, tls = [], []
+    for arm in ("left", "right"):
+        b = model.arms[arm]
+        # a random walk through the joint space with some jumps: small and large motion bounds
+        steps = rng.normal(0.0, 0.03, (n, rob.dof))
+        steps[rng.random(n) < 0.02] *= 30.0
+        q = np.clip(rng.uniform(-2.0, 2.0, rob.dof) + np.cumsum(steps, axis=0), rob.lower, rob.upper)
+        fingers = np.repeat(rng.integers(0, 2, n // 50 + 1), 50)[:n].astype(np.int8)
+        pen = np.repeat(rng.random(n // 70 + 1) < 0.6, 70)[:n]
+        ctx = np.repeat(rng.integers(-1, len(cell.docks), n // 30 + 1), 30)[:n].astype(np.int64)
+        cushion = rng.uniform(0.0, 2e-3, len(b.capsules))
+        samples.append(ck.ArmSamples(q, model.bases[arm][None], np.zeros(n, np.int64), fingers, pen,
+                                     ctx, cushion, False))
+        P = capsule_points(rob, b, q, model.bases[arm])
+        infl = motion_bound(b, P, q, cushion)
+        ck._switch_off(b, infl, fingers, pen)
+        tls.append(ck.ArmTimeline(arm, b, t, P, infl, ctx))
+    bodies = [model.arms["left"], model.arms["right"]]
+    ref = ck._ref_distances(model, tls)[1]
+    if n > 1000:
+        assert (ref[4] < 0.0).any() and (ref[0] < 0.05).any()  # real collisions to find
+    for margin in (0.01, 0.1, 3.0):
+        _same_distances(ck._joint_distances(model, [rob, rob], bodies, samples, n, margin)[1], ref,
+                        margin)
+        _same_distances(ck._point_distances(model, tls, margin)[1], ref, margin)
+        want = _ref_report(model, tls, ref, margin)
+        _same_reports(ck.check_samples(model, [rob, rob], bodies, samples, t, margin), want)
+        _same_reports(ck.check_timelines(model, tls, margin_m=margin), want)

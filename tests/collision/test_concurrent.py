@@ -67,15 +67,6 @@ def test_waits_only_at_pen_up_rest_points(concurrent_plan):
         assert waits == sorted(waits)
 
 
-KNOWN_TOOL_CHANGE = (
-    "known planner defect (issue 18): since the drawing goes onto the table's canvas mirrored in y (so "
-    "that it is not drawn as its mirror image), the right arm reaches its cyan dock from this drawing's "
-    "strokes on a branch whose elbow comes within -5.8 mm of its own fingers during the tool change; "
-    "the collision gate refuses the plan, so nothing is exported"
-)
-
-
-@pytest.mark.xfail(strict=True, reason=KNOWN_TOOL_CHANGE)
 def test_concurrent_plan_passes_the_gate(concurrent_plan):
     cell, pl, plan = concurrent_plan
     robots = {a.name: robot_mod.load(a.model, tcp=a.tcp_m) for a in pl.arms}

@@ -124,9 +124,7 @@ def _end_together(arms):
     return out
 
 
-@pytest.mark.parametrize("mode", ["shared", pytest.param("concurrent", marks=pytest.mark.xfail(
-    strict=True, reason="known planner defect (issue 18): the nominal concurrent plan of this drawing "
-    "fails the gate in the right arm's tool change (elbow against its own fingers), before any delay"))])
+@pytest.mark.parametrize("mode", ["shared", "concurrent"])
 def test_random_delays_never_break_the_margin(mode):
     cell = load_cell("dual-ur5e")
     d = small_drawing()

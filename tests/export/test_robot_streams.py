@@ -5,6 +5,7 @@ loop in its dry run."""
 
 from __future__ import annotations
 
+import gzip
 import json
 from itertools import pairwise
 
@@ -229,9 +230,14 @@ def test_goals_are_the_bag_chunks_as_follow_joint_trajectory(real_plans, tmp_pat
     ts = get_typestore(Stores.ROS2_HUMBLE)
     plan = real_plans["dual-ur5e"]
     paths = write_goals(plan, tmp_path / "goals", max_points=800)
+    plain = write_goals(plan, tmp_path / "plain", max_points=800, compress=False)
+    assert [p.name for p in paths] == [p.name + ".gz" for p in plain]
     bag = _bag_points_anyreader(write_rosbag(plan, tmp_path / "bag", max_points=800))
-    for p in paths:
-        doc = json.loads(p.read_text())
+    for p, u in zip(paths, plain):
+        with gzip.open(p, "rt", encoding="utf-8") as fh:
+            text = fh.read()
+        assert text == u.read_text(encoding="utf-8")  # the .json.gz holds the .json, nothing else
+        doc = json.loads(text)
         arm = doc["arm"]
         assert doc["action"] == f"/{arm}/scaled_joint_trajectory_controller/follow_joint_trajectory"
         assert doc["action_type"] == "control_msgs/action/FollowJointTrajectory"
@@ -475,7 +481,7 @@ def test_cli_export_rosbag_from_a_plan_dir(real_plans, tmp_path):
     q = np.concatenate([c[1] for c in chunks])
     first = np.concatenate([[True], np.diff(t) > 1e-7])
     _check_against_csv(t[first], q[first], files["arm"])
-    assert (tmp_path / "goals" / "arm.json").is_file()
+    assert (tmp_path / "goals" / "arm.json.gz").is_file()
 
 
 class _RecordingRTDE:

@@ -9,6 +9,9 @@ from pathlib import Path
 import pytest
 
 SAMPLE = Path(__file__).resolve().parents[2] / "src/tspbot/data/starry_night_576x448.jpg"
+#: The canvas of the API tests' runs: writing the outputs (preview, fidelity, stage pictures at
+#: 150 dpi) costs by the canvas' area, and nothing these tests check depends on its size.
+CANVAS = "80x62.5mm"
 
 
 @pytest.fixture(scope="session")
@@ -32,9 +35,11 @@ class Helpers:
     def events(client, job_id: str) -> list[dict]:
         return events(client, job_id)
 
+    canvas = CANVAS
+
     @staticmethod
-    def start_run(client, image: bytes, name: str = "starry.png", **options) -> dict:
-        return start_run(client, image, name, **options)
+    def start_run(client, image: bytes, name: str = "starry.png", pens=None, **options) -> dict:
+        return start_run(client, image, name, pens, **options)
 
 
 @pytest.fixture(scope="session")
@@ -62,10 +67,15 @@ def events(client, job_id: str) -> list[dict]:
     return out
 
 
-def start_run(client, image: bytes, name: str = "starry.png", **options) -> dict:
+def start_run(client, image: bytes, name: str = "starry.png", pens=None, **options) -> dict:
+    """Upload ``image`` and start a run of it (``pens``: the page's own pens, for palette
+    "custom")."""
     r = client.post(f"/api/images?name={name}", content=image)
     assert r.status_code == 200, r.text
-    r = client.post("/api/runs", json={"image": r.json()["image"], "name": name,
-                                       "options": {"points": 250, **options}})
+    body = {"image": r.json()["image"], "name": name,
+            "options": {"points": 250, "canvas": CANVAS, **options}}
+    if pens is not None:
+        body["pens"] = pens
+    r = client.post("/api/runs", json=body)
     assert r.status_code == 200, r.text
     return r.json()

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from tspbot.errors import TspBotError
+
 pytest.importorskip("starlette", reason="the gui extra (starlette) is not installed")
 pytest.importorskip("sse_starlette", reason="the gui extra (sse-starlette) is not installed")
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -19,8 +21,9 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 @pytest.fixture(scope="module", autouse=True)
 def _helpers(gui):
-    global events, make_client, start_run
+    global events, make_client, start_run, CANVAS
     events, make_client, start_run = gui.events, gui.make_client, gui.start_run
+    CANVAS = gui.canvas
 
 
 # --- the job queue on its own --------------------------------------------------------------------
@@ -84,13 +87,20 @@ def test_error_lines_are_the_clis():
 
 
 # --- endpoints ---------------------------------------------------------------------------------
+#: Pens edited in the page, the first named with markup.
+MY_PENS = [{"name": '<i>deep</i> "blue" & co', "color": "#1a3a8a", "width_mm": 0.5},
+           {"name": "black", "color": "#111111", "width_mm": 0.3}]
+
+
 @pytest.fixture(scope="module")
 def two_tabs(tmp_path_factory, small_png):
-    """Two runs started at once, as from two browser tabs, both finished."""
+    """Two runs started at once, as from two browser tabs, both finished: one in CMYK, one with
+    the pens edited in the page (one named with markup)."""
     runs = tmp_path_factory.mktemp("runs")
     with make_client(runs) as client:
         a = start_run(client, small_png, name="tab <one>.png", points=500)
-        b = start_run(client, small_png, name="../../tab two.png", palette="cmy+k", points=200)
+        b = start_run(client, small_png, name="../../tab two.png", pens=MY_PENS, palette="custom",
+                      points=200)
         ev_a, ev_b = events(client, a["job"]["id"]), events(client, b["job"]["id"])
         yield client, runs, (a, ev_a), (b, ev_b)
 
@@ -132,16 +142,73 @@ def test_two_tabs_get_their_own_folders(two_tabs):
     pens_a = json.loads((runs / ra / "art" / "report.json").read_text())["palette"]["pens"]
     pens_b = json.loads((runs / rb / "art" / "report.json").read_text())["palette"]["pens"]
     assert [p["name"] for p in pens_a] == ["cyan", "magenta", "yellow", "black"]
-    assert [p["color"] for p in pens_a] != [p["color"] for p in pens_b]  # each its own palette
+    # b drew with the page's pens, kept as the run's palette TOML
+    assert [(p["name"], p["color"], p["width_mm"]) for p in pens_b] == \
+           [(p["name"], p["color"], p["width_mm"]) for p in MY_PENS]
+    assert (runs / rb / "palette.toml").is_file()
     listed = client.get("/api/runs").json()["runs"]
     assert {r["id"] for r in listed} == {ra, rb}
     assert all(r["state"] == "done" and r["figures"]["points"] > 0 for r in listed)
 
 
+def test_pen_names_stay_text_in_every_page(two_tabs):
+    """The markup in a pen's name is escaped in the run's report page and SVG, and is plain data
+    in the API."""
+    import xml.etree.ElementTree as ET
+
+    client, _runs, _, (b, _) = two_tabs
+    rid, name = b["run"]["id"], MY_PENS[0]["name"]
+    html = client.get(f"/api/runs/{rid}/files/art/report.html").text
+    assert "&lt;i&gt;deep&lt;/i&gt;" in html and "<i>deep" not in html
+    svg = ET.fromstring(client.get(f"/api/runs/{rid}/files/art/art.svg").content)
+    labels = [g.get("{http://www.inkscape.org/namespaces/inkscape}label")
+              for g in svg.iter("{http://www.w3.org/2000/svg}g")]
+    assert f"1 {name}" in labels
+    info = client.get(f"/api/runs/{rid}").json()
+    assert info["figures"]["pens"][0]["name"] == name and info["pens"][0]["name"] == name
+
+
+def test_the_live_preview_is_the_drawing(two_tabs):
+    """The live preview, built pen by pen as each path is done, shows the finished drawing as
+    rendering it whole does."""
+    import numpy as np
+    from PIL import Image
+
+    from tspbot.drawing import Drawing
+    from tspbot.sim import render_drawing
+
+    _, runs, (a, _), _ = two_tabs
+    folder = runs / a["run"]["id"]
+    drawing = Drawing.load(folder / "art")
+    live = np.asarray(Image.open(folder / "live" / "preview.png").convert("RGB"), dtype=float)
+    whole = render_drawing(drawing, px_per_mm=800 / max(drawing.width_mm, drawing.height_mm))
+    assert live.shape == whole.shape and len(drawing.layers) == 4
+    diff = np.abs(live - whole)
+    assert diff.max() <= 4 and diff.mean() < 0.2, (diff.max(), diff.mean())  # uint8 rounding only
+    assert (whole < 250).any(axis=2).mean() > 0.01  # and there is ink to compare
+
+
+def test_the_pages_palette_choices_reach_the_pipeline(tmp_path):
+    """Presets, k-means with K inks and the page's own pens become the pipeline's palette (the
+    pipeline's own tests draw with each); anything else is refused."""
+    from tspbot.gui.server import art_options
+
+    assert art_options({"palette": "kmeans:3"}, None)[0].palette == "kmeans:3"
+    assert art_options({"palette": "cmy+k"}, None)[0].palette == "cmy+k"
+    own = tmp_path / "palette.toml"
+    opts, kept = art_options({"palette": "custom", "canvas": "a4", "points": "3,000"}, own)
+    assert opts.palette == str(own) and kept["palette"] == "custom"
+    assert opts.canvas_mm == (210.0, 297.0) and opts.points == 3000
+    for bad in ({"palette": "kmeans:1"}, {"palette": "custom"}, {"colour": "red"}):
+        with pytest.raises(TspBotError):
+            art_options(bad, None)
+
+
 def test_a_changed_parameter_reruns_only_the_stages_it_affects(two_tabs):
     client, runs, (a, _), _ = two_tabs
     r = client.post("/api/runs", json={"parent": a["run"]["id"],
-                                       "options": {"points": 500, "tsp_time": 0.2}})
+                                       "options": {"points": 500, "canvas": CANVAS,
+                                                   "tsp_time": 0.2}})
     assert r.status_code == 200, r.text
     ev = events(client, r.json()["job"]["id"])
     assert ev[-1]["state"] == "done", ev[-1]
@@ -255,8 +322,10 @@ def test_cancel_keeps_the_outputs_whole(two_tabs):
     before = (runs / a["run"]["id"] / "art" / "art.svg").read_bytes()
     # a rerun of a, cancelled as it starts (it stops at its first stage boundary), and one queued
     # behind it, cancelled before it starts
-    r = client.post("/api/runs", json={"parent": a["run"]["id"], "options": {"points": 500}})
-    queued = client.post("/api/runs", json={"parent": a["run"]["id"], "options": {"points": 600}})
+    r = client.post("/api/runs", json={"parent": a["run"]["id"],
+                                       "options": {"points": 500, "canvas": CANVAS}})
+    queued = client.post("/api/runs", json={"parent": a["run"]["id"],
+                                            "options": {"points": 600, "canvas": CANVAS}})
     job, other = r.json()["job"]["id"], queued.json()["job"]["id"]
     assert client.post(f"/api/jobs/{other}/cancel").status_code == 200
     with client.stream("GET", f"/api/jobs/{job}/events") as resp:
@@ -276,6 +345,28 @@ def test_cancel_keeps_the_outputs_whole(two_tabs):
     assert client.post("/api/jobs/0000/cancel").status_code == 404
 
 
+def test_a_run_does_not_wait_for_the_warm_up(tmp_path, small_png):
+    """The server's warm-up job (kernels and picture libraries loaded on a tiny drawing) gives
+    way as soon as a real job is asked for."""
+    with make_client(tmp_path) as client:
+        seen = threading.Event()
+
+        def warm_up(job):  # as long as it is let run
+            for _ in range(3000):
+                job.check()
+                seen.set()
+                time.sleep(0.01)
+
+        jobs = client.app.state.jobs
+        warm = jobs.submit("-", "warm-up", warm_up)
+        assert seen.wait(10)
+        run = start_run(client, small_png, name="first.png")
+        assert events(client, warm.id)[-1]["state"] == "cancelled"  # not its 30 s
+        job = run["job"]["id"]
+        assert client.post(f"/api/jobs/{job}/cancel").status_code == 200  # enough seen
+        assert events(client, job)[-1]["state"] in ("cancelled", "done")
+
+
 def test_pipeline_errors_are_one_line(tmp_path, small_png):
     with make_client(tmp_path) as client:
         # refused before a run folder exists: the ArtOptions check, as on the CLI
@@ -289,7 +380,8 @@ def test_pipeline_errors_are_one_line(tmp_path, small_png):
         assert not any(p.name != ".uploads" for p in tmp_path.iterdir())
         # a truncated PNG passes the header check and fails in the pipeline: the same one line
         r = client.post("/api/images?name=cut.png", content=small_png[: len(small_png) // 2])
-        r = client.post("/api/runs", json={"image": r.json()["image"], "options": {"points": 300}})
+        r = client.post("/api/runs", json={"image": r.json()["image"],
+                                           "options": {"points": 300, "canvas": CANVAS}})
         ev = events(client, r.json()["job"]["id"])
         err = ev[-1]["error"]
         assert ev[-1]["state"] == "failed" and err.startswith("error: cannot decode image ")
@@ -333,6 +425,21 @@ def test_cross_site_requests_are_refused(tmp_path, small_png):
         assert "innerHTML" not in page and "insertAdjacentHTML" not in page
 
 
+def test_the_page_loads_nothing_from_elsewhere():
+    """Works offline: the page's scripts, styles and images are the package's own (no CDN)."""
+    import re
+    from importlib import resources
+
+    static = resources.files("tspbot") / "gui" / "static"
+    html = (static / "index.html").read_text()
+    refs = re.findall(r'(?:src|href)="([^"]*)"', html)
+    assert "/static/app.js" in refs and "/static/style.css" in refs
+    assert all(r.startswith(("/static/", "data:")) for r in refs), refs
+    for name in ("index.html", "app.js", "style.css"):
+        text = (static / name).read_text()
+        assert not re.search(r"https?://|@import|url\(", text), name
+
+
 def test_palette_toml_from_the_page_keeps_names_as_data(tmp_path):
     import tomllib
 
@@ -369,26 +476,84 @@ def test_kmeans_suggests_pens(tmp_path, small_png):
 
 
 @pytest.mark.slow
-def test_plan_in_a_cell(two_tabs):
-    client, runs, (a, _), _ = two_tabs
+def test_plan_in_a_cell(two_tabs, tmp_path):
+    client, runs, (a, _), (b, _) = two_tabs
     rid = a["run"]["id"]
     r = client.post(f"/api/runs/{rid}/plan", json={"cell": "../cells/x"})
     assert r.status_code == 400 and "unknown cell" in r.json()["error"]
     r = client.post(f"/api/runs/{rid}/plan", json={"cell_toml": "not = [toml"})
     assert r.status_code == 400 and "not valid TOML" in r.json()["error"]
-    r = client.post(f"/api/runs/{rid}/plan", json={"cell": "dual-ur5e", "speed": 1.0})
+    # a cell file from the page: the dual-UR5e preset under a name of its own
+    from importlib import resources
+
+    preset = (resources.files("tspbot") / "data" / "cells" / "dual-ur5e.toml").read_text()
+    cell_toml = preset.replace('name = "dual-ur5e"', 'name = "studio-cell"', 1)
+    r = client.post(f"/api/runs/{rid}/plan", json={"cell_toml": cell_toml, "speed": 1.0})
     assert r.status_code == 200, r.text
+    # a preset plan asked for meanwhile waits in the queue; cancelled there, it changes nothing
+    queued = client.post(f"/api/runs/{rid}/plan", json={"cell": "dual-ur5e"}).json()["job"]["id"]
+    assert client.post(f"/api/jobs/{queued}/cancel").status_code == 200
     ev = events(client, r.json()["job"]["id"])
     assert ev[-1]["state"] == "done", ev[-1]
     assert [e["stage"] for e in ev if e["type"] == "stage"] == \
            ["place", "motion", "validate", "simulate", "wrote"]
+    assert next(e["message"] for e in ev if e.get("stage") == "place").split()[1] == "studio-cell:"
+    assert events(client, queued)[-1]["state"] == "cancelled"
     info = client.get(f"/api/runs/{rid}").json()
     for name in ("reach.png", "sim.png", "animation.html", "report.html", "programs"):
         assert name in info["outputs"]["plan"]
-    assert info["outputs"]["programs"] and info["plan_state"] == "done"
+    assert info["outputs"]["programs"] and info["plan_cell"] == "cell file"
+    assert info["plan_state"] == "cancelled" and info["plan_error"] is None  # the latest plan job
+    assert json.loads((runs / rid / "plan" / "report.json").read_text())["cell"] == "studio-cell"
     page = client.get(f"/api/runs/{rid}/files/plan/animation.html")
     assert page.status_code == 200 and page.headers["content-security-policy"].startswith("sandbox")
     assert Path(runs / rid / "plan" / "report.json").is_file()
+    _check_bag_download(client, runs / rid, tmp_path)
+    # the other plan folders download the same way; a run without a plan has none
+    r = client.get(f"/api/runs/{rid}/zip/trajectories")
+    names = zipfile.ZipFile(io.BytesIO(r.content)).namelist()
+    assert {"trajectories/left.csv", "trajectories/right.csv"} <= set(names)
+    assert all(n.startswith("trajectories/") for n in names)
+    other = b["run"]["id"]
+    r = client.get(f"/api/runs/{other}/zip/rosbag2_plan")
+    assert r.status_code == 404 and "plan it first" in r.json()["error"]
+    for bad in ("%2E%2E", "..%2Fart", "art", "rosbag2_plan%2F..", ".cache", "plan"):
+        assert client.get(f"/api/runs/{rid}/zip/{bad}").status_code == 404, bad
+
+
+def _check_bag_download(client, run_dir: Path, tmp_path: Path) -> None:
+    """The bag downloads on its own as a zip that unzips to a rosbag2 folder, which rosbags'
+    AnyReader reads back with the plan's own messages (what ``ros2 bag play`` would replay)."""
+    from rosbags.highlevel import AnyReader
+
+    r = client.get(f"/api/runs/{run_dir.name}/zip/rosbag2_plan")
+    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    assert f'filename="{run_dir.name}-rosbag2_plan.zip"' in r.headers["content-disposition"]
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    names = z.namelist()
+    assert "rosbag2_plan/metadata.yaml" in names and all(n.startswith("rosbag2_plan/") for n in names)
+    z.extractall(tmp_path / "unzipped")
+    bag = tmp_path / "unzipped" / "rosbag2_plan"
+    original = run_dir / "plan" / "rosbag2_plan"
+    assert sorted(p.name for p in bag.iterdir()) == sorted(p.name for p in original.iterdir())
+
+    def read(folder: Path) -> dict[str, list]:
+        out: dict[str, list] = {}
+        with AnyReader([folder]) as reader:
+            for conn, stamp, raw in reader.messages():
+                msg = reader.deserialize(raw, conn.msgtype)
+                if conn.msgtype == "trajectory_msgs/msg/JointTrajectory":
+                    out.setdefault(conn.topic, []).append(
+                        (stamp, list(msg.joint_names), [list(p.positions) for p in msg.points]))
+                else:
+                    out.setdefault(conn.topic, []).append((stamp, conn.msgtype))
+        return out
+
+    got = read(bag)
+    trajectories = {t: m for t, m in got.items() if m and len(m[0]) == 3}
+    assert len(trajectories) == 2  # one joint trajectory topic per arm of the dual-UR5e cell
+    assert all(len(p) > 0 for msgs in trajectories.values() for _, _, p in msgs)
+    assert got == read(original)
 
 
 def test_reach_of_a_preset_before_planning(tmp_path):

@@ -9,7 +9,6 @@ from __future__ import annotations
 import base64
 import io
 import json
-import socket
 import threading
 import time
 from pathlib import Path
@@ -36,15 +35,15 @@ def browser():
 def server(tmp_path_factory):
     import uvicorn
 
+    from tspbot.gui import listen
     from tspbot.gui.server import Settings, create_app
 
     runs = tmp_path_factory.mktemp("runs")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    sock = listen("127.0.0.1", 0)  # the port is the server's from here on: no race for it
+    port = sock.getsockname()[1]
     app = create_app(Settings(runs, max_upload_bytes=MAX_UPLOAD, max_pixels=MAX_PIXELS))
-    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    t = threading.Thread(target=srv.run, daemon=True)
+    srv = uvicorn.Server(uvicorn.Config(app, log_level="warning"))
+    t = threading.Thread(target=srv.run, kwargs={"sockets": [sock]}, daemon=True)
     t.start()
     deadline = time.time() + 20
     while not srv.started and time.time() < deadline:
@@ -53,6 +52,7 @@ def server(tmp_path_factory):
     yield f"http://127.0.0.1:{port}", runs
     srv.should_exit = True
     t.join(10)
+    sock.close()
 
 
 @pytest.fixture
@@ -84,21 +84,24 @@ def drop(page, data: bytes, name: str, mime: str) -> None:
 def test_drop_draw_and_download_the_svg(page, server, tmp_path):
     import vpype
 
-    t0 = time.perf_counter()
     drop(page, SAMPLE.read_bytes(), SAMPLE.name, "image/jpeg")
     page.wait_for_selector("#image-info:has-text('576 × 448 px')")
     page.fill("#points", "2000")
+    page.fill("#canvas", "120x100mm")  # a smaller page than the default: less to write
     page.click("#run")
     page.wait_for_selector("#stages figure[data-stage='channels'] img:not([hidden])",
                            timeout=60_000)
     page.wait_for_selector("#preview:not([hidden])", timeout=120_000)
-    first_preview = time.perf_counter() - t0
     assert page.locator("#bar").evaluate("e => parseFloat(e.style.width)") > 0
     page.wait_for_selector("#stage-line:text-is('done')", timeout=120_000)
-    for stage in ("channels", "stipples", "tours", "preview"):
-        img = page.locator(f"#stages figure[data-stage='{stage}'] img")
-        assert img.evaluate("e => e.complete && e.naturalWidth > 0"), stage
+    # every stage's picture has loaded (the finished run's own pictures replace the live ones)
+    page.wait_for_function("""() => [...document.querySelectorAll('#stages figure img')]
+        .every((e) => !e.hidden && e.complete && e.naturalWidth > 0)""", timeout=60_000)
     assert page.locator("#run-error").text_content() == ""
+    # the robot step shows the preset cell's reach and largest canvas before any plan
+    page.wait_for_function("() => { const e = document.querySelector('#reach');"
+                           " return !e.hidden && e.complete && e.naturalWidth > 100; }",
+                           timeout=120_000)
     with page.expect_download() as dl:
         page.click("#downloads a[data-file='art.svg']")
     svg = tmp_path / "art.svg"
@@ -107,10 +110,9 @@ def test_drop_draw_and_download_the_svg(page, server, tmp_path):
     assert len(doc.layers) == 4
     assert all(len(layer) > 0 for layer in doc.layers.values())
     w, h = doc.page_size
-    assert abs(w / 96 * 25.4 - 315) < 0.5 and abs(h / 96 * 25.4 - 245) < 1.0  # mm
-    n = json.loads(next(server[1].glob("*/art/report.json")).read_text())["totals"]["points"]
-    assert 1900 <= n <= 2100
-    print(f"\ndrop -> first preview of the drawing at 2,000 points: {first_preview:.1f} s")
+    assert abs(w / 96 * 25.4 - 120) < 0.5 and abs(h / 96 * 25.4 - 100) < 0.5  # mm, as asked
+    report = server[1] / page.evaluate("state.run.id") / "art" / "report.json"
+    assert 1900 <= json.loads(report.read_text())["totals"]["points"] <= 2100
 
 
 def test_cancel_a_job(page, server):
@@ -169,3 +171,40 @@ def test_a_pen_name_with_markup_shows_as_text(page, tmp_path):
     dl.value.save_as(path)
     pens = tomllib.loads(path.read_text())["pen"]
     assert pens[0]["name"] == evil and len(pens) == 4
+
+
+def test_compare_two_runs_side_by_side(page, server):
+    """Two runs of one image, the second from the first with another d_eps, ticked in the runs
+    list: the page shows both drawings with their parameters side by side."""
+    from PIL import Image
+
+    base = server[0]
+    buf = io.BytesIO()
+    Image.open(SAMPLE).resize((96, 75)).save(buf, format="PNG")
+    token = page.request.post(f"{base}/api/images?name=pair.png", data=buf.getvalue()).json()
+
+    def run(**body):
+        res = page.request.post(f"{base}/api/runs", data=body).json()
+        page.request.get(f"{base}/api/jobs/{res['job']['id']}/events", timeout=300_000)  # once it ended
+        return res["run"]["id"]
+
+    opts = {"points": 200, "canvas": "80x62.5mm", "d_eps": 0.5}
+    first = run(image=token["image"], name="pair.png", options=opts)
+    second = run(parent=first, options={**opts, "d_eps": 0.3})
+    page.reload()
+    page.wait_for_selector("body[data-ready='1']")
+    for rid in (first, second):
+        page.check(f"#runs li[data-run='{rid}'] input")
+    page.wait_for_selector("#compare:not([hidden])")
+    sides = page.locator("#compare .side")
+    assert sides.count() == 2
+    shown = set()
+    for i in range(2):
+        side = sides.nth(i)
+        assert side.locator("h3").text_content() == "pair.png"
+        rows = dict(zip(side.locator("dt").all_text_contents(), side.locator("dd").all_text_contents()))
+        shown.add(rows["d_eps"])
+        assert rows["points"] == "200" and int(rows["stipples"]) > 0
+        side.locator("img").evaluate("e => e.decode()")  # the drawing's picture has loaded
+        assert side.locator("img").evaluate("e => e.naturalWidth") > 0
+    assert shown == {"0.5", "0.3"}

@@ -44,7 +44,8 @@ def test_resumed_plan_draws_the_rest_of_the_uninterrupted_plan():
     cell = load_cell("dual-ur5e")
     pos = position_at_length(d, 0.35 * total_length(d))
     assert pos.layer == 0 and pos.offset_mm > 0  # the cut is inside the spiral
-    rest = _resumed(d, "35%")
+    rest, canvas = _resumed(d, "35%")
+    assert canvas is None  # a stroke or share keeps the canvas the user asks for
     assert total_length(rest) == pytest.approx(total_length(drawing_from(d, pos)), rel=1e-9)
     full = plan_drawing(d, cell, simulate=False)
     resumed = plan_drawing(rest, cell, simulate=False)
@@ -65,4 +66,4 @@ def test_resume_forms_a_plan_refuses():
         _resumed(d, "12:30")
     with pytest.raises(ParameterError, match="nothing is left"):
         _resumed(d, "100%")
-    assert [len(layer.strokes) for layer in _resumed(d, "1").layers] == [1]
+    assert [len(layer.strokes) for layer in _resumed(d, "1")[0].layers] == [1]

@@ -37,11 +37,12 @@ def test_reported_figures_match_independent_measurement(closed):
     assert st_["simplified_limit_mm"] == 0.5 and st_["tour_limit_mm"] == 0.5 + 0.5
     simp = tour[r.kept_indices]
     # the stage samples the curve every 0.2 mm (simplified) / 0.1 mm (tour): a curve maximum may fall
-    # between samples (up to half a step); vertex distances go to the chords (sag < 0.02 mm)
+    # between samples (up to half a step); so may this check's, 0.02 mm apart (the distance is
+    # 1-Lipschitz along the curve); vertex distances go to the chords (sag < 0.02 mm)
     for name, poly, lim, step in (("simplified", simp, 0.5, 0.2), ("tour", tour, 1.0, 0.1)):
         dc, dv = _both_ways(r.beziers, poly, closed)
         tol = 0.02
-        assert dc.max() - step / 2 - 1e-9 <= st_[f"{name}_curve_max_mm"] <= dc.max() + 1e-9
+        assert dc.max() - step / 2 - 1e-9 <= st_[f"{name}_curve_max_mm"] <= dc.max() + 0.01 + 1e-9
         assert st_[f"{name}_vertex_max_mm"] == pytest.approx(dv.max(), abs=tol)
         assert st_[f"{name}_vertex_p99_mm"] == pytest.approx(np.percentile(dv, 99), abs=tol)
         # counts beyond the limit agree except for vertices within the tolerance of it

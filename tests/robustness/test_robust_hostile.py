@@ -235,7 +235,7 @@ def test_plan_never_replaces_the_art_folder_or_a_users_folder(tmp_path, art_dir)
     assert snapshot(user) == before and not (tmp_path / "bag").exists()
     r = invoke(["export", "rosbag", user, "-o", tmp_path / "bag", "--goals", tmp_path / "goals"])
     assert r.exit_code == 0, r.output
-    assert (tmp_path / "bag" / "metadata.yaml").is_file() and (tmp_path / "goals" / "right.json").is_file()
+    assert (tmp_path / "bag" / "metadata.yaml").is_file() and (tmp_path / "goals" / "right.json.gz").is_file()
 
 
 def test_plan_dot_in_a_busy_folder(tmp_path, art_dir, monkeypatch):

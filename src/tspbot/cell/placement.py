@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -24,6 +24,7 @@ from tspbot.cell.reach import ReachMap, Rect, canvas_poses, get_robot, reachable
 from tspbot.drawing import Drawing, Pen, Stroke
 from tspbot.errors import ParameterError, ReachabilityError
 from tspbot.geometry import inv_pose
+from tspbot.path.split import pen_run_pieces
 
 __all__ = ["ArmWork", "PenWork", "PlacedStroke", "Placement", "drawing_to_canvas", "place", "sample_stroke"]
 
@@ -49,6 +50,9 @@ class PlacedStroke:
         borders or arm hand-overs, consecutive pieces share their end point exactly).
     piece : int
         Piece number within the source stroke.
+    run : int
+        Pen run of the layer this stroke belongs to (0 without a pen length limit): a pen that runs
+        dry after ``max_length_m`` draws one run each (:func:`tspbot.path.split.pen_runs`).
     """
 
     poses: np.ndarray
@@ -57,6 +61,7 @@ class PlacedStroke:
     layer: int
     stroke: int
     piece: int = 0
+    run: int = 0
 
     def lifted(self, height_mm: float) -> np.ndarray:
         """The poses moved ``height_mm`` off the canvas along its normal (against tool z), (N, 4, 4)."""
@@ -81,6 +86,11 @@ class PenWork:
         tool pose at the dock has tool z = -dock z. Heights of the pick stages: ``Cell.dock_geometry``.
     strokes : list of PlacedStroke
         In drawing order, grouped by region (all of region 0 first, ...).
+    spares : list of (PenDock, ndarray (4, 4))
+        The arm's further docks with the same pen (spare pens), with their poses in the arm's base frame.
+    max_length_m : float or None
+        Metres of line one pen draws before it runs dry (the strokes' ``run`` says where a fresh one
+        starts); None: no limit.
     """
 
     pen: Pen
@@ -88,6 +98,8 @@ class PenWork:
     dock: PenDock | None
     dock_pose: np.ndarray | None
     strokes: list[PlacedStroke] = field(default_factory=list)
+    spares: list[tuple[PenDock, np.ndarray]] = field(default_factory=list)
+    max_length_m: float | None = None
 
     @property
     def n_poses(self) -> int:
@@ -323,7 +335,8 @@ def _too_big(cell: Cell, mode: str, best: Rect, aspect_best: Rect | None, what: 
 def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | None = None,
           mode: str = "shared", step_mm: float = 1.0, margin_mm: float | None = None,
           resolution_m: float = 0.01, reach: ReachMap | None = None,
-          standoffs_m: Sequence[float] | None = None) -> Placement:
+          standoffs_m: Sequence[float] | None = None,
+          pen_lengths_m: Mapping[str, float] | None = None) -> Placement:
     """Scale and place a drawing on the cell's canvas and map its strokes to pen-tip poses.
 
     Parameters
@@ -356,6 +369,10 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
         A precomputed map (static cells: :func:`reachability_map` of the cell).
     standoffs_m : sequence of float, optional
         Mobile wall cells: base distances from the wall to try (see :func:`plan_regions`).
+    pen_lengths_m : mapping of str to float, optional
+        Metres of line a pen draws before it runs dry, by pen name: each such layer is cut into runs
+        of at most that length on the canvas, at the least visible joints
+        (:func:`tspbot.path.split.pen_run_pieces`); the planner takes a fresh pen between runs.
 
     Returns
     -------
@@ -458,14 +475,25 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
                 stats["pens_duplicated"].append({"pen": pen.name, "arm": arm})
                 dock = None
             dpose = None if dock is None else inv_pose(works[arm].base) @ dock.pose
-            pen_of[key] = PenWork(pen, li, dock, dpose)
+            spares = [] if dock is None else [
+                (d, inv_pose(works[arm].base) @ d.pose) for d in cell.docks
+                if d is not dock and d.arm == dock.arm and d.pen == dock.pen]
+            pen_of[key] = PenWork(pen, li, dock, dpose, spares=spares,
+                                  max_length_m=limits.get(pen.name))
             works[arm].pens.append(pen_of[key])
         return pen_of[key]
 
     mirror = cell.canvas.mirror_axis
+    limits = _pen_limits(drawing, pen_lengths_m)
+    # (source stroke, pen run, stroke) per layer: a layer whose pen runs dry is cut into runs first
+    items = [[(si, 0, st) for si, st in enumerate(layer.strokes)] if layer.pen.name not in limits else
+             [(si, r, st) for r, run in enumerate(pen_run_pieces(layer.strokes,
+                                                                 limits[layer.pen.name] * 1e3 / scale))
+              for si, _off, st in run]
+             for layer in drawing.layers]
     all_polys = [[drawing_to_canvas(sample_stroke(s, step_mm / scale if scale > 0 else step_mm), off,
                                     scale, (dw, dh), mirror)
-                  for s in layer.strokes] for layer in drawing.layers]
+                  for _si, _r, s in layer_items] for layer_items in items]
     if mode == "concurrent":
         # the arm whose base lies further to the canvas's left (canvas x) takes the left side
         cx = {r.name: float(np.dot(r.base[:3, 3] - cell.canvas.pose[:3, 3], cell.canvas.pose[:3, 0]))
@@ -478,7 +506,8 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
         home = dock.arm if dock is not None and dock.arm in names else names[li % len(names)]
         polys = all_polys[li]
         pieces = clip_strokes_to_regions(polys, regions)
-        for si, plist in enumerate(pieces):
+        for ii, plist in enumerate(pieces):
+            si, pen_run = items[li][ii][:2]
             for k, (reg, pts) in enumerate(plist):
                 if mode == "split" and len(names) > 1 and not mobile:
                     assigned = _split_between_arms(pts, home, names, works, robots, stats,
@@ -498,7 +527,7 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
                 for arm, q in assigned:
                     poses = canvas_poses(works[arm].canvas_in_base[reg], q)
                     penwork(arm, li, layer.pen).strokes.append(
-                        PlacedStroke(poses, q, reg, li, si, k))
+                        PlacedStroke(poses, q, reg, li, si, k, pen_run))
                     stats["pieces"] += 1
     if mode == "concurrent":
         for arm_i, arm in enumerate(sides):
@@ -540,6 +569,22 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
 
 
 MODES = ("shared", "split", "concurrent")
+
+
+def _pen_limits(drawing: Drawing, pen_lengths_m: Mapping[str, float] | None) -> dict[str, float]:
+    if not pen_lengths_m:
+        return {}
+    names = {layer.pen.name for layer in drawing.layers}
+    unknown = sorted(set(pen_lengths_m) - names)
+    if unknown:
+        raise ParameterError(f"pen length given for {', '.join(map(repr, unknown))}, which the drawing "
+                             f"does not use (its pens: {', '.join(sorted(names))})")
+    out = {}
+    for name, v in pen_lengths_m.items():
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            raise ParameterError(f"pen {name!r}: the pen length must be a positive number of metres, got {v!r}")
+        out[name] = float(v)
+    return out
 
 
 def _balanced_split(polys: list[np.ndarray]) -> float:

@@ -14,7 +14,7 @@ through between two samples.
 Public API
 ----------
 collision_model(cell, robots=None) -> CollisionModel
-check_plan(plan, cell, robots, *, model=None, dt=0.02, margin_mm=None) -> CollisionReport
+check_plan(plan, cell, robots, *, model=None, dt=0.01, margin_mm=None) -> CollisionReport (streamed)
 clearance(model, robot, arm, q, ...) -> ndarray: self + environment distance per configuration
 capsule_points(robot, bodies, q, base) -> (T, L, 2, 3) capsule end points in the world
 """

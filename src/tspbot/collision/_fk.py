@@ -9,11 +9,26 @@ _CHUNK = 2048  # samples per parallel task: the frame buffers are allocated once
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _mul_rot(A, Bm, axis, q, out):
-    """out = A @ Bm @ Rot(axis, q) for (4, 4) rigid transforms, written out (no temporaries)."""
-    x, y, z = axis[0], axis[1], axis[2]
+def _mul_rot(F, k, pre, axes, q):
+    """F[k + 1] = F[k] @ pre[k] @ Rot(axes[k], q) for (4, 4) rigid transforms, written out (indices,
+    not views: a view costs reference counting in the innermost loop)."""
+    x, y, z = axes[k, 0], axes[k, 1], axes[k, 2]
     c, s = np.cos(q), np.sin(q)
     C = 1.0 - c
+    if x == 0.0 and y == 0.0 and z == 1.0:
+        # the usual URDF axis: the general formula below with x = y = 0, z = 1, term for term (the
+        # dropped terms are exact zeros), at a third of the cost
+        r22 = c + C
+        for r in range(3):
+            m0 = F[k, r, 0] * pre[k, 0, 0] + F[k, r, 1] * pre[k, 1, 0] + F[k, r, 2] * pre[k, 2, 0]
+            m1 = F[k, r, 0] * pre[k, 0, 1] + F[k, r, 1] * pre[k, 1, 1] + F[k, r, 2] * pre[k, 2, 1]
+            m2 = F[k, r, 0] * pre[k, 0, 2] + F[k, r, 1] * pre[k, 1, 2] + F[k, r, 2] * pre[k, 2, 2]
+            F[k + 1, r, 0] = m0 * c + m1 * s
+            F[k + 1, r, 1] = m0 * -s + m1 * c
+            F[k + 1, r, 2] = m2 * r22
+            F[k + 1, r, 3] = (F[k, r, 0] * pre[k, 0, 3] + F[k, r, 1] * pre[k, 1, 3]
+                              + F[k, r, 2] * pre[k, 2, 3] + F[k, r, 3])
+        return
     r00 = c + x * x * C
     r01 = x * y * C - z * s
     r02 = x * z * C + y * s
@@ -24,14 +39,47 @@ def _mul_rot(A, Bm, axis, q, out):
     r21 = z * y * C + x * s
     r22 = c + z * z * C
     for r in range(3):
-        m0 = A[r, 0] * Bm[0, 0] + A[r, 1] * Bm[1, 0] + A[r, 2] * Bm[2, 0]
-        m1 = A[r, 0] * Bm[0, 1] + A[r, 1] * Bm[1, 1] + A[r, 2] * Bm[2, 1]
-        m2 = A[r, 0] * Bm[0, 2] + A[r, 1] * Bm[1, 2] + A[r, 2] * Bm[2, 2]
-        m3 = A[r, 0] * Bm[0, 3] + A[r, 1] * Bm[1, 3] + A[r, 2] * Bm[2, 3] + A[r, 3]
-        out[r, 0] = m0 * r00 + m1 * r10 + m2 * r20
-        out[r, 1] = m0 * r01 + m1 * r11 + m2 * r21
-        out[r, 2] = m0 * r02 + m1 * r12 + m2 * r22
-        out[r, 3] = m3
+        m0 = F[k, r, 0] * pre[k, 0, 0] + F[k, r, 1] * pre[k, 1, 0] + F[k, r, 2] * pre[k, 2, 0]
+        m1 = F[k, r, 0] * pre[k, 0, 1] + F[k, r, 1] * pre[k, 1, 1] + F[k, r, 2] * pre[k, 2, 1]
+        m2 = F[k, r, 0] * pre[k, 0, 2] + F[k, r, 1] * pre[k, 1, 2] + F[k, r, 2] * pre[k, 2, 2]
+        m3 = (F[k, r, 0] * pre[k, 0, 3] + F[k, r, 1] * pre[k, 1, 3] + F[k, r, 2] * pre[k, 2, 3]
+              + F[k, r, 3])
+        F[k + 1, r, 0] = m0 * r00 + m1 * r10 + m2 * r20
+        F[k + 1, r, 1] = m0 * r01 + m1 * r11 + m2 * r21
+        F[k + 1, r, 2] = m0 * r02 + m1 * r12 + m2 * r22
+        F[k + 1, r, 3] = m3
+
+
+@numba.njit(cache=True, nogil=True)
+def fk_sample(q, t, dof, pre, axes, tip, base, b, frames, local, nl, F, out, i, u):
+    """World end points ``out[i, u, :nl]`` of the first ``nl`` capsules at joints ``q[t, :dof]`` on
+    base pose ``base[b]``; ``F (>= dof + 2, 4, 4)`` is scratch for the link frames. The other
+    arguments are those of :func:`capsule_points`."""
+    for r in range(4):
+        for c in range(4):
+            F[0, r, c] = base[b, r, c]
+    for k in range(dof):
+        _mul_rot(F, k, pre, axes, q[t, k])
+    for r in range(3):
+        for c in range(4):
+            F[dof + 1, r, c] = (
+                F[dof, r, 0] * tip[0, c]
+                + F[dof, r, 1] * tip[1, c]
+                + F[dof, r, 2] * tip[2, c]
+                + (F[dof, r, 3] if c == 3 else 0.0)
+            )
+    for li in range(nl):
+        f = frames[li]
+        if f < 0:
+            f = dof + 1
+        for e in range(2):
+            for r in range(3):
+                out[i, u, li, e, r] = (
+                    F[f, r, 0] * local[li, e, 0]
+                    + F[f, r, 1] * local[li, e, 1]
+                    + F[f, r, 2] * local[li, e, 2]
+                    + F[f, r, 3]
+                )
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -53,39 +101,31 @@ def capsule_points(q, pre, axes, tip, base, base_idx, frames, local):
     """
     n, dof = q.shape
     nl = frames.shape[0]
-    out = np.empty((n, nl, 2, 3))
+    out = np.empty((1, n, nl, 2, 3))
     n_chunks = (n + _CHUNK - 1) // _CHUNK
     for ch in numba.prange(n_chunks):
         F = np.zeros((dof + 2, 4, 4))
         for i in range(ch * _CHUNK, min(n, (ch + 1) * _CHUNK)):
-            B = base[base_idx[i]]
-            for r in range(4):
-                for c in range(4):
-                    F[0, r, c] = B[r, c]
-            for k in range(dof):
-                _mul_rot(F[k], pre[k], axes[k], q[i, k], F[k + 1])
-            P = F[dof]
+            fk_sample(q, i, dof, pre, axes, tip, base, base_idx[i], frames, local, nl, F, out, 0, i)
+    return out[0]
+
+
+@numba.njit(cache=True, nogil=True)
+def bound_sample(P, i, u0, u1, q, t0, t1, radius, n_joints, lever_max, cushion, nl, out, v):
+    """:func:`motion_bound` of one step, from end points ``P[i, u0]`` and joints ``q[t0]`` at this
+    sample to ``P[i, u1]``, ``q[t1]`` at the next; writes ``out[i, v, :nl]``."""
+    for li in range(nl):
+        turn = 0.0
+        for j in range(n_joints[li]):
+            turn += abs(q[t1, j] - q[t0, j])
+        d_max = 0.0
+        for e in range(2):
+            acc = 0.0
             for r in range(3):
-                for c in range(4):
-                    F[dof + 1, r, c] = (
-                        P[r, 0] * tip[0, c]
-                        + P[r, 1] * tip[1, c]
-                        + P[r, 2] * tip[2, c]
-                        + (P[r, 3] if c == 3 else 0.0)
-                    )
-            for li in range(nl):
-                f = frames[li]
-                if f < 0:
-                    f = dof + 1
-                for e in range(2):
-                    for r in range(3):
-                        out[i, li, e, r] = (
-                            F[f, r, 0] * local[li, e, 0]
-                            + F[f, r, 1] * local[li, e, 1]
-                            + F[f, r, 2] * local[li, e, 2]
-                            + F[f, r, 3]
-                        )
-    return out
+                dd = P[i, u1, li, e, r] - P[i, u0, li, e, r]
+                acc += dd * dd
+            d_max = max(d_max, np.sqrt(acc))
+        out[i, v, li] = d_max + radius[li] * turn + lever_max[li] * turn * turn / 8.0 + cushion[li]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -105,55 +145,15 @@ def motion_bound(points, q, radius, n_joints, lever_max, cushion):
     points : (T, L, 2, 3) capsule end points (m); q : (T, dof) joints (rad); radius : (L,) m;
     n_joints : (L,) int, joints that move each capsule; lever_max : (L,) m; cushion : (L,) m.
     """
-    n, dof = q.shape
+    n = q.shape[0]
     nl = radius.shape[0]
-    out = np.zeros((n, nl))
+    out = np.zeros((1, n, nl))
+    P = points.reshape((1,) + points.shape)
     for i in range(n - 1):
-        for li in range(nl):
-            turn = 0.0
-            for j in range(n_joints[li]):
-                turn += abs(q[i + 1, j] - q[i, j])
-            d_max = 0.0
-            for e in range(2):
-                acc = 0.0
-                for r in range(3):
-                    dd = points[i + 1, li, e, r] - points[i, li, e, r]
-                    acc += dd * dd
-                d_max = max(d_max, np.sqrt(acc))
-            out[i, li] = d_max + radius[li] * turn + lever_max[li] * turn * turn / 8.0 + cushion[li]
+        bound_sample(P, 0, i, i + 1, q, i, i + 1, radius, n_joints, lever_max, cushion, nl, out, i)
     if n > 1:
-        out[n - 1] = out[n - 2]
+        out[0, n - 1] = out[0, n - 2]
     elif n == 1:
         for li in range(nl):
-            out[0, li] = cushion[li]
-    return out
-
-
-@numba.njit(cache=True, nogil=True, parallel=True)
-def chunk_aabb(points, radius, inflation, chunk):
-    """Per chunk of ``chunk`` samples and per capsule, the box around it: (nc, L, 2, 3) (lo, hi).
-
-    Samples where a capsule is switched off (inflation below -1) are left out (an empty box is
-    +inf / -inf).
-    """
-    n, nl = points.shape[0], points.shape[1]
-    nc = (n + chunk - 1) // chunk
-    out = np.empty((nc, nl, 2, 3))
-    for c in numba.prange(nc):
-        for li in range(nl):
-            for r in range(3):
-                out[c, li, 0, r] = np.inf
-                out[c, li, 1, r] = -np.inf
-            for i in range(c * chunk, min(n, (c + 1) * chunk)):
-                f = inflation[i, li]
-                if f < -1.0:
-                    continue
-                g = radius[li] + max(f, 0.0)
-                for e in range(2):
-                    for r in range(3):
-                        v = points[i, li, e, r]
-                        if v - g < out[c, li, 0, r]:
-                            out[c, li, 0, r] = v - g
-                        if v + g > out[c, li, 1, r]:
-                            out[c, li, 1, r] = v + g
-    return out
+            out[0, 0, li] = cushion[li]
+    return out[0]

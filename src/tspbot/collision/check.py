@@ -1,12 +1,19 @@
 """The collision gate: minimum distances along whole timelines, with a bound between samples.
 
-:func:`arm_timeline` turns one arm's joint samples into capsule end points in the world plus, per
-sample and capsule, an inflation that covers everything the body can do until the next sample (the
-joint steps times each joint's lever arm, the base's motion, and the spline's bulge between samples).
-:func:`check_plan` runs three pair classes over a :class:`~tspbot.motion.MotionPlan` on one shared time
-grid — ``self`` (non-adjacent links and tool of one arm), ``environment`` (every body against the table,
-walls, floor, docks, dock pens and the mobile base) and ``arm-arm`` — and reports, per class, the
-minimum distance with where it occurs; anything below the cell's safety margin is a violation.
+:func:`arm_samples` samples one arm's trajectory on the gate's grid (joints, base pose, gripper state,
+tool-change dock); per sample and capsule an inflation covers everything the body can do until the next
+sample (the joint steps times each joint's lever arm, the base's motion, and the spline's bulge between
+samples). :func:`check_plan` runs three pair classes over a :class:`~tspbot.motion.MotionPlan` on one
+shared time grid — ``self`` (non-adjacent links and tool of one arm), ``environment`` (every body
+against the table, walls, floor, docks, dock pens and the mobile base) and ``arm-arm`` — and reports,
+per class, the minimum distance with where it occurs; anything below the cell's safety margin is a
+violation.
+
+The check streams (``_stream``): capsules, bounds and distances are computed block by block from the
+joint samples, never as whole-timeline arrays. :func:`arm_timeline` / :func:`plan_timelines` still build
+those arrays for callers that need them (swept volumes of the concurrent scheduler), and
+:func:`check_timelines` checks them with the same kernels; :func:`check_timelines_ref` is the plain
+reference both are tested against.
 
 What it does not model: meshes (capsules and boxes are conservative hulls of the vendors' published
 dimensions, see ``tspbot/data/robots/collision.toml``), cables and hoses, the gripper's fingers in
@@ -21,21 +28,27 @@ from typing import Any
 
 import numpy as np
 
-from . import _fk, _kernels
+from . import _fk, _kernels, _stream
 from .geometry import CLOSED, OPEN, ArmBodies, CollisionModel
 
 __all__ = [
+    "PAIR_CLASSES",
+    "ArmSamples",
     "ArmTimeline",
     "CollisionReport",
+    "arm_samples",
     "arm_timeline",
     "chain_arrays",
     "check_plan",
+    "check_samples",
+    "check_timelines",
+    "check_timelines_ref",
     "clearance",
-    "PAIR_CLASSES",
+    "plan_timelines",
 ]
 
 PAIR_CLASSES = ("self", "environment", "arm-arm")
-_OFF = -1e9  # inflation that switches a capsule off (its distance becomes huge)
+_OFF = _stream.OFF  # inflation that switches a capsule off (its distance becomes huge)
 DEFAULT_DT = 0.01
 
 
@@ -179,6 +192,102 @@ def _switch_off(bodies: ArmBodies, infl: np.ndarray, fingers: np.ndarray, pen: n
             infl[gone, li] = _OFF
 
 
+@dataclass
+class ArmSamples:
+    """One arm's joint samples on the check's grid, before any kinematics: what the streamed check
+    (:func:`check_samples`) reads.
+
+    Attributes
+    ----------
+    q : ndarray (T, dof)
+        Joints (rad).
+    bases : ndarray (B, 4, 4)
+        Base poses in the world; ``base_idx (T,)`` picks one per sample.
+    fingers : ndarray (T,) int8
+        Gripper state (``OPEN`` / ``CLOSED``); ``pen (T,)`` bool: a pen is held.
+    context : ndarray (T,) int
+        Dock of the tool change at each sample (its holder and pen may touch the tool), else -1.
+    cushion : ndarray (L,)
+        Per capsule, the spline's own curve between samples (m), added to the motion bound.
+    riding : bool
+        Whether a box rides with the arm (a mobile base): its pairs need the end points in the arm's
+        own base frame.
+    """
+
+    q: np.ndarray
+    bases: np.ndarray
+    base_idx: np.ndarray
+    fingers: np.ndarray
+    pen: np.ndarray
+    context: np.ndarray
+    cushion: np.ndarray
+    riding: bool
+
+
+def arm_samples(
+    traj: Any,
+    robot: Any,
+    bodies: ArmBodies,
+    model: CollisionModel,
+    cell_docks: list[Any],
+    t: np.ndarray,
+    *,
+    gripper: str,
+    base_world: np.ndarray,
+) -> ArmSamples:
+    """Joints, base pose, gripper state and tool-change dock of one arm at times ``t``."""
+    dt = float(t[1] - t[0]) if len(t) > 1 else DEFAULT_DT
+    T_end = traj.duration
+    t_first = float(traj.t[0]) if len(traj.t) else 0.0
+    tt = np.clip(t, t_first, T_end)  # before its first sample / after its last an arm holds still
+    q = _hermite(traj, tt)
+    # base pose per sample (the trajectory's per-region world poses, else the cell's): the region's,
+    # blended between regions during a base move (one pose per moving sample, after the regions')
+    bp = np.asarray(traj.base_poses if traj.base_poses is not None else base_world[None], float)
+    segs = traj.segments
+    seg_idx = traj._segment_at(tt) if segs else np.zeros(len(t), np.int64)
+    seg_region = np.array([s.region for s in segs] or [0], np.int64)
+    region = seg_region[seg_idx]
+    idx = np.minimum(region, len(bp) - 1).astype(np.int64)
+    frac = np.zeros(len(t))
+    nxt = region.copy()
+    for k, s in enumerate(segs):
+        if s.kind == "base_move" and s.t1 > s.t0:
+            later = [x.region for x in segs[k + 1 :] if x.region != s.region]
+            if later:
+                m = np.flatnonzero(seg_idx == k)
+                nxt[m] = later[0]
+                frac[m] = np.clip((tt[m] - s.t0) / (s.t1 - s.t0), 0.0, 1.0)
+    moving = frac > 0
+    bases = bp
+    if moving.any():
+        blend = bp[idx[moving]].copy()
+        B1 = bp[np.minimum(nxt[moving], len(bp) - 1)]
+        blend[:, :3, 3] = (1 - frac[moving, None]) * blend[:, :3, 3] + frac[moving, None] * B1[:, :3, 3]
+        bases = np.concatenate([bp, blend])
+        idx[moving] = len(bp) + np.arange(int(moving.sum()))
+    # the plan keeps |q''| within accel_scale * amax (the validator checks it, 5 % tolerance): between
+    # grid samples its curve strays from the chord by at most |q''| dt^2 / 8 per joint
+    amax = np.asarray(robot.amax, float) * float(getattr(traj, "accel_scale", 1.0)) * 1.05
+    cushion = (amax[:, None] * bodies.lever).sum(axis=0) * dt * dt / 8.0
+    fingers, pen = _states(traj, tt, gripper)
+    # tool changes: which dock (the one of the segment's pen, of this arm)
+    docks = getattr(traj, "docks", {}) or {}
+    seg_ctx = np.full(max(len(segs), 1), -1, np.int64)
+    ctx = -1
+    for k, s in enumerate(segs):
+        if s.kind == "toolchange" and getattr(s, "dock", -1) >= 0:
+            ctx = s.dock  # the planner says which dock (a spare pen's, say)
+        elif s.kind == "toolchange" and s.layer is not None:
+            ctx = docks.get(s.layer, _dock_index(cell_docks, traj.arm, s.layer))
+        elif s.kind != "wait":  # a wait inside a tool change stays where it is, gripper and all
+            ctx = -1
+        seg_ctx[k] = ctx
+    riding = any(b.kind == "mobile_base" and b.arm == bodies.arm for b in model.boxes)
+    return ArmSamples(q, np.ascontiguousarray(bases), idx, fingers, pen, seg_ctx[seg_idx], cushion,
+                    riding)
+
+
 def arm_timeline(
     traj: Any,
     robot: Any,
@@ -191,56 +300,13 @@ def arm_timeline(
     base_world: np.ndarray,
 ) -> ArmTimeline:
     """Sample one :class:`~tspbot.motion.ArmTrajectory` at times ``t`` and build its capsule timeline."""
-    dt = float(t[1] - t[0]) if len(t) > 1 else DEFAULT_DT
-    T_end = traj.duration
-    t_first = float(traj.t[0]) if len(traj.t) else 0.0
-    tt = np.clip(t, t_first, T_end)  # before its first sample / after its last an arm holds still
-    q = _hermite(traj, tt)
-    # base pose per sample (the trajectory's per-region world poses, else the cell's): the region's,
-    # blended between regions during a base move
-    bp = np.asarray(traj.base_poses if traj.base_poses is not None else base_world[None], float)
-    segs = traj.segments
-    seg_idx = traj._segment_at(tt) if segs else np.zeros(len(t), np.int64)
-    seg_region = np.array([s.region for s in segs] or [0], np.int64)
-    region = seg_region[seg_idx]
-    bases = bp[np.minimum(region, len(bp) - 1)].copy()
-    frac = np.zeros(len(t))
-    nxt = region.copy()
-    for k, s in enumerate(segs):
-        if s.kind == "base_move" and s.t1 > s.t0:
-            later = [x.region for x in segs[k + 1 :] if x.region != s.region]
-            if later:
-                m = np.flatnonzero(seg_idx == k)
-                nxt[m] = later[0]
-                frac[m] = np.clip((tt[m] - s.t0) / (s.t1 - s.t0), 0.0, 1.0)
-    moving = frac > 0
-    if moving.any():
-        B1 = bp[np.minimum(nxt[moving], len(bp) - 1)]
-        bases[moving, :3, 3] = (1 - frac[moving, None]) * bases[moving, :3, 3] + frac[
-            moving, None
-        ] * B1[:, :3, 3]
-    pts = capsule_points(robot, bodies, q, bases, np.arange(len(t)))
-    local_pts = None
-    if any(b.kind == "mobile_base" and b.arm == bodies.arm for b in model.boxes):
-        local_pts = capsule_points(robot, bodies, q, np.eye(4))
-    # the plan keeps |q''| within accel_scale * amax (the validator checks it, 5 % tolerance): between
-    # grid samples its curve strays from the chord by at most |q''| dt^2 / 8 per joint
-    amax = np.asarray(robot.amax, float) * float(getattr(traj, "accel_scale", 1.0)) * 1.05
-    cushion = (amax[:, None] * bodies.lever).sum(axis=0) * dt * dt / 8.0
-    infl = motion_bound(bodies, pts, q, cushion)
-    _switch_off(bodies, infl, *_states(traj, tt, gripper))
-    # tool changes: which dock (the one of the segment's pen, of this arm)
-    docks = getattr(traj, "docks", {}) or {}
-    seg_ctx = np.full(max(len(segs), 1), -1, np.int64)
-    ctx = -1
-    for k, s in enumerate(segs):
-        if s.kind == "toolchange" and s.layer is not None:
-            ctx = docks.get(s.layer, _dock_index(cell_docks, traj.arm, s.layer))
-        elif s.kind != "wait":  # a wait inside a tool change stays where it is, gripper and all
-            ctx = -1
-        seg_ctx[k] = ctx
-    context = seg_ctx[seg_idx]
-    return ArmTimeline(traj.arm, bodies, t, pts, infl, context, local_pts)
+    s = arm_samples(traj, robot, bodies, model, cell_docks, t, gripper=gripper,
+                     base_world=base_world)
+    pts = capsule_points(robot, bodies, s.q, s.bases, s.base_idx)
+    local_pts = capsule_points(robot, bodies, s.q, np.eye(4)) if s.riding else None
+    infl = motion_bound(bodies, pts, s.q, s.cushion)
+    _switch_off(bodies, infl, s.fingers, s.pen)
+    return ArmTimeline(traj.arm, bodies, t, pts, infl, s.context, local_pts)
 
 
 def _dock_index(docks: list[Any], arm: str, pen: str) -> int:
@@ -260,7 +326,7 @@ def motion_bound(
     )
     cush = np.zeros(len(bodies.capsules)) if cushion is None else np.asarray(cushion, float)
     return _fk.motion_bound(
-        pts,
+        np.ascontiguousarray(pts, dtype=float),
         np.ascontiguousarray(q, dtype=float),
         bodies.radius,
         n_j,
@@ -308,97 +374,6 @@ def env_pairs(
     return np.array(out, np.int64).reshape(-1, 2)
 
 
-_CHUNK = 8192  # samples per chunk of the environment pass
-# Pairs whose boxes are further apart than this in a chunk are not computed there: they cannot be
-# below the margin, and a class minimum above it is reported as found among the nearer pairs.
-_CULL_M = 0.10
-
-
-def _obb_aabb(C: np.ndarray, R: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    ext = np.einsum("bij,bj->bi", np.abs(R), H)
-    return C - ext, C + ext
-
-
-def _aabb_gap(lo_a, hi_a, lo_b, hi_b) -> np.ndarray:
-    g = np.maximum(0.0, np.maximum(lo_a - hi_b, lo_b - hi_a))
-    return np.sqrt((g * g).sum(axis=-1))
-
-
-def _self_min(tl: ArmTimeline) -> tuple[np.ndarray, np.ndarray]:
-    """Per sample: least distance between the arm's self pairs and the pair index (chunk-culled)."""
-    b = tl.bodies
-    n = len(tl.t)
-    d = np.full(n, np.inf)
-    k = np.zeros(n, np.int64)
-    boxes_c = _fk.chunk_aabb(tl.points, b.radius, tl.inflation, _CHUNK)
-    sp = b.self_pairs
-    for ci, c0 in enumerate(range(0, n, _CHUNK)):
-        c1 = min(n, c0 + _CHUNK)
-        lo, hi = boxes_c[ci, :, 0], boxes_c[ci, :, 1]
-        near = np.flatnonzero(_aabb_gap(lo[sp[:, 0]], hi[sp[:, 0]], lo[sp[:, 1]], hi[sp[:, 1]]) < _CULL_M)
-        if len(near) == 0:
-            continue
-        P, infl = tl.points[c0:c1], tl.inflation[c0:c1]
-        dd, kk = _kernels.pairs_min(P, b.radius, infl, P, b.radius, infl, np.ascontiguousarray(sp[near]))
-        d[c0:c1], k[c0:c1] = dd, near[kk]
-    return d, k
-
-
-def _env_min(model: CollisionModel, tl: ArmTimeline) -> tuple[np.ndarray, np.ndarray, list[Any]]:
-    """Per sample: min distance to the environment, the box index, the capsule index."""
-    n = len(tl.t)
-    world = [b for b in model.boxes if b.kind != "mobile_base"]
-    riding = [b for b in model.boxes if b.kind == "mobile_base" and b.arm == tl.arm]
-    d = np.full(n, np.inf)
-    cap = np.full(n, -1, np.int64)
-    box = np.full(n, -1, np.int64)
-    C, R, H = _box_arrays(world)
-    ra = tl.bodies.radius
-    if world:
-        # Pairs that are never allowed, and those a tool change allows (the tool with its dock): the
-        # latter are recomputed without the allowed ones only where such a sample's nearest pair is an
-        # allowed one. Chunks of samples drop the pairs whose bounding boxes are far apart there.
-        everything = env_pairs(model, tl.bodies, world)
-        allowed_any = np.array([tl.bodies.capsules[c].tool and world[b].kind in ("holder", "dock_pen")
-                                for c, b in everything], bool)
-        box_lo, box_hi = _obb_aabb(C, R, H)
-        boxes_c = _fk.chunk_aabb(tl.points, ra, tl.inflation, _CHUNK)
-        for ci, c0 in enumerate(range(0, n, _CHUNK)):
-            c1 = min(n, c0 + _CHUNK)
-            lo, hi = boxes_c[ci, :, 0], boxes_c[ci, :, 1]
-            gap = _aabb_gap(lo[everything[:, 0]], hi[everything[:, 0]], box_lo[everything[:, 1]],
-                            box_hi[everything[:, 1]])
-            near = gap < _CULL_M
-            for pairs in (everything[near & ~allowed_any], everything[near & allowed_any]):
-                if len(pairs) == 0:
-                    continue
-                dd, kk = _kernels.boxes_min(tl.points[c0:c1], ra, tl.inflation[c0:c1], C, R, H, pairs)
-                sl = slice(c0, c1)
-                better = dd < d[sl]
-                d[sl][better] = dd[better]
-                cap[sl][better] = pairs[kk[better], 0]
-                box[sl][better] = pairs[kk[better], 1]
-        ctx_box = np.array([world[b].dock for b in range(len(world))]) if world else np.zeros(0, int)
-        hit = np.flatnonzero((tl.context >= 0) & (box >= 0))
-        hit = hit[ctx_box[box[hit]] == tl.context[hit]] if len(hit) else hit
-        for ctx in np.unique(tl.context[hit]):
-            m = hit[tl.context[hit] == ctx]
-            pairs = env_pairs(model, tl.bodies, world, dock=int(ctx))
-            dd, kk = _kernels.boxes_min(np.ascontiguousarray(tl.points[m]), ra,
-                                        np.ascontiguousarray(tl.inflation[m]), C, R, H, pairs)
-            d[m], cap[m], box[m] = dd, pairs[kk, 0], pairs[kk, 1]
-    if riding and tl.local_points is not None:
-        C2, R2, H2 = _box_arrays(riding)
-        pairs = env_pairs(model, tl.bodies, riding)
-        if len(pairs):
-            dd, kk = _kernels.boxes_min(tl.local_points, ra, tl.inflation, C2, R2, H2, pairs)
-            better = dd < d
-            d[better] = dd[better]
-            cap[better] = pairs[kk[better], 0]
-            box[better] = pairs[kk[better], 1] + len(world)
-    return d, np.stack([cap, box], 1), world + riding
-
-
 def _runs(bad: np.ndarray) -> list[np.ndarray]:
     idx = np.flatnonzero(bad)
     if len(idx) == 0:
@@ -406,23 +381,91 @@ def _runs(bad: np.ndarray) -> list[np.ndarray]:
     return np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
 
 
-def check_timelines(
-    model: CollisionModel, timelines: list[ArmTimeline], *, margin_m: float | None = None
+@dataclass
+class _Pairs:
+    """Every pair the check computes, as the streamed kernels take them (arms padded to the largest
+    capsule count), and what names a pair in the report."""
+
+    arms: list[str]
+    bodies: list[ArmBodies]
+    ncap: np.ndarray
+    rad: np.ndarray
+    tool: np.ndarray
+    spairs: np.ndarray
+    nsp: np.ndarray
+    epairs: np.ndarray
+    nep: np.ndarray
+    boxes: list[Any]
+    box_arrays: tuple[np.ndarray, ...]
+    apairs: np.ndarray
+
+
+def _pairs(model: CollisionModel, bodies: list[ArmBodies], riding: list[bool]) -> _Pairs:
+    """Self pairs, environment pairs (world boxes, then the boxes riding with the arm where its end
+    points in its own frame are known) without the fixed allowed contacts, and arm pairs."""
+    N = len(bodies)
+    L = max([len(b.capsules) for b in bodies] + [1])
+    boxes = list(model.boxes)
+    world = [k for k, b in enumerate(boxes) if b.kind != "mobile_base"]
+    ncap = np.array([len(b.capsules) for b in bodies], np.int64)
+    rad = np.zeros((N, L))
+    tool = np.zeros((N, L), bool)
+    sp, ep = [], []
+    for i, b in enumerate(bodies):
+        rad[i, : ncap[i]] = b.radius
+        tool[i, : ncap[i]] = [c.tool for c in b.capsules]
+        sp.append(np.asarray(b.self_pairs, np.int64).reshape(-1, 2))
+        e = env_pairs(model, b, [boxes[k] for k in world])
+        e[:, 1] = np.asarray(world, np.int64)[e[:, 1]] if len(e) else e[:, 1]
+        parts = [e]
+        if riding[i]:
+            ride = [k for k, x in enumerate(boxes) if x.kind == "mobile_base" and x.arm == b.arm]
+            r = env_pairs(model, b, [boxes[k] for k in ride])
+            r[:, 1] = np.asarray(ride, np.int64)[r[:, 1]] if len(r) else r[:, 1]
+            parts.append(r)
+        ep.append(np.concatenate(parts))
+
+    def pad(lists: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        n = np.array([len(x) for x in lists], np.int64)
+        out = np.zeros((N, max(int(n.max(initial=0)), 1), 2), np.int64)
+        for i, x in enumerate(lists):
+            out[i, : len(x)] = x
+        return out, n
+
+    spairs, nsp = pad(sp)
+    epairs, nep = pad(ep)
+    C, R, H = _box_arrays(boxes)
+    ext = np.einsum("bij,bj->bi", np.abs(R), H)  # world box of each oriented box
+    box_arrays = (
+        C,
+        R,
+        H,
+        np.ascontiguousarray(C - ext),
+        np.ascontiguousarray(C + ext),
+        np.array([b.kind == "mobile_base" for b in boxes], bool),
+        np.array([b.dock for b in boxes], np.int64),
+        np.array([b.kind in ("holder", "dock_pen") for b in boxes], bool),
+    )
+    apairs = np.array([(i, j) for i in range(N) for j in range(i + 1, N)], np.int64).reshape(-1, 2)
+    return _Pairs([b.arm for b in bodies], bodies, ncap, rad, tool, spairs, nsp, epairs, nep, boxes,
+                  box_arrays, apairs)
+
+
+def _report(
+    pr: _Pairs, t: np.ndarray, margin: float, res: tuple[np.ndarray, ...], w0: float, c0: float
 ) -> CollisionReport:
-    """Collision check of arm timelines sampled on one grid (see :func:`check_plan`)."""
-    w0, c0 = time.perf_counter(), time.process_time()
-    margin = model.margin_m if margin_m is None else float(margin_m)
+    """The report from per-sample least distances and pairs (+inf / -1 where a sample is neither below
+    the margin nor a candidate for its class minimum)."""
+    ds, ks, de, ke, da, ka = res
     rep = CollisionReport(
         ok=True,
         margin_mm=margin * 1000.0,
-        samples=len(timelines[0].t) if timelines else 0,
-        dt=float(timelines[0].t[1] - timelines[0].t[0])
-        if timelines and len(timelines[0].t) > 1
-        else DEFAULT_DT,
+        samples=len(t),
+        dt=float(t[1] - t[0]) if len(t) > 1 else DEFAULT_DT,
     )
     found: dict[str, list[tuple[float, float, str, str, str]]] = {c: [] for c in PAIR_CLASSES}
 
-    def record(cls: str, d: np.ndarray, t: np.ndarray, arms: str, name: Any) -> None:
+    def record(cls: str, d: np.ndarray, arms: str, name: Any) -> None:
         """The class minimum and one line per stretch below the margin; ``name(j)``: the two bodies
         nearest at sample j (looked up only for the samples reported)."""
         if len(d) == 0:
@@ -437,44 +480,29 @@ def check_timelines(
                 f"(safety margin {margin * 1000:g} mm)"
             )
 
-    for tl in timelines:
-        b = tl.bodies
-        if len(b.self_pairs):
-            d, k = _self_min(tl)
-            record("self", d, tl.t, f"arm {tl.arm}",
-                   lambda j, b=b, k=k: (b.capsules[b.self_pairs[k[j], 0]].name,
-                                        b.capsules[b.self_pairs[k[j], 1]].name))
-        d, ck, boxes = _env_min(model, tl)
-        ok = np.isfinite(d)
-        if ok.any():
-            record("environment", np.where(ok, d, np.inf), tl.t, f"arm {tl.arm}",
-                   lambda j, b=b, ck=ck, boxes=boxes: (
-                       b.capsules[ck[j, 0]].name if ck[j, 0] >= 0 else "-",
-                       boxes[ck[j, 1]].name if ck[j, 1] >= 0 else "-"))
-    for i in range(len(timelines)):
-        for j in range(i + 1, len(timelines)):
-            A, B = timelines[i], timelines[j]
-            la, lb = len(A.bodies.capsules), len(B.bodies.capsules)
-            pairs = np.array([(x, y) for x in range(la) for y in range(lb)], np.int64)
-            d, k = _kernels.pairs_min(
-                A.points,
-                A.bodies.radius,
-                A.inflation,
-                B.points,
-                B.bodies.radius,
-                B.inflation,
-                pairs,
-            )
-            record("arm-arm", d, A.t, f"arms {A.arm} and {B.arm}",
-                   lambda j, A=A, B=B, k=k, pairs=pairs: (
-                       f"{A.arm} {A.bodies.capsules[pairs[k[j], 0]].name}",
-                       f"{B.arm} {B.bodies.capsules[pairs[k[j], 1]].name}"))
+    for i, (arm, b) in enumerate(zip(pr.arms, pr.bodies)):
+        if pr.nsp[i]:
+            sp = pr.spairs[i]
+            record("self", ds[i], f"arm {arm}",
+                   lambda j, b=b, k=ks[i], sp=sp: (b.capsules[sp[k[j], 0]].name,
+                                                   b.capsules[sp[k[j], 1]].name))
+        if pr.nep[i] and np.isfinite(de[i]).any():
+            ep = pr.epairs[i]
+            record("environment", de[i], f"arm {arm}",
+                   lambda j, b=b, k=ke[i], ep=ep: (b.capsules[ep[k[j], 0]].name,
+                                                   pr.boxes[ep[k[j], 1]].name))
+    for p, (i, j) in enumerate(pr.apairs):
+        A, B = pr.bodies[i], pr.bodies[j]
+        nb = len(B.capsules)
+        record("arm-arm", da[p], f"arms {A.arm} and {B.arm}",
+               lambda s, A=A, B=B, k=ka[p], nb=nb: (f"{A.arm} {A.capsules[k[s] // nb].name}",
+                                                    f"{B.arm} {B.capsules[k[s] % nb].name}"))
     for cls in PAIR_CLASSES:
         if found[cls]:
-            d, t, arms, a, b = min(found[cls])
+            d, tk, arms, a, b = min(found[cls])
             rep.classes[cls] = {
                 "min_mm": round(d * 1000.0, 2),
-                "t": round(t, 3),
+                "t": round(tk, 3),
                 "arms": arms,
                 "bodies": [a, b],
             }
@@ -487,13 +515,107 @@ def check_timelines(
     return rep
 
 
+def _margin(model: CollisionModel, margin_m: float | None) -> float:
+    return model.margin_m if margin_m is None else float(margin_m)
+
+
+def _point_distances(
+    model: CollisionModel, timelines: list[ArmTimeline], margin: float
+) -> tuple[_Pairs, tuple[np.ndarray, ...]]:
+    """Per-sample distances of :func:`check_timelines` (streamed over the given end points)."""
+    t = timelines[0].t if timelines else np.zeros(0)
+    riding = [tl.local_points is not None for tl in timelines]
+    pr = _pairs(model, [tl.bodies for tl in timelines], riding)
+    N, K, T = len(timelines), len(pr.apairs), len(t)
+    if N == 0 or T == 0:
+        return pr, (np.full((N, T), np.inf), np.full((N, T), -1, np.int64), np.full((N, T), np.inf),
+                    np.full((N, T), -1, np.int64), np.full((K, T), np.inf),
+                    np.full((K, T), -1, np.int64))
+    for tl in timelines:
+        if len(tl.t) != T or tl.points.shape[0] != T or tl.inflation.shape[0] != T:
+            raise ValueError("every timeline must have the same samples")
+    f = np.ascontiguousarray
+    pts = tuple(f(tl.points, dtype=float) for tl in timelines)
+    infl = tuple(f(tl.inflation, dtype=float) for tl in timelines)
+    locs = tuple(f(tl.local_points, dtype=float) if r else p
+                 for tl, r, p in zip(timelines, riding, pts))
+    ctx = np.stack([np.asarray(tl.context, np.int64) for tl in timelines])
+    return pr, _stream.check_points(pts, infl, locs, np.array(riding, bool), pr.ncap, pr.rad, pr.tool,
+                                    ctx, pr.spairs, pr.nsp, pr.epairs, pr.nep, *pr.box_arrays,
+                                    pr.apairs, float(margin))
+
+
+def check_timelines(
+    model: CollisionModel, timelines: list[ArmTimeline], *, margin_m: float | None = None
+) -> CollisionReport:
+    """Collision check of arm timelines sampled on one grid (see :func:`check_plan`)."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    margin = _margin(model, margin_m)
+    pr, res = _point_distances(model, timelines, margin)
+    t = timelines[0].t if timelines else np.zeros(0)
+    return _report(pr, t, margin, res, w0, c0)
+
+
+def check_timelines_ref(
+    model: CollisionModel, timelines: list[ArmTimeline], *, margin_m: float | None = None
+) -> CollisionReport:
+    """Reference for :func:`check_timelines` (tests, benchmark baseline): every allowed pair's exact
+    distance at every sample, one pair at a time, without culling, bounds or fusion."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    margin = _margin(model, margin_m)
+    pr, res = _ref_distances(model, timelines)
+    return _report(pr, timelines[0].t, margin, res, w0, c0)
+
+
+def _ref_distances(
+    model: CollisionModel, timelines: list[ArmTimeline]
+) -> tuple[_Pairs, tuple[np.ndarray, ...]]:
+    """Per-sample least distance and pair of every class at every sample (see check_timelines_ref)."""
+    t = timelines[0].t
+    riding = [tl.local_points is not None for tl in timelines]
+    pr = _pairs(model, [tl.bodies for tl in timelines], riding)
+    N, T = len(timelines), len(t)
+
+    def least(d: np.ndarray, k: np.ndarray, dd: np.ndarray, q: int) -> None:
+        better = dd < d  # pairs in index order: the lowest index keeps a tie
+        d[better], k[better] = dd[better], q
+
+    ds, de = np.full((N, T), np.inf), np.full((N, T), np.inf)
+    ks, ke = np.full((N, T), -1, np.int64), np.full((N, T), -1, np.int64)
+    C, R, H, _, _, ride, bdock, dockish = pr.box_arrays
+    for i, tl in enumerate(timelines):
+        b = tl.bodies
+        for q in range(pr.nsp[i]):
+            pair = pr.spairs[i, q : q + 1]
+            dd = _kernels.pairs_min_noprune(tl.points, b.radius, tl.inflation, tl.points, b.radius,
+                                            tl.inflation, pair)[0]
+            least(ds[i], ks[i], dd, q)
+        for q in range(pr.nep[i]):
+            a, m = pr.epairs[i, q]
+            P = tl.local_points if ride[m] else tl.points
+            dd = _kernels.boxes_min(P, b.radius, tl.inflation, C, R, H,
+                                    np.array([[a, m]], np.int64))[0]
+            if b.capsules[a].tool and dockish[m]:
+                dd = np.where(tl.context == bdock[m], np.inf, dd)  # allowed at its own tool change
+            least(de[i], ke[i], dd, q)
+    da = np.full((len(pr.apairs), T), np.inf)
+    ka = np.full((len(pr.apairs), T), -1, np.int64)
+    for p, (i, j) in enumerate(pr.apairs):
+        A, B = timelines[i], timelines[j]
+        nb = len(B.bodies.capsules)
+        for q in range(len(A.bodies.capsules) * nb):
+            dd = _kernels.pairs_min_noprune(A.points, A.bodies.radius, A.inflation, B.points,
+                                            B.bodies.radius, B.inflation,
+                                            np.array([[q // nb, q % nb]], np.int64))[0]
+            least(da[p], ka[p], dd, q)
+    return pr, (ds, ks, de, ke, da, ka)
+
+
 def plan_timelines(
     plan: Any, cell: Any, robots: dict[str, Any], model: CollisionModel, *, dt: float = DEFAULT_DT
 ) -> list[ArmTimeline]:
     """Every arm of ``plan`` on one time grid of step ``dt`` (s)."""
-    T = plan.duration
-    n = max(int(np.ceil(T / dt)), 1)
-    t = np.arange(n + 1) * dt
+    t = _grid(plan, dt)
     out = []
     for name, traj in plan.arms.items():
         out.append(
@@ -536,9 +658,91 @@ def check_plan(
     """
     from .geometry import collision_model
 
+    w0, c0 = time.perf_counter(), time.process_time()
     model = model or collision_model(cell, robots)
-    tls = plan_timelines(plan, cell, robots, model, dt=dt)
-    return check_timelines(model, tls, margin_m=None if margin_mm is None else margin_mm * 1e-3)
+    margin = _margin(model, None if margin_mm is None else margin_mm * 1e-3)
+    t = _grid(plan, dt)
+    names = list(plan.arms)
+    samples = [
+        arm_samples(plan.arms[a], robots[a], model.arms[a], model, list(cell.docks), t,
+                     gripper=cell.tool.gripper, base_world=model.bases[a])
+        for a in names
+    ]
+    return check_samples(model, [robots[a] for a in names], [model.arms[a] for a in names], samples, t,
+                         margin, w0=w0, c0=c0)
+
+
+def check_samples(
+    model: CollisionModel,
+    robots: list[Any],
+    bodies: list[ArmBodies],
+    samples: list[ArmSamples],
+    t: np.ndarray,
+    margin: float,
+    *,
+    w0: float | None = None,
+    c0: float | None = None,
+) -> CollisionReport:
+    """The streamed check from joint samples: capsules, motion bounds and distances block by block,
+    never the whole timeline's end points (what :func:`check_plan` runs)."""
+    w0 = time.perf_counter() if w0 is None else w0
+    c0 = time.process_time() if c0 is None else c0
+    pr, res = _joint_distances(model, robots, bodies, samples, len(t), margin)
+    return _report(pr, t, margin, res, w0, c0)
+
+
+def _joint_distances(
+    model: CollisionModel,
+    robots: list[Any],
+    bodies: list[ArmBodies],
+    samples: list[ArmSamples],
+    T: int,
+    margin: float,
+) -> tuple[_Pairs, tuple[np.ndarray, ...]]:
+    """Per-sample distances of :func:`check_samples`."""
+    pr = _pairs(model, bodies, [s.riding for s in samples])
+    N = len(samples)
+    L = pr.rad.shape[1]
+    D = max(int(r.dof) for r in robots)
+    q = np.zeros((N, T, D))
+    pre = np.zeros((N, D, 4, 4))
+    axes = np.zeros((N, D, 3))
+    tip = np.zeros((N, 4, 4))
+    nb = max(len(s.bases) for s in samples)
+    bases = np.zeros((N, nb, 4, 4))
+    frames = np.zeros((N, L), np.int64)
+    local = np.zeros((N, L, 2, 3))
+    nj = np.zeros((N, L), np.int64)
+    lever = np.zeros((N, L))
+    cushion = np.zeros((N, L))
+    capstate = np.zeros((N, L), np.int8)
+    codes = {"open": 1, "closed": 2, "pen": 3}
+    for i, (rob, b, s) in enumerate(zip(robots, bodies, samples)):
+        n, dof = len(b.capsules), int(rob.dof)
+        q[i, :, :dof] = s.q
+        p_, a_, t_ = chain_arrays(rob)
+        pre[i, :dof], axes[i, :dof], tip[i] = p_, a_, t_
+        bases[i, : len(s.bases)] = s.bases
+        frames[i, :n] = b.frames
+        local[i, :n] = b.local
+        nj[i, :n] = np.where(b.frames >= 0, np.minimum(b.frames, dof), dof)
+        lever[i, :n] = b.lever.max(axis=0)
+        cushion[i, :n] = s.cushion
+        capstate[i, :n] = [codes.get(st, 0) for st in b.states]
+    res = _stream.check_joints(
+        q, np.array([int(r.dof) for r in robots], np.int64), pre, axes, tip, bases,
+        np.stack([s.base_idx for s in samples]).astype(np.int64),
+        np.stack([s.fingers for s in samples]).astype(np.int8),
+        np.stack([s.pen for s in samples]).astype(bool),
+        np.array([s.riding for s in samples], bool), frames, local, nj, lever, cushion, capstate,
+        pr.ncap, pr.rad, pr.tool, np.stack([np.asarray(s.context, np.int64) for s in samples]),
+        pr.spairs, pr.nsp, pr.epairs, pr.nep, *pr.box_arrays, pr.apairs, float(margin))
+    return pr, res
+
+
+def _grid(plan: Any, dt: float) -> np.ndarray:
+    n = max(int(np.ceil(plan.duration / dt)), 1)
+    return np.arange(n + 1) * dt
 
 
 def clearance(

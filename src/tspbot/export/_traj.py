@@ -31,6 +31,10 @@ DEFAULT_DT = {"ur": 0.008, "iiwa": 0.005}
 #: tightens any interval whose exact in-between speed or acceleration exceeds a limit by 2 %).
 LIMIT_TOL = 0.02
 
+#: Samples per block of the resampling and limit checks (bounds their temporaries: about
+#: 30 arrays of ``_BLOCK x dof`` float64, 25 MB for 7 joints).
+_BLOCK = 1 << 14
+
 
 @dataclass
 class Track:
@@ -259,17 +263,29 @@ def resample(tr: Track, dt: float) -> Track:
     qdn = None
     keep = np.concatenate([np.diff(t) > 0, [True]])  # the last of samples at one time
     if tr.qd is not None and keep.sum() >= 2:
-        tk, qk, vk = t[keep], tr.q[keep], tr.qd[keep]
-        a1, a2, c = _two_phase(tk, qk, vk)
-        k = np.clip(np.searchsorted(tk, te, side="right") - 1, 0, len(tk) - 2)
-        tau = np.clip(te - tk[k], 0.0, tk[k + 1] - tk[k])[:, None]
-        v0, ck, a1k, a2k = vk[k], c[k], a1[k], a2[k]
-        first = tau <= ck
-        u = tau - ck
-        vc = v0 + a1k * ck
-        qc = qk[k] + v0 * ck + a1k * ck**2 / 2
-        qn = np.where(first, qk[k] + v0 * tau + a1k * tau**2 / 2, qc + vc * u + a2k * u**2 / 2)
-        qdn = np.where(first, v0 + a1k * tau, vc + a2k * u)
+        rows = np.flatnonzero(keep)  # the plan's samples used; q and qd are gathered per block
+        tk = t[rows]
+        qn = np.empty((n, tr.q.shape[1]))
+        qdn = np.empty((n, tr.q.shape[1]))
+        k_all = np.clip(np.searchsorted(tk, te, side="right") - 1, 0, len(tk) - 2)
+        # in blocks of grid points: the interpolant is per interval, so each block needs only the
+        # intervals under it, and the temporaries stay small however long the plan is
+        for g0 in range(0, n, _BLOCK):
+            g1 = min(g0 + _BLOCK, n)
+            k = k_all[g0:g1]
+            k0, k1 = int(k[0]), int(k[-1]) + 2
+            qk, vk = tr.q[rows[k0:k1]], tr.qd[rows[k0:k1]]
+            a1, a2, c = _two_phase(tk[k0:k1], qk, vk)
+            kl = k - k0
+            tau = np.clip(te[g0:g1] - tk[k], 0.0, tk[k + 1] - tk[k])[:, None]
+            v0, ck, a1k, a2k = vk[kl], c[kl], a1[kl], a2[kl]
+            first = tau <= ck
+            u = tau - ck
+            vc = v0 + a1k * ck
+            qc = qk[kl] + v0 * ck + a1k * ck**2 / 2
+            qn[g0:g1] = np.where(first, qk[kl] + v0 * tau + a1k * tau**2 / 2,
+                                 qc + vc * u + a2k * u**2 / 2)
+            qdn[g0:g1] = np.where(first, v0 + a1k * tau, vc + a2k * u)
         qdn[tn > t[-1]] = 0.0
     else:
         qn = np.column_stack([np.interp(te, t, tr.q[:, j]) for j in range(tr.q.shape[1])])
@@ -355,25 +371,41 @@ def check_stream(tr: Track, *, tol: float = LIMIT_TOL, what: str = "stream") -> 
     out = {"max_velocity_ratio": 0.0, "max_accel_ratio": 0.0}
     if len(t) < 2:
         return out
-    dt = np.diff(t)
-    pos = dt > 0
-    v = np.zeros((len(dt), q.shape[1]))
-    v[pos] = np.diff(q, axis=0)[pos] / dt[pos, None]
-    checks = [("max_velocity_ratio", "speed", "rad/s", np.abs(v), tr.vmax * tr.speed_scale, 1)]
-    if len(dt) >= 2:
-        span = dt[:-1] + dt[1:]
-        ok = span > 0
-        a = np.zeros((len(span), q.shape[1]))
-        a[ok] = 2.0 * (v[1:][ok] - v[:-1][ok]) / span[ok, None]
-        checks.append(("max_accel_ratio", "acceleration", "rad/s^2", np.abs(a), tr.amax * tr.accel_scale, 1))
-    for key, name, unit, val, lim, off in checks:
-        ratio = val / lim
-        out[key] = float(ratio.max(initial=0.0))
-        if out[key] > 1.0 + tol:
-            i, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    vlim = tr.vmax * tr.speed_scale
+    alim = tr.amax * tr.accel_scale
+    # worst (ratio, sample, joint) of each check, found in blocks of samples that overlap by two
+    # (a second difference spans three samples), so the temporaries stay small
+    worst = {"v": (0.0, 0, 0, 0.0), "a": (0.0, 0, 0, 0.0)}
+    for s0 in range(0, len(t) - 1, _BLOCK):
+        s1 = min(s0 + _BLOCK + 2, len(t))
+        tb, qb = t[s0:s1], q[s0:s1]
+        dt = np.diff(tb)
+        pos = dt > 0
+        v = np.zeros((len(dt), q.shape[1]))
+        v[pos] = np.diff(qb, axis=0)[pos] / dt[pos, None]
+        rows = min(_BLOCK, len(dt))  # the velocities this block owns
+        vals = [("v", np.abs(v[:rows]), vlim, 1)]
+        if len(dt) >= 2:
+            span = dt[:-1] + dt[1:]
+            ok = span > 0
+            acc = np.zeros((len(span), q.shape[1]))
+            acc[ok] = 2.0 * (v[1:][ok] - v[:-1][ok]) / span[ok, None]
+            vals.append(("a", np.abs(acc[:rows]), alim, 1))
+        for key, val, lim, off in vals:
+            ratio = val / lim
+            m = int(np.argmax(ratio))
+            i, j = np.unravel_index(m, ratio.shape)
+            r = float(ratio[i, j])
+            if r > worst[key][0]:
+                worst[key] = (r, s0 + int(i) + off, int(j), float(val[i, j]))
+    out["max_velocity_ratio"] = worst["v"][0]
+    out["max_accel_ratio"] = worst["a"][0]
+    for key, name, unit, lim in (("v", "speed", "rad/s", vlim), ("a", "acceleration", "rad/s^2", alim)):
+        r, i, j, val = worst[key]
+        if r > 1.0 + tol:
             raise ValidationError(
                 f"arm {tr.arm}: the exported {what} has joint {tr.joint_names[j]} at {name} "
-                f"{val[i, j]:.3f} {unit} at t = {t[i + off]:.3f} s, beyond the plan's limit "
+                f"{val:.3f} {unit} at t = {t[i]:.3f} s, beyond the plan's limit "
                 f"{lim[j]:.3f} {unit} (+{tol:.0%}); export at another dt (the plan's samples are "
                 "sparser than the stream there) or replan with lower speed/acceleration scales"
             )
@@ -392,28 +424,32 @@ def check_limits(tr: Track, *, speed_margin: float = 1.05) -> None:
     """Raise :class:`ValidationError` naming the first sample outside the joint limits or speeds
     (or the limits that are unknown: :func:`require_limits`)."""
     require_limits(tr)
-    q = tr.q
-    for bound, name, bad in (
-        (tr.lower, "lower", lambda q, b: q < b - 1e-9),
-        (tr.upper, "upper", lambda q, b: q > b + 1e-9),
-    ):
-        mask = bad(q, bound)
-        if mask.any():
-            i, j = np.argwhere(mask)[0]
-            raise ValidationError(
-                f"arm {tr.arm}: joint {tr.joint_names[j]} = {q[i, j]:.4f} rad at "
-                f"t = {tr.t[i]:.3f} s is beyond its {name} limit {bound[j]:.4f} rad"
-            )
-    if len(q) > 1:
-        dt = np.diff(tr.t)[:, None]
-        v = np.abs(np.diff(q, axis=0)) / np.where(dt > 0, dt, np.inf)
-        mask = v > tr.vmax * speed_margin
-        if mask.any():
-            i, j = np.argwhere(mask)[0]
-            raise ValidationError(
-                f"arm {tr.arm}: joint {tr.joint_names[j]} moves at {v[i, j]:.3f} rad/s "
-                f"at t = {tr.t[i]:.3f} s, above its limit {tr.vmax[j]:.3f} rad/s"
-            )
+    q, t = tr.q, tr.t
+    for s0 in range(0, len(q), _BLOCK):  # in blocks, so the masks stay small
+        qb = q[s0:s0 + _BLOCK]
+        for bound, name, bad in (
+            (tr.lower, "lower", lambda q, b: q < b - 1e-9),
+            (tr.upper, "upper", lambda q, b: q > b + 1e-9),
+        ):
+            mask = bad(qb, bound)
+            if mask.any():
+                i, j = np.argwhere(mask)[0]
+                raise ValidationError(
+                    f"arm {tr.arm}: joint {tr.joint_names[j]} = {qb[i, j]:.4f} rad at "
+                    f"t = {t[s0 + i]:.3f} s is beyond its {name} limit {bound[j]:.4f} rad"
+                )
+    if len(q) > 1 and np.isfinite(speed_margin):
+        for s0 in range(0, len(q) - 1, _BLOCK):
+            qb, tb = q[s0:s0 + _BLOCK + 1], t[s0:s0 + _BLOCK + 1]
+            dt = np.diff(tb)[:, None]
+            v = np.abs(np.diff(qb, axis=0)) / np.where(dt > 0, dt, np.inf)
+            mask = v > tr.vmax * speed_margin
+            if mask.any():
+                i, j = np.argwhere(mask)[0]
+                raise ValidationError(
+                    f"arm {tr.arm}: joint {tr.joint_names[j]} moves at {v[i, j]:.3f} rad/s "
+                    f"at t = {t[s0 + i]:.3f} s, above its limit {tr.vmax[j]:.3f} rad/s"
+                )
 
 
 def ur_order(names: list[str]) -> np.ndarray | None:

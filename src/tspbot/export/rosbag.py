@@ -2,7 +2,8 @@
 
 The bag (:func:`write_rosbag`) is a directory (``rosbag2_plan/`` in a plan directory; no ``.bag``
 suffix, which readers take for ROS 1) with MCAP storage by default (the default of ROS 2 since
-Iron, readable in Humble with ``rosbag2_storage_mcap``), or sqlite3. Its ``metadata.yaml`` is
+Iron, readable in Humble with ``rosbag2_storage_mcap``), its chunks zstd-compressed as
+``ros2 bag record``'s ``zstd_fast`` profile writes them, or sqlite3 (uncompressed). Its ``metadata.yaml`` is
 rosbag2 format version 8: Jazzy reads it (QoS profiles as a string below version 9), and so does
 Humble, which does not know the topics' ``type_description_hash`` and skips it; version 9 writes the
 QoS profiles as a list, which Humble's parser cannot read.
@@ -31,12 +32,18 @@ Nav2's ``/goal_pose``): the arm base's pose in the cell's world frame for each r
 the plan starts moving there.
 
 :func:`write_goals` writes the same chunks as ``control_msgs/action/FollowJointTrajectory`` goals
-(JSON, which is also YAML), for users who send goals instead of replaying a bag.
+(JSON, which is also YAML; gzip-compressed by default, ``<arm>.json.gz``), for users who send goals
+instead of replaying a bag. Both writers take one arm's stream at a time and write it chunk by
+chunk, so a long plan is never held twice.
 """
 
 from __future__ import annotations
 
+import contextlib
+import gzip
+import json
 import re
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,8 +52,9 @@ import numpy as np
 
 from tspbot import fsutil, names
 from tspbot.errors import InputError, ParameterError
-from tspbot.export._traj import Track, family, plan_arms, stream_dt, track
+from tspbot.export._traj import Track, family, plan_arms, stream_dt
 from tspbot.export.trajectories import arm_stream
+from tspbot.motion.trajectory import ArmTrajectory
 
 __all__ = [
     "MSGTYPE",
@@ -175,11 +183,6 @@ def arm_chunks(tr: Track, max_points: int = 2000) -> list[Chunk]:
     return out
 
 
-def _duration(ts: Any, seconds: float, kind: str) -> Any:
-    ns = int(round(seconds * 1e9))  # noqa: RUF046 - numpy floats round to floats
-    return ts.types[kind](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def _typestore() -> Any:
     from rosbags.typesys import Stores, get_typestore
 
@@ -195,45 +198,122 @@ class _ArmOut:
     vel: np.ndarray
 
 
-def _prepare(plan: Any, dt: Any, topics: dict[str, str] | None,
-             joint_names: dict[str, list[str]] | None, max_points: int,
-             check: bool) -> tuple[list[Any], list[_ArmOut]]:
+@dataclass
+class _ArmSpec:
+    traj: Any
+    arm: str
+    topic: str
+    joint_names: list[str] | None
+
+
+def _specs(plan: Any, topics: dict[str, str] | None,
+           joint_names: dict[str, list[str]] | None) -> list[_ArmSpec]:
+    """Per arm, its topic and controller joint names (checked before any stream is computed)."""
     trajs = plan_arms(plan)
     if not trajs:
         raise ParameterError("the plan has no arm trajectories to write")
-    raw = [track(t) for t in trajs]
-    fams = [family(r.model_name) for r in raw]
-    arms = []
-    for traj, r, fam in zip(trajs, raw, fams):
-        tr = arm_stream(traj, dt, check=check)
-        topic = (topics or {}).get(r.arm) or default_topic(r.arm, r.model_name, fams.count(fam))
+    arms = [(str(t.arm), t.model if isinstance(t, ArmTrajectory) else t.model_name) for t in trajs]
+    models = [m if isinstance(m, str) else str(getattr(m, "name", "") or "") for _, m in arms]
+    fams = [family(m) for m in models]
+    out = []
+    for traj, (arm, _), model, fam in zip(trajs, arms, models, fams):
+        topic = (topics or {}).get(arm) or default_topic(arm, model, fams.count(fam))
         if not re.fullmatch(r"(/[A-Za-z_][A-Za-z0-9_]*)+", topic):
-            raise ParameterError(f"arm {r.arm}: {topic!r} is not a ROS topic name such as /a/b")
-        jn = list((joint_names or {}).get(r.arm) or default_joint_names(tr.joint_names, tr.model_name))
-        if len(jn) != tr.q.shape[1]:
-            raise ParameterError(f"arm {r.arm}: {len(jn)} joint names for {tr.q.shape[1]} joints")
-        if len(tr.t) and float(tr.t[-1]) > 2**31 - 1:
-            raise InputError(f"arm {r.arm}: trajectory time {tr.t[-1]:.3g} s is beyond what a "
-                             "ROS Duration holds; the motion plan's timing is broken")
-        vel = np.round(_velocities(tr), 9) + 0.0  # nrad/s, as the positions' nrad
-        arms.append(_ArmOut(tr, topic, jn, arm_chunks(tr, max_points), vel))
-    topics_used = [a.topic for a in arms]
+            raise ParameterError(f"arm {arm}: {topic!r} is not a ROS topic name such as /a/b")
+        out.append(_ArmSpec(traj, arm, topic, (joint_names or {}).get(arm)))
+    topics_used = [a.topic for a in out]
     if len(set(topics_used)) != len(topics_used):
         raise ParameterError(f"two arms would publish on one topic: {topics_used}; give topics")
-    return trajs, arms
+    return out
 
 
-def _points(ts: Any, a: _ArmOut, c: Chunk) -> list[Any]:
-    Point = ts.types["trajectory_msgs/msg/JointTrajectoryPoint"]
-    empty = np.empty(0, dtype=np.float64)
-    return [
-        Point(positions=np.ascontiguousarray(a.tr.q[i]),
-              velocities=np.ascontiguousarray(a.vel[i]),
-              accelerations=empty, effort=empty,
-              time_from_start=_duration(ts, float(a.tr.t[i]) - c.t0,
-                                        "builtin_interfaces/msg/Duration"))
-        for i in c.keep
-    ]
+def _arm_out(spec: _ArmSpec, dt: Any, max_points: int, check: bool) -> _ArmOut:
+    """One arm's stream, chunks and velocities (computed when that arm is written)."""
+    tr = arm_stream(spec.traj, dt, check=check)
+    jn = list(spec.joint_names or default_joint_names(tr.joint_names, tr.model_name))
+    if len(jn) != tr.q.shape[1]:
+        raise ParameterError(f"arm {tr.arm}: {len(jn)} joint names for {tr.q.shape[1]} joints")
+    if len(tr.t) and float(tr.t[-1]) > 2**31 - 1:
+        raise InputError(f"arm {tr.arm}: trajectory time {tr.t[-1]:.3g} s is beyond what a "
+                         "ROS Duration holds; the motion plan's timing is broken")
+    vel = np.round(_velocities(tr), 9) + 0.0  # nrad/s, as the positions' nrad
+    return _ArmOut(tr, spec.topic, jn, arm_chunks(tr, max_points), vel)
+
+
+def _prepare(plan: Any, dt: Any, topics: dict[str, str] | None,
+             joint_names: dict[str, list[str]] | None, max_points: int,
+             check: bool) -> tuple[list[Any], list[_ArmOut]]:
+    """Every arm's :class:`_ArmOut` at once (the writers take them one at a time instead)."""
+    specs = _specs(plan, topics, joint_names)
+    return [s.traj for s in specs], [_arm_out(s, dt, max_points, check) for s in specs]
+
+
+def _cdr_u32(buf: bytearray, n: int) -> None:
+    buf += b"\0" * (-len(buf) % 4)  # CDR aligns a 4-byte value to 4 (offsets after the header)
+    buf += struct.pack("<I", n)
+
+
+def _cdr_string(buf: bytearray, s: str) -> None:
+    raw = s.encode("utf-8")
+    _cdr_u32(buf, len(raw) + 1)
+    buf += raw + b"\0"
+
+
+def _point_dtype(dof: int, phase: int) -> np.dtype:
+    """One ``JointTrajectoryPoint`` (positions, velocities, empty accelerations and effort,
+    ``time_from_start``) as little-endian CDR, starting at an offset ``phase`` mod 8 (0 or 4).
+
+    Only the padding before the two float64 arrays depends on the phase; every point ends 8-aligned.
+    """
+    o = 0 if phase == 4 else 4  # padding after the positions' length
+    fields = [("n_pos", "<u4", 0), ("pos", ("<f8", (dof,)), 4 + o),
+              ("n_vel", "<u4", 4 + o + 8 * dof)]
+    v0 = 8 + o + 8 * dof
+    pad = -(phase + v0) % 8
+    fields += [("vel", ("<f8", (dof,)), v0 + pad)]
+    rest = v0 + pad + 8 * dof
+    fields += [("n_acc", "<u4", rest), ("n_eff", "<u4", rest + 4), ("sec", "<i4", rest + 8),
+               ("nsec", "<u4", rest + 12)]
+    return np.dtype({"names": [f[0] for f in fields], "formats": [f[1] for f in fields],
+                     "offsets": [f[2] for f in fields], "itemsize": rest + 16})
+
+
+def joint_trajectory_cdr(joint_names: list[str], time_from_start_s: np.ndarray,
+                         positions: np.ndarray, velocities: np.ndarray) -> bytes:
+    """A ``trajectory_msgs/msg/JointTrajectory`` (zero stamp, empty ``frame_id``, no accelerations
+    or effort) as CDR bytes, byte for byte what rosbags' ``serialize_cdr`` gives, in one numpy pass.
+
+    ``time_from_start_s`` (s, ``(N,)``) is rounded to whole nanoseconds as ``round(s * 1e9)``;
+    ``positions`` and ``velocities`` are ``(N, dof)`` float64.
+    """
+    q = np.asarray(positions, dtype=np.float64)
+    v = np.asarray(velocities, dtype=np.float64)
+    n, dof = q.shape
+    ns = np.round(np.asarray(time_from_start_s, dtype=np.float64) * 1e9).astype(np.int64)
+    if np.any((ns < 0) | (ns // 1_000_000_000 > 2**31 - 1)):
+        raise InputError("a point's time_from_start is negative or beyond what a ROS Duration holds")
+    buf = bytearray(b"\x00\x01\x00\x00")  # CDR little endian, then the body
+    body = bytearray(struct.pack("<iI", 0, 0))  # header.stamp
+    _cdr_string(body, "")
+    _cdr_u32(body, len(joint_names))
+    for j in joint_names:
+        _cdr_string(body, j)
+    _cdr_u32(body, n)
+    out = []
+    first = len(body) % 8
+    for phase, sl in ((first, slice(0, min(n, 1))), (0, slice(min(n, 1), n))):
+        m = sl.stop - sl.start
+        if m <= 0:
+            continue
+        rec = np.zeros(m, dtype=_point_dtype(dof, phase))
+        rec["n_pos"] = dof
+        rec["pos"] = q[sl]
+        rec["n_vel"] = dof
+        rec["vel"] = v[sl]
+        rec["sec"] = ns[sl] // 1_000_000_000
+        rec["nsec"] = ns[sl] % 1_000_000_000
+        out.append(rec.tobytes())
+    return bytes(buf + body) + b"".join(out)
 
 
 def _quaternion(R: np.ndarray) -> np.ndarray:
@@ -256,8 +336,13 @@ def write_rosbag(
     base_frame: str = "map",
     start_time_s: float = 0.0,
     check: bool = True,
+    compress: bool = True,
 ) -> Path:
     """Write the plan into the ROS 2 bag directory ``path`` (atomically; replaced if it exists).
+
+    The arms are written one after the other, each from its own stream, so only one arm's stream is
+    held at a time; the messages are encoded in one numpy pass per chunk
+    (:func:`joint_trajectory_cdr`).
 
     Parameters
     ----------
@@ -279,6 +364,11 @@ def write_rosbag(
         Bag time of the plan's time 0 (s since the epoch; 0 keeps bag time = plan time).
     check : bool
         Refuse a stream beyond the plan's limits (:class:`~tspbot.errors.ValidationError`).
+    compress : bool
+        MCAP storage: compress its chunks with zstd (what ``ros2 bag record`` does with
+        ``--storage-preset-profile zstd_fast``; rosbag2's MCAP plugin and every MCAP reader
+        decompress them, and ``metadata.yaml`` says no file or message compression, as it should).
+        The sqlite3 storage is written uncompressed either way.
 
     Returns
     -------
@@ -286,31 +376,38 @@ def write_rosbag(
         The bag directory.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
     if storage not in STORAGES:
         raise ParameterError(f"storage must be one of {', '.join(STORAGES)}, got {storage!r}")
+    if not isinstance(compress, bool):
+        raise ParameterError(f"compress must be True or False, got {compress!r}")
     if not re.fullmatch(r"(/[A-Za-z_][A-Za-z0-9_]*)+", base_topic):
         raise ParameterError(f"base_topic {base_topic!r} is not a ROS topic name such as /goal_pose")
     ts = _typestore()
     Header = ts.types["std_msgs/msg/Header"]
-    Traj = ts.types[MSGTYPE]
-    _, arms = _prepare(plan, dt, topics, joint_names, max_points, check)
+    specs = _specs(plan, topics, joint_names)
     zero = ts.types["builtin_interfaces/msg/Time"](sec=0, nanosec=0)
     t0_ns = int(round(start_time_s * 1e9))  # noqa: RUF046
-    moves = sorted(((b["t"], np.asarray(b["pose"], dtype=np.float64)) for a in arms
-                    for b in a.tr.base), key=lambda m: m[0])
+    moves: list[tuple[float, np.ndarray]] = []
     with fsutil.atomic_dir(path) as tmp:
         tmp.rmdir()  # the writer creates the directory itself
         plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-        with Writer(tmp, version=8, storage_plugin=plugin) as writer:
+        writer = Writer(tmp, version=8, storage_plugin=plugin)
+        if compress and storage == "mcap":  # zstd inside the MCAP chunks (metadata: no compression)
+            writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        with writer:
             writer.set_custom_data("tspbot.timing", "zero stamps; bag time = chunk start")
-            for a in arms:
+            for spec in specs:  # one arm's stream at a time
+                a = _arm_out(spec, dt, max_points, check)
                 conn = writer.add_connection(a.topic, MSGTYPE, typestore=ts)
                 for c in a.chunks:
-                    msg = Traj(header=Header(stamp=zero, frame_id=""),
-                               joint_names=list(a.joint_names), points=_points(ts, a, c))
-                    writer.write(conn, t0_ns + int(round(c.t0 * 1e9)),  # noqa: RUF046
-                                 ts.serialize_cdr(msg, MSGTYPE))
+                    data = joint_trajectory_cdr(a.joint_names, a.tr.t[c.keep] - c.t0,
+                                                a.tr.q[c.keep], a.vel[c.keep])
+                    writer.write(conn, t0_ns + int(round(c.t0 * 1e9)), data)  # noqa: RUF046
+                moves += [(b["t"], np.asarray(b["pose"], dtype=np.float64)) for b in a.tr.base]
+                del a
+            moves.sort(key=lambda m: m[0])
             if moves:
                 P = ts.types
                 conn = writer.add_connection(base_topic, POSE_MSGTYPE, typestore=ts)
@@ -331,6 +428,77 @@ def _dur_dict(seconds: float) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
 
+_GOAL_BLOCK = 4096  # goal points formatted at a time
+
+
+def _points_json(q: np.ndarray, v: np.ndarray, ns: np.ndarray) -> str:
+    """The ``points`` of a goal as JSON text, what ``json.dumps`` gives for them (Python's float
+    ``repr``, which is also ``json``'s), without building a dict per point."""
+    sec, nsec = (ns // 1_000_000_000).tolist(), (ns % 1_000_000_000).tolist()
+    return ", ".join([
+        f'{{"positions": {p!r}, "velocities": {w!r}, "accelerations": [], "effort": [], '
+        f'"time_from_start": {{"sec": {s}, "nanosec": {n}}}}}'
+        for p, w, s, n in zip(q.tolist(), v.tolist(), sec, nsec)
+    ])
+
+
+def _goal_head(a: _ArmOut, dt: Any) -> dict[str, Any]:
+    return {
+        "format": "tspbot-follow-joint-trajectory",
+        "format_version": 1,
+        "arm": a.tr.arm,
+        "action": a.topic.rsplit("/", 1)[0] + "/follow_joint_trajectory",
+        "action_type": "control_msgs/action/FollowJointTrajectory",
+        "dt": stream_dt(a.tr, dt),
+    }
+
+
+def _goal(a: _ArmOut, c: Chunk, points: Any, goal_time_tolerance_s: float) -> dict[str, Any]:
+    return {
+        "t0_s": c.t0,
+        "sync": c.sync,
+        "goal": {
+            "trajectory": {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+                           "joint_names": list(a.joint_names), "points": points},
+            "multi_dof_trajectory": {"header": {"stamp": {"sec": 0, "nanosec": 0},
+                                                "frame_id": ""},
+                                     "joint_names": [], "points": []},
+            "path_tolerance": [], "goal_tolerance": [], "component_path_tolerance": [],
+            "component_goal_tolerance": [],
+            "goal_time_tolerance": _dur_dict(goal_time_tolerance_s),
+        },
+    }
+
+
+def goal_document(a: _ArmOut, dt: Any = None, goal_time_tolerance_s: float = 0.5) -> dict[str, Any]:
+    """One arm's goals file as one JSON object, built whole in memory (:func:`write_goals` writes
+    the same text chunk by chunk)."""
+    goals = []
+    for c in a.chunks:
+        pts = [{"positions": a.tr.q[i].tolist(), "velocities": a.vel[i].tolist(),
+                "accelerations": [], "effort": [],
+                "time_from_start": _dur_dict(float(a.tr.t[i]) - c.t0)} for i in c.keep]
+        goals.append(_goal(a, c, pts, goal_time_tolerance_s))
+    return _goal_head(a, dt) | {"goals": goals}
+
+
+def _goal_blocks(a: _ArmOut, dt: Any, goal_time_tolerance_s: float) -> Any:
+    """The goals file's JSON text in pieces: the head, then one goal per chunk."""
+    head = json.dumps(_goal_head(a, dt) | {"goals": []})
+    yield head[:-2]  # ...'"goals": [' without ']}'
+    mark = "\x00points\x00"
+    for k, c in enumerate(a.chunks):
+        pre, post = json.dumps(_goal(a, c, mark, goal_time_tolerance_s)).split(json.dumps(mark))
+        yield (", " if k else "") + pre + "["
+        # a motion without rest is one chunk however long: its points go out in blocks too
+        for j0 in range(0, len(c.keep), _GOAL_BLOCK):
+            keep = c.keep[j0:j0 + _GOAL_BLOCK]
+            ns = np.round((a.tr.t[keep] - c.t0) * 1e9).astype(np.int64)
+            yield (", " if j0 else "") + _points_json(a.tr.q[keep], a.vel[keep], ns)
+        yield "]" + post
+    yield "]}\n"
+
+
 def write_goals(
     plan: Any,
     out_dir: str | Path,
@@ -341,48 +509,36 @@ def write_goals(
     max_points: int = 2000,
     goal_time_tolerance_s: float = 0.5,
     check: bool = True,
+    compress: bool = True,
 ) -> list[Path]:
-    """Write ``<arm>.json`` per arm: the bag's chunks as ``FollowJointTrajectory`` goals.
+    """Write ``<arm>.json.gz`` (``compress``) or ``<arm>.json`` per arm: the bag's chunks as
+    ``FollowJointTrajectory`` goals.
 
     Each file holds ``action`` (the controller's action server, ``.../follow_joint_trajectory``),
     ``action_type`` and ``goals``: per chunk its plan time ``t0_s`` (s), the sync point to pass
     after it (``sync``, dual-arm plans) and ``goal`` in the ROS 2 field layout of
     ``control_msgs/action/FollowJointTrajectory`` (``ros2 action send_goal`` takes it as YAML).
     Send them in order, each when the previous one has succeeded. Options as :func:`write_rosbag`.
+    The goals repeat the bag's points as text, so they are gzip-compressed by default (a quarter of
+    the size; ``json.load(gzip.open(path))`` reads them). Arms are written one at a time, each
+    chunk by chunk.
     """
-    _, arms = _prepare(plan, dt, topics, joint_names, max_points, check)
-    stems = names.unique_slugs([a.tr.arm for a in arms], "arm")
+    if not isinstance(compress, bool):
+        raise ParameterError(f"compress must be True or False, got {compress!r}")
+    specs = _specs(plan, topics, joint_names)
+    stems = names.unique_slugs([s.arm for s in specs], "arm")
     out = []
-    for a, stem in zip(arms, stems):
-        goals = []
-        for c in a.chunks:
-            pts = [{"positions": a.tr.q[i].tolist(), "velocities": a.vel[i].tolist(),
-                    "accelerations": [], "effort": [],
-                    "time_from_start": _dur_dict(float(a.tr.t[i]) - c.t0)} for i in c.keep]
-            goals.append({
-                "t0_s": c.t0,
-                "sync": c.sync,
-                "goal": {
-                    "trajectory": {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
-                                   "joint_names": list(a.joint_names), "points": pts},
-                    "multi_dof_trajectory": {"header": {"stamp": {"sec": 0, "nanosec": 0},
-                                                        "frame_id": ""},
-                                             "joint_names": [], "points": []},
-                    "path_tolerance": [], "goal_tolerance": [], "component_path_tolerance": [],
-                    "component_goal_tolerance": [],
-                    "goal_time_tolerance": _dur_dict(goal_time_tolerance_s),
-                },
-            })
-        doc = {
-            "format": "tspbot-follow-joint-trajectory",
-            "format_version": 1,
-            "arm": a.tr.arm,
-            "action": a.topic.rsplit("/", 1)[0] + "/follow_joint_trajectory",
-            "action_type": "control_msgs/action/FollowJointTrajectory",
-            "dt": stream_dt(a.tr, dt),
-            "goals": goals,
-        }
-        out.append(fsutil.write_json(Path(out_dir) / f"{stem}.json", doc, indent=None))
+    for spec, stem in zip(specs, stems):
+        a = _arm_out(spec, dt, max_points, check)
+        path = Path(out_dir) / (f"{stem}.json.gz" if compress else f"{stem}.json")
+        with fsutil.atomic_open(path, "wb") as fh:
+            sink: Any = (gzip.GzipFile(filename="", mode="wb", fileobj=fh, mtime=0, compresslevel=1)
+                         if compress else contextlib.nullcontext(fh))
+            with sink as f:
+                for block in _goal_blocks(a, dt, goal_time_tolerance_s):
+                    f.write(block.encode("utf-8"))
+        out.append(path)
+        del a
     return out
 
 

@@ -339,6 +339,7 @@ def run_plan(
     move_accel: float = 0.8,
     progress_every_s: float = 1.0,
     interfaces: dict[str, Any] | None = None,
+    checkpoint: bool = True,
 ) -> RunResult:
     """Stream a plan directory to its UR arms over RTDE (``servoJ`` every period), or simulate it.
 
@@ -365,6 +366,10 @@ def run_plan(
         ``moveJ`` to the first samples before streaming, rad/s, rad/s².
     interfaces : dict, optional
         Objects with the ``RTDEControlInterface`` methods per arm (instead of connecting).
+    checkpoint : bool
+        When the run ends (done, stopped, or interrupted by an error or a second Ctrl-C), write
+        ``run-checkpoint.json`` into ``plan_dir``: how far on the plan's clock each arm got
+        (:mod:`tspbot.export.checkpoint`), for ``tspbot plan ART --from PLAN/run-checkpoint.json``.
 
     Returns
     -------
@@ -441,6 +446,7 @@ def run_plan(
     state = "done"
     speed, accel = 0.5, 0.5  # ignored by servoJ in current controllers, required by the API
     held = dict.fromkeys(chosen, False)  # the arm sent the same target as the tick before
+    unsaved: OSError | None = None
     try:
         for a, iface in zip(chosen, ifaces):
             iface.moveJ(trs[a].q[0].tolist(), move_speed, move_accel)
@@ -505,10 +511,28 @@ def run_plan(
                     "state": "paused" if pausing else ("waiting" if any(blocked.values())
                                                        else "running"),
                 })
+    except BaseException:
+        state = "interrupted"
+        raise
     finally:
         for iface in ifaces:
             iface.servoStop()
             iface.stopScript()
+        if checkpoint:
+            # the last target each arm was sent; after an interruption the arm may lag its target by
+            # up to the servo look-ahead, so the resumed plan starts that much earlier (overlap, no gap)
+            lag = lookahead_time if state == "interrupted" else 0.0
+            reached = {a: float(trs[a].t[idx[a] - 1]) - lag if idx[a] > 0 else float(trs[a].t[0]) - 1.0
+                       for a in chosen}
+            from tspbot.export.checkpoint import write_checkpoint
+
+            try:
+                write_checkpoint(plan_dir, reached, state=state, dry_run=dry_run)
+            except OSError as exc:
+                unsaved = exc
+    if unsaved is not None:
+        raise TspBotError(f"the run ended ({state}) but its checkpoint could not be written into "
+                          f"{plan_dir}: {unsaved.strerror or unsaved}") from None
     if on_progress is not None:
         on_progress({"t": tick * dt if state == "stopped" else t_end - t0, "total": t_end - t0,
                      "eta": 0.0, "state": state})

@@ -1,7 +1,9 @@
 """Joint trajectories as CSV and JSON files, one per arm, on a uniform time grid.
 
-``<arm>.csv`` has one header row and then one row per sample, every ``dt`` seconds (default 8 ms
-for a UR, 10 ms for the iiwa: :data:`tspbot.export._traj.DEFAULT_DT`; ``dt="plan"`` keeps the
+``<arm>.csv`` (or, gzip-compressed, ``<arm>.csv.gz``: the same text in about a third of the bytes,
+which ``numpy.loadtxt`` and ``pandas.read_csv`` read as it is) has one header row and then one row
+per sample, every ``dt`` seconds (default 8 ms
+for a UR, 5 ms for the iiwa: :data:`tspbot.export._traj.DEFAULT_DT`; ``dt="plan"`` keeps the
 planner's own irregular samples). Holds (waiting, gripper stages) are written as samples like any
 other, so row ``k`` is at ``t0 + k * dt``.
 
@@ -24,8 +26,10 @@ with its sidecar back.
 from __future__ import annotations
 
 import csv
-import io
+import gzip
 import json
+import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,6 +42,7 @@ from tspbot.export._traj import Track, check_stream, plan_arms, prepare, stream_
 
 __all__ = [
     "FORMAT_VERSION",
+    "TRAJECTORY_FORMATS",
     "TrajectoryFile",
     "arm_stream",
     "read_csv",
@@ -53,6 +58,12 @@ FORMAT_VERSION = 2
 
 _DECIMALS_T = 6  # µs
 _DECIMALS_Q = 9  # nrad
+_ROWS = 1 << 14  # CSV rows formatted and written at a time
+_GZIP_LEVEL = 1  # 3.0x smaller than the text, in a third of level 6's time (which gives 3.3x)
+
+#: Trajectory file formats :func:`write_trajectories` knows: the CSV, the same CSV gzip-compressed
+#: (``<arm>.csv.gz``; numpy and pandas read it as it is), and the JSON.
+TRAJECTORY_FORMATS = ("csv", "csv.gz", "json")
 
 
 def arm_stream(traj: Any, dt: Any = None, *, check: bool = True) -> Track:
@@ -68,8 +79,9 @@ def arm_stream(traj: Any, dt: Any = None, *, check: bool = True) -> Track:
         Check positions, speeds and accelerations of the rounded stream
         (:func:`tspbot.export._traj.check_stream`; raises :class:`~tspbot.errors.ValidationError`).
     """
-    step = stream_dt(track(traj), dt)
-    tr = prepare(traj, step)
+    base = track(traj)  # checked once; prepare() then takes the arrays as they are
+    step = stream_dt(base, dt)
+    tr = prepare(base, step)
     tr.t = np.round(tr.t, _DECIMALS_T)
     tr.q = np.round(tr.q, _DECIMALS_Q) + 0.0
     if check:
@@ -77,14 +89,26 @@ def arm_stream(traj: Any, dt: Any = None, *, check: bool = True) -> Track:
     return tr
 
 
-def _pen_names(traj: Any, tr: Track) -> list[str]:
-    """Per sample of the (resampled) track, the pen its segments work for; "" where none does."""
-    out = [""] * len(tr.t)
+def _pen_codes(tr: Track) -> tuple[np.ndarray, list[str]]:
+    """Per sample of the (resampled) track, an index into the returned pen names ('' at 0, where no
+    segment works for a pen); a later segment wins where two overlap."""
+    code = np.zeros(len(tr.t), dtype=np.int32)
+    pens = [""]
+    index = {"": 0}
     for seg in tr.segments:
         if seg.get("pen") is not None:
             i0, i1 = max(int(seg["i0"]), 0), min(int(seg["i1"]), len(tr.t))
-            out[i0:i1] = [str(seg["pen"])] * max(i1 - i0, 0)
-    return out
+            c = index.setdefault(str(seg["pen"]), len(pens))
+            if c == len(pens):
+                pens.append(str(seg["pen"]))
+            code[i0:max(i1, i0)] = c
+    return code, pens
+
+
+def _pen_names(traj: Any, tr: Track) -> list[str]:
+    """Per sample of the (resampled) track, the pen its segments work for; "" where none does."""
+    code, pens = _pen_codes(tr)
+    return [pens[c] for c in code.tolist()]
 
 
 def _columns(tr: Track) -> list[dict[str, Any]]:
@@ -133,15 +157,39 @@ def _quote(s: str) -> str:
     return '"' + s.replace('"', '""') + '"' if any(c in s for c in ',"\n\r') or s != s.strip() else s
 
 
-def _csv_text(tr: Track, pens: list[str]) -> str:
-    buf = io.StringIO()
-    buf.write(",".join(_quote(c) for c in ["t", *tr.joint_names, "pen_down", "pen_name"]) + "\n")
+def _csv_blocks(tr: Track) -> Iterator[str]:
+    """The CSV text of a stream in pieces: the header, then blocks of :data:`_ROWS` rows (so that
+    writing a long stream never holds its whole text)."""
+    yield ",".join(_quote(c) for c in ["t", *tr.joint_names, "pen_down", "pen_name"]) + "\n"
     dof = tr.q.shape[1]
     fmt = ",".join([f"%.{_DECIMALS_T}f"] + [f"%.{_DECIMALS_Q}f"] * dof + ["%d"])
-    num = np.column_stack([tr.t, tr.q + 0.0, tr.pen.astype(np.float64)])
-    rows = (("\n".join([fmt] * len(num)) % tuple(num.ravel())).split("\n")) if len(num) else []
-    buf.write("".join(f"{r},{_quote(p)}\n" for r, p in zip(rows, pens)))
-    return buf.getvalue()
+    code, pens = _pen_codes(tr)
+    ends = ["," + _quote(p) + "\n" for p in pens]
+    for s0 in range(0, len(tr.t), _ROWS):
+        s1 = min(s0 + _ROWS, len(tr.t))
+        num = np.column_stack([tr.t[s0:s1], tr.q[s0:s1] + 0.0, tr.pen[s0:s1].astype(np.float64)])
+        rows = ("\n".join([fmt] * len(num)) % tuple(num.ravel())).split("\n")
+        yield "".join(map(str.__add__, rows, [ends[c] for c in code[s0:s1].tolist()]))
+
+
+def _csv_text(tr: Track, pens: list[str] | None = None) -> str:
+    """The whole CSV text of a stream (what :func:`write_trajectories` writes in blocks)."""
+    return "".join(_csv_blocks(tr))
+
+
+def _write_csv(path: Path, tr: Track, compress: bool) -> Path:
+    """Write the stream's CSV block by block (atomically); gzip-compressed when ``compress``
+    (no name or time in the gzip header, so the same stream gives the same bytes)."""
+    with fsutil.atomic_open(path, "wb") as fh:
+        if compress:
+            with gzip.GzipFile(filename="", mode="wb", fileobj=fh, mtime=0,
+                               compresslevel=_GZIP_LEVEL) as gz:
+                for block in _csv_blocks(tr):
+                    gz.write(block.encode("utf-8"))
+        else:
+            for block in _csv_blocks(tr):
+                fh.write(block.encode("utf-8"))
+    return path
 
 
 def _sidecar(tr: Track, step: float | None, csv_name: str) -> dict[str, Any]:
@@ -176,7 +224,7 @@ def trajectory_table(traj: Any, *, dt: Any = None) -> tuple[list[str], np.ndarra
 def trajectory_csv(traj: Any, *, dt: Any = None, check: bool = True) -> str:
     """One arm's trajectory as CSV text (header ``t,<joint names>,pen_down,pen_name``)."""
     tr = arm_stream(traj, dt, check=check)
-    return _csv_text(tr, _pen_names(traj, tr))
+    return _csv_text(tr)
 
 
 def _json_obj(traj: Any, tr: Track, step: float | None) -> dict[str, Any]:
@@ -204,14 +252,17 @@ def write_trajectories(
     dt: Any = None,
     check: bool = True,
 ) -> list[Path]:
-    """Write ``<arm>.csv`` (with its ``<arm>.csv-metadata.json``) and/or ``<arm>.json`` per arm.
+    """Write ``<arm>.csv`` (or ``<arm>.csv.gz``, with its ``-metadata.json`` sidecar) and/or
+    ``<arm>.json`` per arm.
 
     Parameters
     ----------
     plan : MotionPlan or ArmTrajectory or sequence of them
     out_dir : path
         Directory to write into (each file atomically).
-    formats : tuple of {"csv", "json"}
+    formats : tuple of {"csv", "csv.gz", "json"}
+        ``csv.gz`` is the same CSV, gzip-compressed (about a third of the size; ``numpy.loadtxt``
+        and ``pandas.read_csv`` read it as it is, and so does :func:`read_csv`).
     dt : float, mapping of arm to float, None or "plan"
         Sample period, s (see :func:`arm_stream`).
     check : bool
@@ -221,26 +272,33 @@ def write_trajectories(
     -------
     list of Path
         The files written. File names are :func:`tspbot.names.unique_slugs` of the arm names.
+        Arms are written one at a time, each stream in blocks of rows, so only one arm's stream is
+        held at a time.
     """
-    bad = set(formats) - {"csv", "json"}
+    bad = set(formats) - set(TRAJECTORY_FORMATS)
     if bad:
         raise ParameterError(
-            f"unknown trajectory format(s) {', '.join(sorted(bad))}; use csv and/or json"
+            f"unknown trajectory format(s) {', '.join(sorted(bad))}; use "
+            f"{', '.join(TRAJECTORY_FORMATS)}"
         )
+    if {"csv", "csv.gz"} <= set(formats):
+        raise ParameterError("write the trajectories as csv or as csv.gz, not both")
     trajs = plan_arms(plan)
     stems = names.unique_slugs([str(tr.arm) for tr in trajs], "arm")
     out = []
     for traj, stem in zip(trajs, stems):
         tr = arm_stream(traj, dt, check=check)
         step = stream_dt(tr, dt)
-        if "csv" in formats:
-            out.append(fsutil.write_text(Path(out_dir) / f"{stem}.csv",
-                                         _csv_text(tr, _pen_names(traj, tr))))
-            out.append(fsutil.write_json(Path(out_dir) / f"{stem}.csv-metadata.json",
-                                         _sidecar(tr, step, f"{stem}.csv")))
+        for fmt in ("csv", "csv.gz"):
+            if fmt in formats:
+                name = f"{stem}.{fmt}"
+                out.append(_write_csv(Path(out_dir) / name, tr, compress=fmt == "csv.gz"))
+                out.append(fsutil.write_json(Path(out_dir) / f"{name}-metadata.json",
+                                             _sidecar(tr, step, name)))
         if "json" in formats:
             out.append(fsutil.write_json(Path(out_dir) / f"{stem}.json",
                                          _json_obj(traj, tr, step), indent=None))
+        del tr
     return out
 
 
@@ -277,7 +335,8 @@ class TrajectoryFile:
 
 
 def read_csv(path: str | Path) -> TrajectoryFile:
-    """Read a trajectory CSV written by :func:`write_trajectories` (and its sidecar, if present).
+    """Read a trajectory CSV written by :func:`write_trajectories` (and its sidecar, if present);
+    a name ending in ``.gz`` is read as gzip-compressed.
 
     Raises
     ------
@@ -286,9 +345,10 @@ def read_csv(path: str | Path) -> TrajectoryFile:
     """
     p = Path(path)
     try:
-        with open(p, encoding="utf-8", newline="") as fh:
+        opener = gzip.open if p.name.endswith(".gz") else open
+        with opener(p, "rt", encoding="utf-8", newline="") as fh:
             rows = list(csv.reader(fh))
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, EOFError, zlib.error, UnicodeDecodeError) as exc:  # gzip: EOF, zlib
         raise InputError(f"cannot read trajectory CSV {p}: {exc}") from None
     if not rows or rows[0][:1] != ["t"] or rows[0][-2:] != ["pen_down", "pen_name"]:
         raise InputError(
@@ -315,7 +375,8 @@ def read_csv(path: str | Path) -> TrajectoryFile:
 
 
 def read_plan_dir(plan_dir: str | Path) -> dict[str, Track]:
-    """The arms of a plan directory, read from ``trajectories/<arm>.csv`` and their sidecars.
+    """The arms of a plan directory, read from ``trajectories/<arm>.csv`` (or ``.csv.gz``) and
+    their sidecars.
 
     Returns
     -------
@@ -328,7 +389,7 @@ def read_plan_dir(plan_dir: str | Path) -> dict[str, Track]:
         When the directory has no trajectory CSV, or a CSV has no sidecar (written before format 2).
     """
     d = Path(plan_dir) / "trajectories"
-    csvs = sorted(d.glob("*.csv"))
+    csvs = sorted([*d.glob("*.csv"), *d.glob("*.csv.gz")])
     if not csvs:
         raise InputError(f"{plan_dir} has no trajectories/*.csv; run `tspbot plan` to write one")
     out: dict[str, Track] = {}

@@ -21,14 +21,19 @@ Install with ``pip install "tspbot[gui]"``; :func:`require` says so when it is m
 
 from __future__ import annotations
 
+import errno
 import importlib.util
+import socket
 from pathlib import Path
 
-from tspbot.errors import TspBotError
+from tspbot.errors import InputError, TspBotError
 
-__all__ = ["GuiUnavailable", "require", "serve", "DEFAULT_PORT"]
+__all__ = ["GuiUnavailable", "require", "serve", "listen", "page_url", "DEFAULT_PORT",
+           "LOCAL_HOSTS"]
 
 DEFAULT_PORT = 8765
+#: The loopback addresses and name: binding to one of them needs no warning.
+LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
 _NEEDS = ("starlette", "sse_starlette", "uvicorn")
 
 
@@ -45,9 +50,41 @@ def require() -> None:
                              "with: pip install \"tspbot[gui]\"")
 
 
+def listen(host: str, port: int) -> socket.socket:
+    """A socket bound to ``host`` (a name, an IPv4 or an IPv6 address such as ``::1``) and
+    ``port``, or a one-line :class:`~tspbot.errors.InputError` saying why it cannot be."""
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise InputError(f"--host {host}: not an address of this machine "
+                         f"({getattr(exc, 'strerror', None) or exc})") from None
+    family, kind, proto, _, addr = infos[0]
+    sock = socket.socket(family, kind, proto)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(addr)
+        sock.listen(128)  # the port is ours from here on
+    except OSError as exc:
+        sock.close()
+        hint = "; choose another --port" if exc.errno == errno.EADDRINUSE else ""
+        raise InputError(f"cannot listen on {host} port {port}: "
+                         f"{(exc.strerror or str(exc)).lower()}{hint}") from None
+    return sock
+
+
+def page_url(host: str, port: int) -> str:
+    """The address of the page for a server bound to ``host`` (IPv6 in brackets)."""
+    shown = {"0.0.0.0": "127.0.0.1", "::": "::1"}.get(host, host)
+    return f"http://{f'[{shown}]' if ':' in shown else shown}:{port}/"
+
+
 def serve(runs_dir: str | Path, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
           open_browser: bool = True, on_ready: object = None) -> None:
-    """Run the app until interrupted (Ctrl-C), with runs kept in ``runs_dir``."""
+    """Run the app until interrupted (Ctrl-C), with runs kept in ``runs_dir``.
+
+    ``host`` is an address of this machine, IPv4 or IPv6 (``::1`` is the IPv6 loopback); a
+    loopback one accepts requests for the loopback names only (no DNS rebinding).
+    """
     require()
     import threading
     import webbrowser
@@ -57,13 +94,11 @@ def serve(runs_dir: str | Path, *, host: str = "127.0.0.1", port: int = DEFAULT_
     from tspbot import _jit
     from tspbot.gui.server import Settings, create_app
 
-    local = host in ("127.0.0.1", "localhost", "::1")
-    hosts = ["127.0.0.1", "localhost", "::1"] if local else ["*"]
+    sock = listen(host, port)  # before anything starts: a refused address is a one-line error
+    hosts = list(LOCAL_HOSTS) if host in LOCAL_HOSTS else ["*"]
     app = create_app(Settings(runs_dir, allowed_hosts=hosts, warm_up=True))
-    shown = f"[{host}]" if ":" in host else host
-    url = f"http://{'127.0.0.1' if host in ('0.0.0.0', '::') else shown}:{port}/"
-    config = uvicorn.Config(app, host=host, port=port, log_level="warning",
-                            timeout_graceful_shutdown=3)
+    url = page_url(host, port)
+    config = uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=3)
     server = uvicorn.Server(config)
 
     def when_up() -> None:
@@ -80,6 +115,7 @@ def serve(runs_dir: str | Path, *, host: str = "127.0.0.1", port: int = DEFAULT_
     threading.Thread(target=when_up, daemon=True).start()
     _jit.start(("tour", "plan"))  # a cold numba cache compiles on the second core meanwhile
     try:
-        server.run()
+        server.run(sockets=[sock])
     finally:
         _jit.stop()
+        sock.close()

@@ -269,19 +269,26 @@ class RunStore:
             raise KeyError(rel)
         return target
 
-    def zip_bytes(self, run: Run) -> bytes:
-        """Every output of the run (not the cache, staging or manifests) as one zip."""
+    def zip_bytes(self, run: Run, folder: str | None = None) -> bytes:
+        """Every output of the run (not the cache, staging or manifests) as one zip, under a folder
+        named by the run's id; or only the run's subfolder ``folder`` (a name the server chose,
+        such as ``plan/rosbag2_plan``), under its own name, so that it unzips to that folder.
+        :class:`KeyError` when the folder is not there."""
         import zipfile
 
         base = run.folder.resolve()
+        root = base if folder is None else (base / folder).resolve()
+        if not root.is_dir() or not root.is_relative_to(base) or root.is_symlink():
+            raise KeyError(folder)
+        top = run.id if folder is None else root.name
         buf = io.BytesIO()
         with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=6) as z:
-            for p in sorted(base.rglob("*")):
+            for p in sorted(root.rglob("*")):
                 rel = p.relative_to(base)
                 if any(part.startswith(".") for part in rel.parts) or rel.parts[0] == "live":
                     continue
-                if p.is_file() and not p.is_symlink() and p.resolve().is_relative_to(base):
-                    z.write(p, f"{run.id}/{rel.as_posix()}")
+                if p.is_file() and not p.is_symlink() and p.resolve().is_relative_to(root):
+                    z.write(p, f"{top}/{p.relative_to(root).as_posix()}")
         return buf.getvalue()
 
 
@@ -483,8 +490,8 @@ class ArtProgress:
     :class:`JobCancelled` once the job is cancelled.
 
     The pictures come from :meth:`on_stage`, ``art()``'s stage hook (a
-    :class:`tspbot.pipeline.StageEvent` after each stage line). Painting runs in a thread of its
-    own (:class:`Painter`), so the pipeline never waits for a picture.
+    :class:`tspbot.pipeline.StageEvent` after each stage line), and are painted there, in the
+    pipeline's thread (:class:`Painter`).
     """
 
     def __init__(self, job: Job, live_dir: Path, rates: Rates, points_hint: int | None):
@@ -495,8 +502,13 @@ class ArtProgress:
 
     @property
     def first_preview_s(self) -> float | None:
+        """Seconds from the start to the first preview of the drawing (the first pen's path)."""
+        return self.painter.first_preview_s
+
+    @property
+    def full_preview_s(self) -> float | None:
         """Seconds from the start to the first preview with every pen's path."""
-        return self.painter.first_full_preview_s
+        return self.painter.full_preview_s
 
     @property
     def fraction(self) -> float:
@@ -506,9 +518,6 @@ class ArtProgress:
     @property
     def counts(self) -> dict[str, int]:
         return self.est.counts
-
-    def close(self) -> None:
-        self.painter.close()
 
     def __call__(self, msg: str) -> None:
         self.job.check()
@@ -523,117 +532,111 @@ class ArtProgress:
     # --- pictures --------------------------------------------------------------------------------
     def on_stage(self, ev: Any) -> None:
         """``art()``'s stage hook: paint the stage's picture (never a reason to fail the job)."""
-        with contextlib.suppress(Exception):
+        try:
             self._capture(ev)
+        except Exception:  # noqa: BLE001 - a picture is never a reason to fail the job
+            traceback.print_exc(file=sys.stderr)
 
     def _capture(self, ev: Any) -> None:
         self.est.stage_event(ev)
-        stage, sep, counts = ev.stage, ev.separation, ev.counts
-        loc = {"stipples_px": ev.stipples_px, "tours_mm": ev.tours_mm, "layers": ev.layers,
-               "canvas": ev.canvas_mm}
-        drawn = drawn_pens(sep, counts)
+        stage, sep = ev.stage, ev.separation
+        drawn = drawn_pens(sep, ev.counts)
+        pens = [sep.pens[k] for k in drawn]
         if stage == "colour":
-            self.painter.paint("channels", {"sep": _Sep(list(sep.pens), sep.channels)})
-            return
-        if stage == "stipple":
-            pts = list(loc.get("stipples_px") or [])
-            ks = drawn[:len(pts)]
-            self.painter.paint("stipples", {"sep": _Sep([sep.pens[k] for k in ks],
-                                                        np.asarray(sep.channels)[ks]),
-                                            "pts": pts})
-        elif stage == "tour" and loc.get("canvas") is not None:
-            tours = list(loc.get("tours_mm") or [])
-            self.painter.paint("tours", {"view": _Canvas(loc["canvas"], [sep.pens[k] for k in drawn]
-                                                         [:len(tours)]), "tours": tours})
-        elif stage == "path" and loc.get("canvas") is not None and loc.get("layers"):
-            layers = list(loc["layers"])
-            self.painter.paint("preview", {"canvas": loc["canvas"], "layers": layers,
-                                           "complete": len(layers) >= len(self.counts)})
+            self.painter.channels(sep)
+        elif stage == "stipple":
+            h, w = np.shape(sep.channels)[1:]
+            self.painter.stipples(pens, list(ev.stipples_px or []), (w, h), sum(ev.counts))
+        elif stage == "tour" and ev.canvas_mm is not None:
+            self.painter.tours(pens, list(ev.tours_mm or []), ev.canvas_mm)
+        elif stage == "path" and ev.canvas_mm is not None and ev.layers:
+            self.painter.preview(list(ev.layers), ev.canvas_mm, complete=len(ev.layers) >= len(pens))
 
 
 class Painter:
-    """Paints a job's stage pictures in a thread of its own, the latest request of each kind only,
-    and announces each written picture with a ``picture`` event."""
+    """Paints a job's stage pictures into ``live/`` and announces each with a ``picture`` event.
+
+    It paints in the caller's thread, the pipeline's, between two stages: a picture takes a
+    fraction of a second, while a painting thread would get the GIL only between the tour solver's
+    kick batches (its kernels hold the GIL) and showed the first drawing seconds after its path was
+    done. Each stage event brings every pen finished so far; only the new pens are drawn, each on
+    its own, and multiplied into the picture of those before it (inks multiply, as in
+    :func:`tspbot.sim.render.render_traces`), so a job draws each pen once per picture.
+    """
+
+    #: Longer side of the stipple and tour pictures, and of the live preview, in pixels (a finished
+    #: run shows its full-size pictures).
+    STAGE_PX, PREVIEW_PX = 640, 800
 
     def __init__(self, job: Job, live_dir: Path, t0: float):
         self.job, self.live, self.t0 = job, live_dir, t0
-        self.first_full_preview_s: float | None = None
-        self._pending: dict[str, dict[str, Any]] = {}
-        self._cond = threading.Condition()
-        self._closed = False
+        self.first_preview_s: float | None = None
+        self.full_preview_s: float | None = None
         self._version = 0
-        self._thread = threading.Thread(target=self._loop, name=f"tspbot-gui-paint-{job.id}",
-                                        daemon=True)
-        self._thread.start()
+        self._ink: dict[str, np.ndarray] = {}  # per picture: the light the pens left, (H, W, 3)
+        self._inked: dict[str, int] = {}  # per picture: how many pens are in it
 
-    def paint(self, kind: str, data: dict[str, Any]) -> None:
-        with self._cond:
-            self._pending[kind] = data
-            self._cond.notify()
+    def channels(self, sep: Any) -> None:
+        from tspbot.sim.stages import channel_tiles
 
-    def close(self, timeout: float = 10.0) -> None:
-        """Finish the pictures asked for so far, then stop."""
-        with self._cond:
-            self._closed = True
-            self._cond.notify()
-        self._thread.join(timeout)
+        self._write("channels", channel_tiles(sep.channels, sep.pens, max_px=self.STAGE_PX // 2))
 
-    def _loop(self) -> None:
-        while True:
-            with self._cond:
-                while not self._pending and not self._closed:
-                    self._cond.wait()
-                if not self._pending:
-                    return
-                kind = next(k for k in ("preview", "tours", "stipples", "channels")
-                            if k in self._pending)
-                data = self._pending.pop(kind)
-            try:
-                url = self._render(kind, data)
-            except Exception:  # noqa: BLE001 - a picture is never a reason to fail the job
-                traceback.print_exc(file=sys.stderr)
-                continue
-            if kind == "preview" and data.get("complete") and self.first_full_preview_s is None:
-                self.first_full_preview_s = time.perf_counter() - self.t0
-            self.job.emit("picture", stage=kind, image=url)
+    def stipples(self, pens: list[Any], points_px: list[np.ndarray], size_px: tuple[int, int],
+                 total: int) -> None:
+        """Stipples per pen in image pixels on an image of ``size_px`` (W, H); dots a quarter of
+        the mean spacing of all ``total`` points (so they keep their size as pens are added)."""
+        from tspbot.drawing import Pen
+        from tspbot.sim.render import render_traces
 
-    def _render(self, kind: str, d: dict[str, Any]) -> str:
-        from tspbot.sim.render import render_drawing, write_png
-        from tspbot.sim.stages import stage_images
+        w, h = size_px
+        ppu = min(1.0, self.STAGE_PX / max(w, h))
+        dot = max(1.5 / ppu, 0.25 * float(np.sqrt(w * h / max(total, 1))))
+        self._layered("stipples", len(points_px), lambda k: render_traces(
+            [(Pen(pens[k].name, pens[k].color, dot), [q[None] for q in points_px[k]])],
+            float(w), float(h), px_per_mm=ppu))
 
-        if kind == "channels":
-            img = stage_images(separation=d["sep"], max_px=640)[0][1]
-        elif kind == "stipples":
-            img = stage_images(separation=d["sep"], stipples_px=d["pts"], max_px=640)[-1][1]
-        elif kind == "tours":
-            img = stage_images(tours_mm=d["tours"], drawing=d["view"], max_px=640)[-1][1]
-        else:
-            from tspbot.drawing import Drawing
+    def tours(self, pens: list[Any], tours_mm: list[np.ndarray], canvas: Any) -> None:
+        from tspbot.drawing import Pen
+        from tspbot.sim.render import render_traces
 
-            drawing = Drawing(float(d["canvas"][0]), float(d["canvas"][1]), d["layers"])
-            ppm = 800.0 / max(drawing.width_mm, drawing.height_mm)
-            img = render_drawing(drawing, px_per_mm=ppm)
+        w, h = float(canvas[0]), float(canvas[1])
+        ppm = self.STAGE_PX / max(w, h)
+        self._layered("tours", len(tours_mm), lambda k: render_traces(
+            [(Pen(pens[k].name, pens[k].color, max(0.8 / ppm, 0.05)), [np.asarray(tours_mm[k])])],
+            w, h, px_per_mm=ppm))
+
+    def preview(self, layers: list[Any], canvas: Any, *, complete: bool) -> None:
+        """The drawing so far, each layer as :func:`~tspbot.sim.render_drawing` draws it."""
+        from tspbot.drawing import Drawing
+        from tspbot.sim.render import render_drawing
+
+        w, h = float(canvas[0]), float(canvas[1])
+        ppm = self.PREVIEW_PX / max(w, h)
+        self._layered("preview", len(layers), lambda k: render_drawing(
+            Drawing(w, h, [layers[k]]), px_per_mm=ppm))
+        now = time.perf_counter() - self.t0
+        if self.first_preview_s is None:
+            self.first_preview_s = now
+        if complete and self.full_preview_s is None:
+            self.full_preview_s = now
+
+    def _layered(self, kind: str, n: int, render_one: Callable[[int], np.ndarray]) -> None:
+        """Multiply pens ``inked .. n - 1`` (each ``render_one(k)``, alone on white paper) into
+        the picture of ``kind`` and write it."""
+        done = self._inked.get(kind, 0)
+        if done > n:  # never happens within one job; start again rather than show stale pens
+            self._ink.pop(kind, None)
+            done = 0
+        for k in range(done, n):
+            light = render_one(k).astype(np.float32) / 255.0
+            self._ink[kind] = light if kind not in self._ink else self._ink[kind] * light
+        self._inked[kind] = n
+        if kind in self._ink:
+            self._write(kind, np.clip(np.rint(self._ink[kind] * 255.0), 0, 255).astype(np.uint8))
+
+    def _write(self, kind: str, image: np.ndarray) -> None:
+        from tspbot.sim.render import write_png
+
         self._version += 1
-        write_png(img, self.live / f"{kind}.png")
-        return f"live/{kind}.png?v={self._version}"
-
-
-@dataclass
-class _Sep:
-    pens: list[Any]
-    channels: Any
-
-
-class _Canvas:
-    """What :func:`tspbot.sim.stages.stage_images` reads of a drawing for the tours picture."""
-
-    def __init__(self, canvas: tuple[float, float], pens: list[Any]):
-        self.width_mm, self.height_mm = float(canvas[0]), float(canvas[1])
-        self.layers = [_Layer(p) for p in pens]
-
-
-@dataclass
-class _Layer:
-    pen: Any
-
-
+        write_png(image, self.live / f"{kind}.png")
+        self.job.emit("picture", stage=kind, image=f"live/{kind}.png?v={self._version}")

@@ -12,6 +12,9 @@ Endpoints (JSON unless said otherwise)::
     GET  /api/runs/{run}                    one run
     GET  /api/runs/{run}/files/{path}       a file of the run (?download=1: as an attachment)
     GET  /api/runs/{run}/zip                everything the run wrote, as a zip
+    GET  /api/runs/{run}/zip/{folder}       one folder of the plan (rosbag2_plan: the ROS 2 bag,
+                                            ros2_goals, trajectories, programs), as a zip that
+                                            unzips to that folder (``ros2 bag play rosbag2_plan``)
     POST /api/runs/{run}/plan               {cell | cell_toml, speed} -> {job}
     POST /api/runs/{run}/gcode              {profile} -> {files}
     GET  /api/jobs/{job}                    the job's state
@@ -37,7 +40,6 @@ from sse_starlette.sse import EventSourceResponse
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
 from starlette.middleware import Middleware
-from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse, PlainTextResponse, Response
 from starlette.routing import Mount, Route
@@ -61,7 +63,7 @@ from tspbot.gui.jobs import (
 from tspbot.names import slug
 from tspbot.progress import Rates
 
-__all__ = ["create_app", "Settings"]
+__all__ = ["create_app", "Settings", "host_name"]
 
 _IMAGE_TOKEN = re.compile(r"^[0-9a-f]{24}\.(png|jpg|tif|bmp|gif|webp)$")
 _CSP_PAGE = ("default-src 'self'; img-src 'self' blob: data:; style-src 'self'; script-src 'self'; "
@@ -94,11 +96,28 @@ def _user_error(exc: BaseException) -> JSONResponse:
     return _error(400, error_line(exc))
 
 
-class _SameOrigin:
-    """Refuse cross-site requests (CSRF on a local server) and set the security headers."""
+def host_name(header: str) -> str | None:
+    """The host of a ``Host`` header without its port: ``[::1]:8765`` -> ``::1``,
+    ``localhost:80`` -> ``localhost``; ``None`` when the header is malformed."""
+    h = header.strip().lower()
+    if h.startswith("["):  # an IPv6 address
+        end = h.find("]")
+        name, rest = (h[1:end], h[end + 1:]) if end > 0 else ("", "")
+        port_ok = rest == "" or re.fullmatch(r":\d{1,5}", rest) is not None
+    else:
+        name, _, port = h.partition(":")
+        port_ok = port == "" or port.isdigit()
+    return name if name and port_ok else None
 
-    def __init__(self, app: ASGIApp):
+
+class _SameOrigin:
+    """Refuse cross-site requests (CSRF on a local server) and requests for another host (DNS
+    rebinding: a page on the web resolving its own name to 127.0.0.1), and set the security
+    headers."""
+
+    def __init__(self, app: ASGIApp, allowed_hosts: list[str]):
         self.app = app
+        self.hosts = None if "*" in allowed_hosts else {h.lower().strip("[]") for h in allowed_hosts}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -106,6 +125,10 @@ class _SameOrigin:
             return
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]}
         origin, host = headers.get("origin"), headers.get("host", "")
+        if self.hosts is not None and host_name(host) not in self.hosts:
+            resp = PlainTextResponse("Invalid host header", status_code=400)
+            await resp(scope, receive, send)
+            return
         if origin is not None and origin != "null" and re.sub(r"^https?://", "", origin) != host:
             resp = PlainTextResponse("cross-site requests are refused", status_code=403)
             await resp(scope, receive, send)
@@ -128,6 +151,13 @@ class _SameOrigin:
 
         await self.app(scope, receive, send_with_headers)
 
+
+#: Folders of a plan that download on their own, as zips that unzip to the folder.
+PLAN_FOLDERS = {"rosbag2_plan": "ROS 2 bag", "ros2_goals": "FollowJointTrajectory goals",
+                "trajectories": "trajectory CSVs", "programs": "robot programs"}
+
+#: The reachability picture of each preset cell, computed once per process (seconds of CPU).
+_REACH_PNG: dict[str, bytes] = {}
 
 #: Largest JSON request (a cell file travels in one).
 MAX_JSON_BYTES = 2 * 2**20
@@ -226,7 +256,16 @@ def create_app(settings: Settings) -> Starlette:
     run_jobs: dict[str, str] = {}  # run id -> its latest job
 
     # --- the jobs ------------------------------------------------------------------------------
+    def stop_warm_up() -> None:
+        # a real job needs the queue now: what the warm-up loaded stays loaded, the rest loads
+        # in the job itself
+        for j in jobs.active():
+            if j.kind == "warm-up":
+                jobs.cancel(j.id)
+
     def submit_art(run: Run, opts: Any) -> Job:
+        stop_warm_up()
+
         def work(job: Job) -> dict[str, Any]:
             from tspbot.pipeline import ART_OUTPUTS, art, write_art
 
@@ -237,11 +276,8 @@ def create_app(settings: Settings) -> Starlette:
             progress = ArtProgress(job, live, rates, hint)
             fsutil.claim_output(art_dir, "art", legacy=ART_OUTPUTS, outputs=ART_OUTPUTS)
             t0 = time.perf_counter()
-            try:
-                result = art(run.folder / run.meta["image"], opts, cache_dir=art_dir / ".cache",
-                             progress=progress, on_stage=progress.on_stage)
-            finally:
-                progress.close()
+            result = art(run.folder / run.meta["image"], opts, cache_dir=art_dir / ".cache",
+                         progress=progress, on_stage=progress.on_stage)
             job.check()  # cancelled after the last stage: nothing is written
             t_art = time.perf_counter() - t0
             job.emit("stage", stage="write", message="writing the outputs",
@@ -254,8 +290,8 @@ def create_app(settings: Settings) -> Starlette:
             rates.learn(result.report, time.perf_counter() - t1 + result.report["totals"].get(
                 "fidelity_s", 0.0))
             run.update(state="done", error=None, art_s=round(t_art, 2),
-                       first_preview_s=None if progress.first_preview_s is None
-                       else round(progress.first_preview_s, 2),
+                       first_preview_s=_round(progress.first_preview_s),
+                       full_preview_s=_round(progress.full_preview_s),
                        total_s=round(time.perf_counter() - progress.t0, 2))
             return run.summary()
 
@@ -264,6 +300,8 @@ def create_app(settings: Settings) -> Starlette:
         return job
 
     def submit_plan(run: Run, cell: str, speed: float) -> Job:
+        stop_warm_up()
+
         def work(job: Job) -> dict[str, Any]:
             from tspbot.pipeline import plan
 
@@ -302,6 +340,8 @@ def create_app(settings: Settings) -> Starlette:
         return FileResponse(Path(__file__).parent / "static" / "index.html",
                             headers={"cache-control": "no-store"})
 
+    config_cache: list[dict[str, Any]] = []
+
     async def config(request: Request) -> Response:
         def build() -> dict[str, Any]:
             import numpy as np
@@ -325,7 +365,9 @@ def create_app(settings: Settings) -> Starlette:
                     "defaults": {"points": 20000, "stippler": "lbg", "d_eps": 0.5,
                                  "kappa_eps": 2.0, "seed": 0}}
 
-        return JSONResponse(await run_in_threadpool(build))
+        if not config_cache:  # the same for the server's whole life
+            config_cache.append(await run_in_threadpool(build))
+        return JSONResponse(config_cache[0])
 
     async def upload(request: Request) -> Response:
         limit = settings.max_upload_bytes
@@ -465,8 +507,6 @@ def create_app(settings: Settings) -> Starlette:
                                 content_disposition_type="attachment")
         return FileResponse(path, headers=headers)
 
-    reach_png: dict[str, bytes] = {}  # preset -> its reachability picture (computed once)
-
     async def cell_reach(request: Request) -> Response:
         """The reachability map of a preset cell with its largest drawable canvas, before planning."""
         from tspbot.cell import list_presets
@@ -485,9 +525,9 @@ def create_app(settings: Settings) -> Starlette:
             return png_bytes(reach_figure(reach, cell, canvas=rect,
                                           title=f"{name}: what the arms reach, and the largest canvas"))
 
-        if name not in reach_png:
-            reach_png[name] = await run_in_threadpool(build)
-        return Response(reach_png[name], media_type="image/png",
+        if name not in _REACH_PNG:
+            _REACH_PNG[name] = await run_in_threadpool(build)
+        return Response(_REACH_PNG[name], media_type="image/png",
                         headers={"cache-control": "max-age=3600"})
 
     async def run_zip(request: Request) -> Response:
@@ -495,9 +535,19 @@ def create_app(settings: Settings) -> Starlette:
             run = _run(request)
         except KeyError:
             return _error(404, "no such run")
-        data = await run_in_threadpool(store.zip_bytes, run)
+        part = request.path_params.get("part")
+        if part is None:
+            data, name = await run_in_threadpool(store.zip_bytes, run), f"{run.id}.zip"
+        else:
+            if part not in PLAN_FOLDERS:  # a fixed name: nothing from the request reaches a path
+                return _error(404, "no such folder")
+            try:
+                data = await run_in_threadpool(store.zip_bytes, run, f"plan/{part}")
+            except KeyError:
+                return _error(404, f"this run has no {PLAN_FOLDERS[part]} yet; plan it first")
+            name = f"{run.id}-{part}.zip"
         return Response(data, media_type="application/zip",
-                        headers={"content-disposition": f'attachment; filename="{run.id}.zip"'})
+                        headers={"content-disposition": f'attachment; filename="{name}"'})
 
     async def run_plan(request: Request) -> Response:
         from tspbot.cell import list_presets, parse_cell
@@ -626,6 +676,7 @@ def create_app(settings: Settings) -> Starlette:
         Route("/api/runs/{run}", run_info),
         Route("/api/runs/{run}/files/{path:path}", run_file),
         Route("/api/runs/{run}/zip", run_zip),
+        Route("/api/runs/{run}/zip/{part}", run_zip),
         Route("/api/cells/{cell}/reach.png", cell_reach),
         Route("/api/runs/{run}/plan", run_plan, methods=["POST"]),
         Route("/api/runs/{run}/gcode", run_gcode, methods=["POST"]),
@@ -641,12 +692,14 @@ def create_app(settings: Settings) -> Starlette:
         yield
         jobs.close()
 
-    app = Starlette(routes=routes, lifespan=_asynccm(lifespan), middleware=[
-        Middleware(TrustedHostMiddleware, allowed_hosts=settings.allowed_hosts),
-        Middleware(_SameOrigin),
-    ])
+    app = Starlette(routes=routes, lifespan=_asynccm(lifespan),
+                    middleware=[Middleware(_SameOrigin, allowed_hosts=settings.allowed_hosts)])
     app.state.store, app.state.jobs = store, jobs
     return app
+
+
+def _round(v: float | None) -> float | None:
+    return None if v is None else round(v, 2)
 
 
 def _asynccm(fn: Any) -> Any:
@@ -656,11 +709,17 @@ def _asynccm(fn: Any) -> Any:
 
 
 def _warm_up(job: Job) -> None:
-    """Load the stages' compiled kernels once, on a tiny drawing, so the first run starts warm."""
+    """Load the stages' compiled kernels and the picture libraries once, on a tiny drawing with its
+    stage pictures, so the first run starts warm."""
+    import tempfile
+
     import numpy as np
 
     from tspbot.pipeline import ArtOptions, art
 
     y, x = np.mgrid[0:48, 0:64]
     img = np.stack([x / 64.0, y / 48.0, np.full_like(x, 0.5, dtype=float)], axis=-1)
-    art(img, ArtOptions(points=200, tone="legacy"), progress=lambda _m: job.check())
+    with tempfile.TemporaryDirectory() as live:
+        pictures = ArtProgress(job, Path(live), Rates(), 200)
+        art(img, ArtOptions(points=200, tone="legacy"), progress=lambda _m: job.check(),
+            on_stage=pictures.on_stage)

@@ -44,6 +44,7 @@ class Timeline:
         self.t_end = 0.0
         self.q_end = np.asarray(q0, float).copy()
         self.region = region
+        self.dock = -1  # the cell dock a tool change works at (recorded on its segments)
         self.segments: list[Segment] = []
         self.gripper: list[GripperEvent] = []
         self.events: list[Event] = []
@@ -78,7 +79,8 @@ class Timeline:
         self.n += len(tp.t) - 1
         self.t_end = t0 + tp.duration
         self.q_end = tp.q[-1].copy()
-        self.segments.append(Segment(kind, t0, self.t_end, pen, stroke, i0, self.n - 1, layer, self.region))
+        self.segments.append(Segment(kind, t0, self.t_end, pen, stroke, i0, self.n - 1, layer, self.region,
+                                     self.dock if kind == "toolchange" else -1))
         self._account(layer, tp.duration)
 
     def hold(self, duration: float, kind: str, *, layer: str | None = None, account: bool = True) -> None:
@@ -95,7 +97,8 @@ class Timeline:
         self.qd.append(np.zeros((1, len(self.q_end))))
         self.n += 1
         self.t_end = t0 + duration
-        self.segments.append(Segment(kind, t0, self.t_end, 0, -1, i0, self.n - 1, layer, self.region))
+        self.segments.append(Segment(kind, t0, self.t_end, 0, -1, i0, self.n - 1, layer, self.region,
+                                     self.dock if kind == "toolchange" else -1))
         if account:
             self._account(layer, duration)
 
@@ -328,10 +331,18 @@ class ArmPlanner:
     def toolchange(self, dock: np.ndarray, ops: list[tc.ToolOp], pen: str, *, first_to_ready: bool,
                    dock_index: int = -1) -> None:
         h = self.o.heights
+        self.tl.dock = dock_index
         if first_to_ready:
             ready = tc.stage_pose(dock, h["ready"])
-            self.clear_ptp(ik_near(self.robot, ready, self.tl.q_end, f"tool change {pen!r}, ready pose",
-                                    self.clear), self.tl.region, "toolchange", layer=pen)
+            what = f"tool change {pen!r}, ready pose"
+            q_ready = None
+            for cand in clear_seeds(self.robot, ready, self.clear, self.tl.q_end):
+                if self.clear is None or self.toolchange_moves(cand, dock, ops, pen, dock_index) is not None:
+                    q_ready = cand
+                    break
+            if q_ready is None:  # no branch keeps the margin: the nearest; the gate will say where it fails
+                q_ready = ik_near(self.robot, ready, self.tl.q_end, what, self.clear)
+            self.clear_ptp(q_ready, self.tl.region, "toolchange", layer=pen)
         if self.clear is not None:
             self.clear.dock = dock_index
         for op in ops:
@@ -346,6 +357,38 @@ class ArmPlanner:
             self.move_path(q, "toolchange", layer=pen)
         if self.clear is not None:
             self.clear.dock = -1
+        self.tl.dock = -1
+
+    def toolchange_moves(self, q0: np.ndarray, dock: np.ndarray, ops: list[tc.ToolOp], pen: str,
+                         dock_index: int) -> list[np.ndarray] | None:
+        """The tool change's straight moves from ``q0`` at the ready pose, or None where one of them
+        (in the gripper state it is made in) comes within the margin or leaves the reach.
+
+        Used to choose the ready pose's IK branch: the vertical moves follow that branch, so a branch
+        that is clear at the ready height can still bring the elbow onto the fingers at the dock.
+        """
+        c = self.clear
+        state = (c.holding, c.fingers, c.dock)
+        c.dock = dock_index
+        out: list[np.ndarray] = []
+        q_end = np.asarray(q0, float)
+        try:
+            for op in ops:
+                if op.kind == "grip":
+                    c.grip(op.command)
+                    continue
+                poses = tc.line_poses(dock, op.h0, op.h1, self.o.step_m)
+                try:
+                    q = follow(self.robot, poses, q_end, free_yaw=False, what=f"tool change {pen!r}")
+                except IKError:
+                    return None
+                if not c.ok(q):
+                    return None
+                out.append(q)
+                q_end = q[-1]
+            return out
+        finally:
+            c.holding, c.fingers, c.dock = state
 
     # --- drawing --------------------------------------------------------------------------------
     def verified_pieces(self, q: np.ndarray, poses: np.ndarray) -> list[TimedPath]:

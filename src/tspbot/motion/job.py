@@ -24,7 +24,7 @@ placement's fields) and calls :func:`plan_tasks`, which does the work:
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +34,7 @@ from tspbot.errors import IKError, ParameterError
 from tspbot.geometry import inv_pose
 
 from . import toolchange as tc
+from .penwear import fresh_pen_starts, pen_lives
 from ._job import (
     ArmPlanner,
     Clearance,
@@ -70,6 +71,13 @@ class PenTask:
     dock_index : int
         Index of the dock in the cell (its holder and pen may touch the tool during this pen's tool
         changes); -1 when unknown.
+    runs : list of int, optional
+        The layer's pen run of each stroke (see :mod:`tspbot.motion.penwear`); all 0 by default.
+    max_length_m : float, optional
+        Metres of line one pen draws before it runs dry; None: no limit.
+    spares : list of (ndarray (4, 4), int)
+        Further docks of the arm holding the same pen (seated pose in the base frame, cell dock index):
+        fresh pens are taken from them in turn before the operator is asked to refill a dock.
     """
 
     pen: str
@@ -79,22 +87,40 @@ class PenTask:
     dock: np.ndarray | None = None
     canvas_mm: list[np.ndarray] | None = None
     dock_index: int = -1
+    runs: list[int] = field(default_factory=list)
+    max_length_m: float | None = None
+    spares: list[tuple[np.ndarray, int]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        self.strokes = [np.asarray(s, float) for s in self.strokes if len(s)]
+        keep = [k for k, s in enumerate(self.strokes) if len(s)]
+        if self.regions and len(self.regions) == len(self.strokes):
+            self.regions = [self.regions[k] for k in keep]
+        if self.runs and len(self.runs) == len(self.strokes):
+            self.runs = [int(self.runs[k]) for k in keep]
+        self.strokes = [np.asarray(self.strokes[k], float) for k in keep]
         if not self.regions:
             self.regions = [0] * len(self.strokes)
-        if len(self.regions) != len(self.strokes):
-            raise ParameterError(f"pen {self.pen!r}: {len(self.regions)} region indices for "
-                                 f"{len(self.strokes)} strokes")
+        if not self.runs:
+            self.runs = [0] * len(self.strokes)
+        if len(self.regions) != len(self.strokes) or len(self.runs) != len(self.strokes):
+            raise ParameterError(f"pen {self.pen!r}: {len(self.regions)} region and {len(self.runs)} run "
+                                 f"indices for {len(self.strokes)} strokes")
+        if self.max_length_m is not None and not (np.isfinite(self.max_length_m) and self.max_length_m > 0):
+            raise ParameterError(f"pen {self.pen!r}: max_length_m must be a positive number of metres, "
+                                 f"got {self.max_length_m!r}")
         for s in self.strokes:
             if s.ndim != 3 or s.shape[1:] != (4, 4) or not np.all(np.isfinite(s)):
                 raise ParameterError(f"pen {self.pen!r}: strokes must be finite (N, 4, 4) pose arrays")
 
     @property
+    def stroke_lengths_m(self) -> np.ndarray:
+        """Pen-down path length of each stroke (m)."""
+        return np.array([np.linalg.norm(np.diff(s[:, :3, 3], axis=0), axis=1).sum() for s in self.strokes])
+
+    @property
     def length_m(self) -> float:
         """Total pen-down path length (m)."""
-        return float(sum(np.linalg.norm(np.diff(s[:, :3, 3], axis=0), axis=1).sum() for s in self.strokes))
+        return float(self.stroke_lengths_m.sum())
 
 
 @dataclass
@@ -314,6 +340,7 @@ def plan_tasks(
     gripper: str = "robotiq-3f",
     concurrent: bool = False,
     cell: Any = None,
+    on_progress: Callable[[float], None] | None = None,
 ) -> MotionPlan:
     """Plan and time the complete job of one or more arms.
 
@@ -358,6 +385,8 @@ def plan_tasks(
         :func:`tspbot.motion.coordinate.coordinate` puts them on one clock, the second arm waiting
         wherever their swept volumes would come within the margin, with interlocks at every block
         boundary. Needs ``collision`` and ``cell``.
+    on_progress : callable, optional
+        Called with the share of the strokes planned (0..1) after each pen's strokes in a region.
 
     Returns
     -------
@@ -413,6 +442,9 @@ def plan_tasks(
                                      clears[t.arm])
     clock = 0.0
     tool_changes = pauses = base_moves = 0
+    ink: dict[str, list[float]] = {}  # metres each pen of a colour draws, pen after pen
+    n_strokes = max(1, sum(len(p.strokes) for p in pen_of.values()))
+    strokes_done = 0
     # Interlocks (two arms): an arm leaves its park pose only after the other has signalled that it is
     # back at its own; the hold before that is a "wait" (the programs wait on the signal, not the clock).
     passed: dict[str, int] = {a: 0 for a in names}
@@ -425,32 +457,54 @@ def plan_tasks(
             passed[arm] = tl.sync(other, passed[other], f"{other} back at its park pose; start {pen}")
         elif not concurrent:
             tl.hold(clock - tl.t_end, "park", layer=None, account=False)
-        if p.dock is not None:
-            pl.toolchange(p.dock, tc.pick_ops(opts.heights), pen, first_to_ready=True, dock_index=p.dock_index)
-            tool_changes += 1
-        else:
-            tl.events.append(Event(tl.t_end, tl.t_end + opts.pause_s, "pause", f"change pen to {pen}", tl.region))
-            tl.hold(opts.pause_s, "pause", layer=pen)
-            pauses += 1
-        groups: dict[int, list[np.ndarray]] = {}
-        for s, r in zip(p.strokes, p.regions):
-            groups.setdefault(int(r), []).append(s)
-        far = True
-        for r in _region_order(set(groups), tl.region):
-            if r != tl.region:
-                pl.clear_ptp(parks[arm], tl.region, "park", layer=None)
-                task = by_arm[arm]
-                d = float(np.linalg.norm(task.base_poses[r][:3, 3] - task.base_poses[tl.region][:3, 3]))
-                dur = d / opts.base_speed_m_s + opts.base_settle_s
-                tl.events.append(Event(tl.t_end, tl.t_end + dur, "base_move", f"move base to region {r}", r))
-                tl.hold(dur, "base_move", layer=None)
-                tl.region = r
-                base_moves += 1
-                far = True
-            pl.draw_strokes(groups[r], pen, r, from_far=far)
-            far = False
-        if p.dock is not None:
-            pl.toolchange(p.dock, tc.place_ops(opts.heights), pen, first_to_ready=True, dock_index=p.dock_index)
+        # Pens that run dry: one life per pen of this colour; the docks' pens are used in turn.
+        lengths = p.stroke_lengths_m
+        lives = pen_lives(len(p.strokes), fresh_pen_starts(lengths, p.runs, p.max_length_m))
+        docks = [] if p.dock is None else [(p.dock, p.dock_index), *p.spares]
+        for li, life in enumerate(lives):
+            note = f", pen {li + 1} of {len(lives)}" if len(lives) > 1 else ""
+            if docks:
+                if li > 0:
+                    prev = docks[(li - 1) % len(docks)]
+                    pl.toolchange(prev[0], tc.place_ops(opts.heights), pen, first_to_ready=True,
+                                  dock_index=prev[1])
+                dock, dock_index = docks[li % len(docks)]
+                if li >= len(docks):  # every dock's pen of this colour is used: the operator refills one
+                    what = f"put a fresh {pen} pen in dock {dock_index}{note}"
+                    tl.events.append(Event(tl.t_end, tl.t_end + opts.pause_s, "pause", what, tl.region))
+                    tl.hold(opts.pause_s, "pause", layer=pen)
+                    pauses += 1
+                pl.toolchange(dock, tc.pick_ops(opts.heights), pen, first_to_ready=True, dock_index=dock_index)
+                tool_changes += 1
+            else:
+                what = f"change pen to {pen}" if li == 0 else f"change to a fresh {pen} pen{note}"
+                tl.events.append(Event(tl.t_end, tl.t_end + opts.pause_s, "pause", what, tl.region))
+                tl.hold(opts.pause_s, "pause", layer=pen)
+                pauses += 1
+            ink.setdefault(pen, []).append(float(lengths[life.start:life.stop].sum()))
+            groups: dict[int, list[np.ndarray]] = {}
+            for j in life:
+                groups.setdefault(int(p.regions[j]), []).append(p.strokes[j])
+            far = True
+            for r in _region_order(set(groups), tl.region):
+                if r != tl.region:
+                    pl.clear_ptp(parks[arm], tl.region, "park", layer=None)
+                    task = by_arm[arm]
+                    d = float(np.linalg.norm(task.base_poses[r][:3, 3] - task.base_poses[tl.region][:3, 3]))
+                    dur = d / opts.base_speed_m_s + opts.base_settle_s
+                    tl.events.append(Event(tl.t_end, tl.t_end + dur, "base_move", f"move base to region {r}", r))
+                    tl.hold(dur, "base_move", layer=None)
+                    tl.region = r
+                    base_moves += 1
+                    far = True
+                pl.draw_strokes(groups[r], pen, r, from_far=far)
+                far = False
+                strokes_done += len(groups[r])
+                if on_progress is not None:
+                    on_progress(strokes_done / n_strokes)
+        if docks:
+            last = docks[(len(lives) - 1) % len(docks)]
+            pl.toolchange(last[0], tc.place_ops(opts.heights), pen, first_to_ready=True, dock_index=last[1])
         last_of_arm = k + 1 == len(order) or order[k + 1][0] != arm
         if last_of_arm:
             pl.clear_ptp(parks[arm], tl.region, "park", layer=None)
@@ -489,7 +543,9 @@ def plan_tasks(
     stats = {"seconds": time.process_time() - start, "tool_changes": tool_changes, "pauses": pauses,
              "sync_points": int(sum(len(tl.syncs) for tl in tls.values())),
              "base_moves": base_moves, "samples": n_samples,
-             "strokes": int(sum(pl.n_strokes for pl in planners.values()))}
+             "strokes": int(sum(pl.n_strokes for pl in planners.values())),
+             "pens": {pen: {"ink_m": round(sum(v), 3), "pens_used": len(v),
+                            "ink_per_pen_m": [round(x, 3) for x in v]} for pen, v in ink.items()}}
     if coord is not None:
         stats["concurrent"] = coord.to_dict()
         stats["sync_points"] = int(sum(len(a.syncs) for a in arms.values()))
@@ -524,11 +580,14 @@ def tasks_from_placement(placement, cell) -> tuple[list[ArmTask], list[str], tup
                 for k, d in enumerate(cell.docks):
                     if d.arm == aw.name and np.allclose(np.asarray(d.pose), world, atol=1e-6):
                         dock_index = k
+            docked = pw.dock_pose is not None and cell.tool.gripper != "fixed"
             pens.append(PenTask(
                 pen=pw.pen.name, layer=pw.layer, strokes=[s.poses for s in pw.strokes],
                 regions=[int(s.region) for s in pw.strokes],
-                dock=None if pw.dock_pose is None or cell.tool.gripper == "fixed" else np.asarray(pw.dock_pose),
-                canvas_mm=[s.canvas_mm for s in pw.strokes], dock_index=dock_index))
+                dock=np.asarray(pw.dock_pose) if docked else None,
+                canvas_mm=[s.canvas_mm for s in pw.strokes], dock_index=dock_index,
+                runs=[int(s.run) for s in pw.strokes], max_length_m=pw.max_length_m,
+                spares=[(np.asarray(pose), _index_of(cell.docks, d)) for d, pose in pw.spares] if docked else []))
         rest = [] if pens or cell.tool.gripper == "fixed" else [
             inv_pose(aw.base) @ np.asarray(d.pose) for d in cell.docks if d.arm == aw.name]
         tasks.append(ArmTask(arm=aw.name, robot=robot, pens=pens, canvas_in_base=np.stack(aw.canvas_in_base),
@@ -539,6 +598,10 @@ def tasks_from_placement(placement, cell) -> tuple[list[ArmTask], list[str], tup
     w = max(float(r.x + r.w), float(getattr(surface, "max_w_mm", 0.0)))
     h = max(float(r.y + r.h), float(getattr(surface, "max_h_mm", 0.0)))
     return tasks, order, (w, h)
+
+
+def _index_of(items: Sequence[Any], item: Any) -> int:
+    return next(k for k, x in enumerate(items) if x is item)
 
 
 def plan_motion(placement, cell, *, speed_scale: float | None = None, **options: Any) -> MotionPlan:

@@ -41,6 +41,9 @@ class Segment:
         Pen (layer) name the segment works for; None for work that belongs to no layer (parking, waiting).
     region : int
         Base pose index (mobile cells), 0 otherwise.
+    dock : int
+        For a ``toolchange``: the index of the cell dock it works at (its holder and pen may touch
+        the tool); -1 otherwise or when unknown (the pen's dock is then assumed).
     """
 
     kind: str
@@ -52,6 +55,7 @@ class Segment:
     i1: int
     layer: str | None = None
     region: int = 0
+    dock: int = -1
 
     @property
     def duration(self) -> float:

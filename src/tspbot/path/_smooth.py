@@ -31,6 +31,13 @@ Outline (all lengths mm, curvature 1/mm, ``r = 1.02 / kappa``):
    every joint.
 6. The caller (:func:`tspbot.path.smooth`) reports the curvature of that last pass and measures the
    deviation both ways against ``dmax``.
+
+Edges (``bounds``, a rectangle): every control point stays inside, so the cubic does (convex hull).
+Handles are capped where they would leave; tangents at vertices on an edge run along it (open ends
+whose tangent would leave take their chord); loops move in from the edges; fillets stay in their
+corner's triangle anyway; a handle capped to nothing fails the fit (its cusp counts as unbounded
+curvature); in step 5 cubics outside are replaced too and Dubins words that leave are unfit (a closed
+chain is started away from the runs so they can grow across its start).
 """
 
 from __future__ import annotations
@@ -66,6 +73,93 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _perp(v: np.ndarray) -> np.ndarray:
     return np.stack([-v[..., 1], v[..., 0]], axis=-1)
+
+
+#: Slack (mm) of the bounds checks: control points computed from trigonometry may sit this far past an edge.
+BOUNDS_TOL = 1e-9
+
+
+def _handle_cap(w: np.ndarray, t: np.ndarray, bounds: np.ndarray | None) -> np.ndarray:
+    """Longest handle (S,) along the unit directions ``t`` (S, 2) from ``w`` (S, 2) that stays in ``bounds``.
+
+    ``bounds`` is ``(xmin, ymin, xmax, ymax)`` in mm (``None``: unbounded, ``inf``). A point on or past
+    an edge with a direction out of it gets 0: the control polygon, and so the cubic (which lies in its
+    convex hull), stays inside.
+    """
+    if bounds is None:
+        return np.full(len(w), np.inf)
+    cap = np.full(len(w), np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k in (0, 1):
+            d = t[:, k]
+            room = np.where(d > 0, bounds[2 + k] - w[:, k], w[:, k] - bounds[k])
+            c = np.where(np.abs(d) > 1e-15, room / np.abs(d), np.inf)
+            cap = np.minimum(cap, c)
+    return np.maximum(cap, 0.0)
+
+
+def outside_by(bz: np.ndarray, bounds: np.ndarray | None) -> np.ndarray:
+    """How far (M,) in mm the control points of each cubic (M, 4, 2) reach beyond ``bounds`` (0 inside)."""
+    if bounds is None or not len(bz):
+        return np.zeros(len(bz))
+    box = _geom.control_boxes(np.ascontiguousarray(bz, dtype=np.float64), 0.0)
+    return _box_excess(box, bounds)
+
+
+def _box_excess(box: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """How far (N,) boxes (N, 4) reach beyond ``bounds`` (xmin, ymin, xmax, ymax), 0 inside."""
+    ex = np.maximum.reduce([bounds[0] - box[:, 0], bounds[1] - box[:, 1], box[:, 2] - bounds[2],
+                            box[:, 3] - bounds[3]])
+    return np.maximum(ex, 0.0)
+
+
+def _edge_tangents(q: np.ndarray, t: np.ndarray, bounds: np.ndarray | None, pinned: np.ndarray,
+                   chord_out: np.ndarray, chord_in: np.ndarray) -> np.ndarray:
+    """Tangents (K, 2) of vertices on an edge of ``bounds`` turned along it.
+
+    A smooth curve through a point of an edge is tangent to it there: any other direction takes one
+    side of the curve outside. An open end has one side only: where its direction would leave the
+    bounds within a third of its chord, it takes the chord (``chord_out`` / ``chord_in``: the vectors
+    to the next vertex / from the previous one, full length). Vertices in a corner keep
+    theirs: the handle caps make their segments fail, and the corner is rounded, inside the hull of
+    the vertices.
+    """
+    if bounds is None:
+        return t
+    t = t.copy()
+    lo_x, hi_x = q[:, 0] <= bounds[0] + BOUNDS_TOL, q[:, 0] >= bounds[2] - BOUNDS_TOL
+    lo_y, hi_y = q[:, 1] <= bounds[1] + BOUNDS_TOL, q[:, 1] >= bounds[3] - BOUNDS_TOL
+    on_x, on_y = lo_x | hi_x, lo_y | hi_y
+    proj = t.copy()
+    proj[on_x, 0] = 0.0
+    proj[on_y, 1] = 0.0
+    pu, pn = _unit(proj)
+    turn = (on_x ^ on_y) & (pn > 1e-6) & ~pinned
+    t[turn] = pu[turn]
+    # open ends have one side only: a direction whose handle would leave within a third of the end
+    # chord takes the chord, which stays inside (the bounds hold both its ends)
+    for e in np.flatnonzero(pinned):
+        c = chord_out[e] if e == 0 else chord_in[e]
+        ln = float(np.hypot(*c))
+        if ln <= 0:
+            continue
+        d = t[e] if e == 0 else -t[e]  # the way the curve leaves the vertex
+        if _handle_cap(q[e : e + 1], d[None], bounds)[0] < ln / 3.0:
+            t[e] = c / ln
+    return t
+
+
+#: How far (in r) a loop's control points reach from its centre: two 90-degree cubic arcs, handles
+#: 4/3 tan(pi / 8) r along the tangents, sqrt(1 + 0.552^2) = 1.142 (rounded up).
+_LOOP_REACH = 1.15
+
+
+def _loop_centre(centre: np.ndarray, r: float, bounds: np.ndarray | None) -> np.ndarray:
+    """Loop centres (L, 2) moved in from the edges so that the loops' control points stay inside."""
+    if bounds is None:
+        return centre
+    m = _LOOP_REACH * r
+    return np.clip(centre, bounds[:2] + m, bounds[2:] - m)
 
 
 def _catmull_rom(p: np.ndarray, closed: bool):
@@ -161,8 +255,9 @@ def _arc_pair(center, radius, ang0, sweep):
 class _Spline:
     """State of the fit: relaxed vertices, corner kinds, handle shrink factors (all arrays)."""
 
-    def __init__(self, p, kappa, dmax, closed):
+    def __init__(self, p, kappa, dmax, closed, bounds=None):
         self.p0, self.kappa, self.dmax, self.closed = p, kappa, dmax, closed
+        self.bounds = bounds  # (xmin, ymin, xmax, ymax) mm that every control point keeps to, or None
         self.q = p.copy()  # the vertices the spline interpolates (relaxed towards their neighbours)
         self.k = len(p)
         self.nseg = self.k if closed else self.k - 1
@@ -184,6 +279,8 @@ class _Spline:
 
     def _geometry(self) -> None:
         self.t, self.u, self.v, self.l0, self.l1, self.ca, self.cb = _catmull_rom(self.q, self.closed)
+        self.t = _edge_tangents(self.q, self.t, self.bounds, self.pinned, self.v * self.l1[:, None],
+                                self.u * self.l0[:, None])
         cross = self.u[:, 0] * self.v[:, 1] - self.u[:, 1] * self.v[:, 0]
         dot = np.einsum("ij,ij->i", self.u, self.v)
         self.turn = np.abs(np.arctan2(cross, dot))
@@ -221,6 +318,13 @@ class _Spline:
         in_av, out_av = available(need_f)
         loopy = want & (th > np.pi / 2) & ~self.no_loop & (
             (dev_f > self.dmax) | (need_f > np.minimum(in_av, out_av)))
+        if self.bounds is not None and loopy.any():
+            # a loop bulges beyond its vertex; near an edge it moves in (:func:`_loop_centre`), and
+            # where the bounds are too narrow for its circle there is none
+            b = self.bounds
+            if min(b[2] - b[0], b[3] - b[1]) < 2.0 * _LOOP_REACH * r:
+                self.no_loop |= loopy
+                loopy[:] = False
         in_av, out_av = available(np.where(loopy, need_loop, need_f))
         av = np.minimum(in_av, out_av)
         kind = np.zeros(k, dtype=np.int64)
@@ -263,7 +367,7 @@ class _Spline:
             ang = np.arctan2(s_in[:, 1], s_in[:, 0])
             sweep = np.where(s_in[:, 0] * f[:, 1] - s_in[:, 1] * f[:, 0] > 0, np.pi, -np.pi)
             rr = np.full(len(li), r)
-            centre = q[li] - self.loop_back[li, None] * f
+            centre = _loop_centre(q[li] - self.loop_back[li, None] * f, r, self.bounds)
             self._arcs.append((li, centre, rr, ang, sweep, 1))
             self.q_in[li] = q[li] - in_av[li, None] * u[li]
             self.q_out[li] = q[li] + out_av[li, None] * v[li]
@@ -273,7 +377,7 @@ class _Spline:
             self.sb_t0 = np.concatenate([u[li], -f])
             self.sb_w1 = np.concatenate([centre + r * s_in, self.q_out[li]])
             self.sb_t1 = np.concatenate([f, v[li]])
-            self.fillet_dev[li] = r - self.loop_back[li]  # distance of the vertex from the loop
+            self.fillet_dev[li] = np.abs(np.hypot(*(q[li] - centre).T) - r)  # vertex to the loop
         else:
             self.loop_idx = li
 
@@ -301,6 +405,10 @@ class _Spline:
         b0 = np.clip(b0, 0.1 * chord, 0.6 * chord) * sh
         amax = np.maximum(a0, 1.2 * chord * sh)
         bmax = np.maximum(b0, 1.2 * chord * sh)
+        if self.bounds is not None:  # control points inside the bounds: so is the whole cubic
+            amax = np.minimum(amax, _handle_cap(w0, t0, self.bounds))
+            bmax = np.minimum(bmax, _handle_cap(w1, -t1, self.bounds))
+            a0, b0 = np.minimum(a0, amax), np.minimum(b0, bmax)
         # Deviation is measured against the original polyline edge, wherever the vertices moved.
         ref = np.stack([self.p0[idx], 0.5 * (self.p0[idx] + self.p0[j]), self.p0[j]], axis=1)
         # Vertices move at most dmax (see ``_relax``), so dmax from the original edge is always possible.
@@ -313,7 +421,13 @@ class _Spline:
             w0 = np.vstack([w0, self.sb_w0]); t0 = np.vstack([t0, self.sb_t0])
             w1 = np.vstack([w1, self.sb_w1]); t1 = np.vstack([t1, self.sb_t1])
             a0 = np.concatenate([a0, sch / 3.0]); b0 = np.concatenate([b0, sch / 3.0])
-            amax = np.concatenate([amax, 1.5 * sch]); bmax = np.concatenate([bmax, 1.5 * sch])
+            sa, sb = 1.5 * sch, 1.5 * sch
+            if self.bounds is not None:
+                sa = np.minimum(sa, _handle_cap(self.sb_w0, self.sb_t0, self.bounds))
+                sb = np.minimum(sb, _handle_cap(self.sb_w1, -self.sb_t1, self.bounds))
+                a0[n_conn:] = np.minimum(a0[n_conn:], sa)
+                b0[n_conn:] = np.minimum(b0[n_conn:], sb)
+            amax = np.concatenate([amax, sa]); bmax = np.concatenate([bmax, sb])
             nl = len(li)
             # first S-bend: along the incoming leg up to the vertex; second: from the vertex outwards
             sref = np.stack([self.sb_w0, pv, pv], axis=1)
@@ -325,6 +439,8 @@ class _Spline:
         a, b, ok, _, _ = _search(w0, t0, w1, t1, a0, b0, amax, bmax, ref, 0.99 * self.kappa, dl,
                                  full_scan)
         tol = 1e-9 * (1.0 + float(chord.max(initial=0.0)))
+        if self.bounds is not None:  # a handle capped to nothing leaves a cusp the samples miss
+            ok &= (a > 1e-6 * np.hypot(*(w1 - w0).T)) & (b > 1e-6 * np.hypot(*(w1 - w0).T))
         self.a[idx], self.b[idx], self.ok[idx] = a[:n_conn], b[:n_conn], ok[:n_conn]
         self.adjusted[idx] = (np.abs(a - a0)[:n_conn] > tol) | (np.abs(b - b0)[:n_conn] > tol)
         self.loop_ok = np.ones(k, dtype=bool)
@@ -451,6 +567,7 @@ def _drop_short_legs(p: np.ndarray, min_leg: float, tol: float, closed: bool) ->
 
 
 def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
+                    bounds: np.ndarray | None = None,
                     relax_caps: tuple[float, ...] = (0.0, 0.0, 0.0, 0.2, 0.4, 0.6, 0.8, 0.8, 1.0, 1.0),
                     relax_step: float = 0.25, cross_rounds: int = 4) -> tuple[np.ndarray, dict]:
     """Fit the bounded spline to ``p`` (K, 2), K >= 2, with no repeated consecutive vertices.
@@ -463,7 +580,7 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
     n_in = len(p)
     if len(p) > 3:
         p = np.ascontiguousarray(p[_drop_short_legs(p, 0.8 * _ARC_MARGIN / kappa, 0.5 * dmax, closed)])
-    sp = _Spline(p, kappa, dmax, closed)
+    sp = _Spline(p, kappa, dmax, closed, bounds)
     poly = _geom.polyline_segments(p, closed)
     cell = 2.0 * max(float(np.median(np.hypot(poly[:, 2] - poly[:, 0], poly[:, 3] - poly[:, 1]))), 1e-6)
     poly_cross = len(_geom.crossing_pairs(poly, cell, True))
@@ -545,13 +662,27 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
     dub: dict = {}
     km = None
     vkey = np.where(owner_vtx >= 0, owner_vtx, owner_seg + 0.5).astype(np.float64)
+    shift = 0
+    if closed and bounds is not None and len(bz) > 2:
+        # Runs cannot grow across the start of a closed chain: start it in the middle of the longest
+        # stretch that needs no replacement for this pass (vertex keys past the wrap count up by K).
+        km = _sampled_curvature(bz, 0.99 * kappa)
+        shift = _safe_start((km > kappa) | (outside_by(bz, bounds) > BOUNDS_TOL))
+        if shift:
+            bz, km = np.roll(bz, -shift, axis=0), np.roll(km, -shift)
+            vkey = np.concatenate([vkey[shift:], vkey[:shift] + sp.k])
     for _ in range(3):  # a second pass only for rounding-size leftovers
         bz, km, vkey, more = enforce_curvature(bz, kappa, closed, cell, poly, dmax, km=km,
-                                               verts=sp.p0, vkey=vkey)
+                                               verts=sp.p0, vkey=vkey, bounds=bounds)
         for key, val in more.items():
             dub[key] = dub.get(key, 0) + val
-        if not (km > kappa).any():
+        if not (km > kappa).any() and not (outside_by(bz, bounds) > BOUNDS_TOL).any():
             break
+    if shift:  # back to the chain's own start (or the first piece after a connection across it)
+        j = int(np.searchsorted(vkey, sp.k, side="left"))
+        bz, km = np.roll(bz, -j, axis=0), np.roll(km, -j)
+        vkey = np.concatenate([vkey[j:] - sp.k, vkey[:j]])
+    beyond = outside_by(bz, bounds)
     crossings = len(pairs) + dub.pop("crossings_delta", 0)
     interior = ~sp.pinned
     moved = np.hypot(*(sp.q - sp.p0).T) > 0
@@ -572,6 +703,8 @@ def smooth_polyline(p: np.ndarray, kappa: float, dmax: float, closed: bool, *,
         "corners_looped": int(np.count_nonzero(kind == _LOOP)),
         "corners_tight": int(np.count_nonzero(kind == _TIGHT)),
         "corners_over_curvature": int(np.count_nonzero(km > kappa)),
+        "segments_outside_bounds": int(np.count_nonzero(beyond > BOUNDS_TOL)),
+        "outside_bounds_mm": float(beyond.max(initial=0.0)),
         **dub,
         "segments_failing": int(np.count_nonzero(~sp.ok)),
         "segments_straightened": int(np.count_nonzero(sp.shrink < 1.0)),
@@ -613,7 +746,36 @@ def _sampled_curvature(bz: np.ndarray, fine_above: float) -> np.ndarray:
     close = np.flatnonzero(km > fine_above)
     if len(close):
         km[close] = _bezier.chain_max_curvature(np.ascontiguousarray(bz[close]), 256)
+    km[_cusped(bz)] = np.inf
     return km
+
+
+def _cusped(bz: np.ndarray) -> np.ndarray:
+    """Cubics (M,) with a zero end handle that bend: curvature ~ 1 / t at that end, which no sampling
+    sees (the kernel gives 0 where the speed is 0), and the end tangent is not the handle's."""
+    if not len(bz):
+        return np.zeros(0, dtype=bool)
+    poly = np.hypot(*np.diff(bz, axis=1).transpose(2, 0, 1)).sum(axis=1)
+    h0 = np.hypot(*(bz[:, 1] - bz[:, 0]).T)
+    h1 = np.hypot(*(bz[:, 3] - bz[:, 2]).T)
+    chord = bz[:, 3] - bz[:, 0]
+    cl = np.maximum(np.hypot(*chord.T), 1e-300)
+    off = np.abs(chord[:, None, 0] * (bz[:, 1:3, 1] - bz[:, None, 0, 1])
+                 - chord[:, None, 1] * (bz[:, 1:3, 0] - bz[:, None, 0, 0])).max(axis=1) / cl
+    tiny = 1e-9 * np.maximum(poly, 1e-300)
+    return ((h0 <= tiny) | (h1 <= tiny)) & (off > tiny) & (poly > 1e-12)
+
+
+def _safe_start(bad: np.ndarray) -> int:
+    """Index (0: leave it) at which to start a closed chain whose cubics ``bad`` (M,) will be replaced:
+    0 where no bad run touches the start, else the middle of the longest run of good cubics."""
+    if not bad.any() or bad.all() or not (bad[0] or bad[-1]):
+        return 0
+    s = int(np.flatnonzero(bad)[-1]) + 1  # rotate so that a bad cubic ends the chain
+    good = ~np.roll(bad, -s)
+    runs = _runs(good)
+    i = int(np.argmax(runs[:, 1] - runs[:, 0]))
+    return (s + int((runs[i, 0] + runs[i, 1]) // 2)) % len(bad)
 
 
 def _runs(bad: np.ndarray) -> np.ndarray:
@@ -697,24 +859,35 @@ def _local_crossings(cub: np.ndarray, own: np.ndarray, nsub: int = 6):
     return int(hit.sum()), runs[runs >= 0]
 
 
-def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 2, verts=None, vrun=None):
+def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 2, verts=None, vrun=None,
+                         bounds=None):
     """Deviation (R, 6) in mm of each Dubins word from the polyline, both ways.
 
     The larger of: the max distance of the word's samples from the polyline segments ``poly``, and the
     max distance of the polyline vertices ``verts`` (V, 2) that the run replaces (run ``vrun`` (V,)) from
-    the word. Also returns the box (R, 4) holding every word's cubics of each pose pair.
+    the word. Also returns the box (R, 4) holding every word's cubics of each pose pair, and whether
+    (R, 6) each word's control points leave ``bounds`` (all False without bounds).
     """
     nr = len(p0)
-    region = np.concatenate([np.minimum(p0, p1), np.maximum(p0, p1)], axis=1)
+    ends = np.concatenate([np.minimum(p0, p1), np.maximum(p0, p1)], axis=1)
+    region = ends.copy()
     words = [_dubins.build_words(p0, th0, p1, th1, r, np.full(nr, w, dtype=np.int64)) for w in range(6)]
-    for pieces, cnt in words:
-        _geom.grow_group_boxes(region, pieces, cnt)
+    leaves = np.zeros((nr, 6), dtype=bool)
+    for w, (pieces, cnt) in enumerate(words):
+        if bounds is not None:
+            box = ends.copy()
+            _geom.grow_group_boxes(box, pieces, cnt)
+            leaves[:, w] = _box_excess(box, bounds) > BOUNDS_TOL
+            region = np.concatenate([np.minimum(region[:, :2], box[:, :2]),
+                                     np.maximum(region[:, 2:], box[:, 2:])], axis=1)
+        else:
+            _geom.grow_group_boxes(region, pieces, cnt)
     vdev = np.zeros((nr, 6))
     if verts is not None and len(verts) and nr:
         for w, (pieces, cnt) in enumerate(words):
             vdev[:, w] = _geom.points_to_cubic_groups(verts, vrun, pieces, cnt, 4)
     if not len(poly) or not nr:
-        return vdev, region
+        return vdev, region, leaves
     # Only the polyline near the connections matters (a Dubins word stays within ~4 r of its ends).
     lo = np.minimum(p0, p1).min(axis=0) - 6.0 * r
     hi = np.maximum(p0, p1).max(axis=0) + 6.0 * r
@@ -726,7 +899,7 @@ def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 2, verts=N
     sel = np.flatnonzero(inside)
     sel = sel[_geom.boxes_overlapping(ends, pb[sel], cell)]
     if not len(sel):
-        return vdev, region
+        return vdev, region, leaves
     poly = np.ascontiguousarray(poly[sel])
     t = (np.arange(nper) + 1.0) / nper
     s_ = 1.0 - t
@@ -742,13 +915,13 @@ def _candidate_deviation(p0, th0, p1, th1, r, poly, cell, nper: int = 2, verts=N
     np.maximum.at(worst, np.concatenate(owner), d)
     cnts = np.stack([cnt for _, cnt in words], axis=1)
     dev = np.where(cnts > 0, np.maximum(worst.reshape(nr, 6), vdev), np.inf)
-    return dev, region
+    return dev, region, leaves
 
 
 def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, poly: np.ndarray,
                       dmax: float, *, km: np.ndarray | None = None, rounds: int = 3,
                       extensions: int = 4, verts: np.ndarray | None = None,
-                      vkey: np.ndarray | None = None
+                      vkey: np.ndarray | None = None, bounds: np.ndarray | None = None
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, dict]:
     """Replace every run of cubics whose sampled curvature exceeds ``kappa`` by a Dubins connection.
 
@@ -766,13 +939,15 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
     bound always holds, a crossing may remain (counted by the caller). ``km`` (M,) is the chain's
     sampled curvature when known (else :func:`_sampled_curvature`). Returns the chain, its sampled
     curvature (M',), its ``vkey`` (M',) when given (a connection's pieces take the key of the run's
-    first cubic) and counters.
+    first cubic) and counters. With ``bounds`` (xmin, ymin, xmax, ymax), cubics whose control points leave
+    them are replaced too, and a word that leaves them counts as unfit (ranked after every word that
+    stays inside; its run grows like one with a crossing).
     """
     m = len(bz)
     bz = np.ascontiguousarray(bz)
     if km is None:
         km = _sampled_curvature(bz, 0.99 * kappa)
-    over = km > kappa
+    over = (km > kappa) | (outside_by(bz, bounds) > BOUNDS_TOL)
     info = {"dubins_connections": 0, "dubins_segments_replaced": int(over.sum()),
             "dubins_crossing_retries": 0, "dubins_extensions": 0}
     runs = _runs(over)
@@ -855,10 +1030,11 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
             p0, th0, p1, th1 = _poses(bz, sub, closed)
             lengths = _dubins.word_lengths(p0, th0, p1, th1, r)
             vv, vrun = run_vertices(sub)
-            dev, region = _candidate_deviation(p0, th0, p1, th1, r, poly, pcell, verts=vv, vrun=vrun)
+            dev, region, leaves = _candidate_deviation(p0, th0, p1, th1, r, poly, pcell, verts=vv,
+                                                       vrun=vrun, bounds=bounds)
             for j, (s, e) in enumerate(sub):
                 cache[(int(s), int(e))] = (p0[j], th0[j], p1[j], th1[j], lengths[j], dev[j],
-                                           region[j])
+                                           region[j], leaves[j])
         rows = [cache[(int(s), int(e))] for s, e in runs]
         p0 = np.array([x[0] for x in rows])
         th0 = np.array([x[1] for x in rows])
@@ -868,7 +1044,9 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
         dev = np.array([x[5] for x in rows])
         # the original cubics any word of any run could meet (the local searches look only there)
         region = np.ascontiguousarray(np.array([x[6] for x in rows]) + np.array([-1, -1, 1, 1]) * 1e-9)
-        score = np.where(np.isfinite(lengths), np.maximum(dev, dmax) * 1e3 + lengths, np.inf)
+        leaves = np.array([x[7] for x in rows]).reshape(-1, 6)
+        score = np.where(np.isfinite(lengths), np.maximum(dev, dmax) * 1e3 + lengths + leaves * 1e12,
+                         np.inf)
         order = np.argsort(score, axis=1, kind="stable")
         n_valid = np.isfinite(lengths).sum(axis=1)
         nr = len(runs)
@@ -900,7 +1078,7 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
             else:
                 run_k[step] = 0.0
             np.maximum.at(run_k, run_id[sel], kp)
-            unfit_of[:] = run_k > kappa
+            unfit_of[:] = (run_k > kappa) | leaves[np.arange(nr), words]
             unfit = np.flatnonzero(unfit_of)
             if prev is None:
                 n_cross, involved = local(flat, run_id, key, inside)

@@ -13,9 +13,62 @@ from tspbot.path import _bezier, _geom
 from tspbot.path._smooth import smooth_polyline
 from tspbot.path.simplify import check_points
 
-__all__ = ["SmoothResult", "bezier_curvature", "dedupe", "max_curvature", "smooth"]
+__all__ = ["EDGE_MIN_SIZE_R", "SmoothResult", "bezier_curvature", "dedupe", "max_curvature",
+           "resolve_bounds", "smooth"]
 
 DEFAULT_MAX_DEVIATION_MM = 0.5
+#: Least side of an ``"extent"`` box, in turning radii 1 / kappa_eps: a loop's control points need
+#: 2 x 1.15 x 1.02 r across.
+EDGE_MIN_SIZE_R = 2.5
+#: How far (mm) input points may lie outside given bounds (float rounding of canvas mapping).
+_BOUNDS_INPUT_TOL = 1e-6
+
+Bounds = tuple[float, float, float, float]
+
+
+def resolve_bounds(bounds: Bounds | str | None, points: np.ndarray, *,
+                   min_size: float = 0.0) -> np.ndarray | None:
+    """The rectangle ``(xmin, ymin, xmax, ymax)`` in mm that a curve through ``points`` must keep to.
+
+    ``"extent"``: the points' own bounding box (inside any canvas that holds them), each side grown
+    about its centre to at least ``min_size`` mm (a turn of radius r needs 2 r across; only a drawing
+    thinner than that gets a box beyond its points); ``None``: no bound; a 4-sequence: that rectangle,
+    which must hold every point.
+
+    Raises
+    ------
+    ParameterError
+        For anything else, an empty or non-finite rectangle, or points outside it.
+    """
+    if bounds is None:
+        return None
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if isinstance(bounds, str):
+        if bounds != "extent":
+            raise ParameterError(f"bounds must be 'extent', None or (xmin, ymin, xmax, ymax) in mm, "
+                                 f"got {bounds!r}")
+        if not len(p):
+            return None
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        grow = np.maximum(float(min_size) - (hi - lo), 0.0) / 2.0
+        return np.concatenate([lo - grow, hi + grow])
+    try:
+        b = np.asarray(bounds, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ParameterError(f"bounds must be (xmin, ymin, xmax, ymax) in mm, got {bounds!r}") from None
+    if b.shape != (4,) or not np.isfinite(b).all() or b[0] > b[2] or b[1] > b[3]:
+        raise ParameterError(f"bounds must be a finite (xmin, ymin, xmax, ymax) in mm with xmin <= xmax "
+                             f"and ymin <= ymax, got {bounds!r}")
+    if len(p):
+        out = ((p[:, 0] < b[0] - _BOUNDS_INPUT_TOL) | (p[:, 0] > b[2] + _BOUNDS_INPUT_TOL)
+               | (p[:, 1] < b[1] - _BOUNDS_INPUT_TOL) | (p[:, 1] > b[3] + _BOUNDS_INPUT_TOL))
+        if out.any():
+            k = int(np.flatnonzero(out)[0])
+            raise ParameterError(f"point ({p[k, 0]:.3f}, {p[k, 1]:.3f}) mm lies outside the bounds "
+                                 f"x {b[0]:g}..{b[2]:g}, y {b[1]:g}..{b[3]:g} mm")
+    # points on an edge within the tolerance count as on it
+    return np.concatenate([np.minimum(b[:2], p.min(axis=0)) if len(p) else b[:2],
+                           np.maximum(b[2:], p.max(axis=0)) if len(p) else b[2:]])
 
 
 @dataclass
@@ -169,7 +222,8 @@ def deviation_figures(beziers: np.ndarray, polyline: np.ndarray, closed: bool, l
 
 
 def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
-           max_deviation: float | None = None) -> SmoothResult:
+           max_deviation: float | None = None,
+           bounds: Bounds | str | None = None) -> SmoothResult:
     """Fit a G1 cubic Bézier spline with curvature <= ``kappa_eps`` everywhere along the curve.
 
     The spline interpolates the vertices with centripetal Catmull-Rom tangents; handle lengths are
@@ -185,6 +239,11 @@ def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
     that creates no crossing, so the bound holds on every segment (``corners_over_curvature`` = 0).
     Smoothing avoids crossings that the polyline does not have; where no connection avoids one it is
     counted in ``crossings_curve``.
+
+    Edges. Every control point stays inside ``bounds`` (so does the curve, which lies in the convex
+    hull of its control points): handles are capped where they would leave, tangents at vertices on an
+    edge run along it, loops that would bulge outside become fillets (which stay inside the corner's
+    triangle), and any cubic still outside is replaced by a Dubins connection that stays inside.
 
     Contract. The curvature bound is hard. The deviation bound is ``max_deviation`` between the curve and
     the input polyline, both ways (curve samples to the polyline, polyline vertices to the curve), except
@@ -207,6 +266,12 @@ def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
         How far (mm) the curve may stray from the polyline; default 0.5 mm. Corners where the curvature
         bound forces it may exceed it (the measured figure is ``stats["max_deviation_mm"]``, the share of
         the curve's length beyond it ``stats["deviation_beyond_share"]``).
+    bounds : (xmin, ymin, xmax, ymax), "extent" or None
+        The rectangle in mm that every control point keeps to: a canvas (it must hold every point),
+        ``"extent"`` (the points' bounding box, each side at least ``EDGE_MIN_SIZE_R / kappa_eps``) or
+        None (the default here: no bound; :func:`tspbot.path.optimize_path` bounds by default).
+        ``stats``: ``bounds_mm``, ``segments_outside_bounds`` (0 unless no connection inside was
+        found: the curvature bound is kept first) and ``outside_bounds_mm`` (how far those reach).
 
     Returns
     -------
@@ -228,18 +293,22 @@ def smooth(points: np.ndarray, kappa_eps: float, *, closed: bool = False,
     if not np.isfinite(max_deviation) or max_deviation <= 0:
         raise ParameterError(f"max_deviation must be a positive distance in mm, got {max_deviation!r}")
     p = check_points(points)
+    box = resolve_bounds(bounds, p, min_size=EDGE_MIN_SIZE_R / float(kappa_eps))
     keep = dedupe(p, closed=closed)
     q = np.ascontiguousarray(p[keep])
-    stats: dict[str, Any] = {"points": len(p), "duplicates_removed": len(p) - len(q)}
+    stats: dict[str, Any] = {"points": len(p), "duplicates_removed": len(p) - len(q),
+                             "bounds_mm": None if box is None else [float(v) for v in box]}
     if len(q) < 2:
         fig = deviation_figures(np.zeros((0, 4, 2)), q, closed, float(max_deviation))
         stats.update({f"deviation_{k}": v for k, v in fig.items()})
         stats.update(max_curvature_per_mm=0.0, max_deviation_mm=0.0, joints_adjusted_share=0.0,
                      corners_rounded=0, corners_over_curvature=0, crossings_polyline=0,
                      crossings_curve=0, deviation_beyond_share=0.0, points_beyond_share=0.0,
-                     corners_beyond_deviation=0, seconds=time.perf_counter() - t0)
+                     corners_beyond_deviation=0, segments_outside_bounds=0, outside_bounds_mm=0.0,
+                     seconds=time.perf_counter() - t0)
         return SmoothResult(np.zeros((0, 4, 2)), stats)
-    bz, fit_stats = smooth_polyline(q, float(kappa_eps), float(max_deviation), bool(closed))
+    bz, fit_stats = smooth_polyline(q, float(kappa_eps), float(max_deviation), bool(closed),
+                                    bounds=box)
     km = fit_stats.pop("_segment_curvature")  # 257 samples per segment, from the curvature pass
     stats.update(fit_stats)
     fig = deviation_figures(bz, q, closed, float(max_deviation), step=0.2)

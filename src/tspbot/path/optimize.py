@@ -10,7 +10,15 @@ import numpy as np
 
 from tspbot.errors import ParameterError
 from tspbot.path import _geom
-from tspbot.path.bezier import DEFAULT_MAX_DEVIATION_MM, dedupe, deviation_figures, smooth
+from tspbot.path.bezier import (
+    DEFAULT_MAX_DEVIATION_MM,
+    EDGE_MIN_SIZE_R,
+    Bounds,
+    dedupe,
+    deviation_figures,
+    resolve_bounds,
+    smooth,
+)
 from tspbot.path.simplify import check_points, simplify
 
 __all__ = ["PathResult", "count_crossings", "optimize_path", "warm_up"]
@@ -46,7 +54,8 @@ class PathResult:
         ``joints_adjusted_share``, ``corners_rounded``, ``corners_looped``, ``corners_tight``,
         ``corners_over_curvature`` (segments still over the bound: 0), ``dubins_connections`` (pieces
         replaced by curvature-bounded Dubins connections) and ``dubins_segments_replaced``,
-        ``vertices_moved``, ``max_vertex_move_mm``, ``crossings_before`` (input tour),
+        ``vertices_moved``, ``max_vertex_move_mm``, ``bounds_mm`` (the rectangle the control points
+        keep to), ``segments_outside_bounds`` (0) and ``outside_bounds_mm``, ``crossings_before`` (input tour),
         ``crossings_simplified``, ``crossings_after`` (the curve), ``seconds`` and per-step times. With
         ``measure=False`` the ``tour_*`` figures and ``crossings_before`` are left out (the latter None)
         and the three tour-level keys above take the simplified polyline's figures.
@@ -72,7 +81,8 @@ def count_crossings(segments: np.ndarray, *, chain: bool = False) -> int:
 
 def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 2.0,
                   closed: bool = False, max_deviation: float | None = None,
-                  measure: bool = True, preserve_topology: bool = True) -> PathResult:
+                  measure: bool = True, preserve_topology: bool = True,
+                  bounds: Bounds | str | None = "extent") -> PathResult:
     """Simplify a tour with RDP within ``d_eps`` and fit the curvature-bounded Bézier spline.
 
     Parameters
@@ -92,6 +102,11 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
         Compute the tour-to-curve figures (deviation, crossings before/after); about a third of the time.
     preserve_topology : bool
         Simplify without creating crossings the tour does not have (see :func:`simplify`).
+    bounds : "extent", (xmin, ymin, xmax, ymax) or None
+        Rectangle in mm that every control point of the curve keeps to (see :func:`tspbot.path.smooth`):
+        by default the tour's own bounding box (each side at least 1.25 mm at ``kappa_eps`` = 2), so
+        that the curve stays on any canvas that holds the tour; a canvas rectangle (it must hold the
+        tour) gives the curve the room up to its edges; None: unbounded.
 
     Returns
     -------
@@ -106,12 +121,17 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
     if not np.isfinite(d_eps) or d_eps < 0:
         raise ParameterError(f"d_eps must be a finite distance >= 0 in mm, got {d_eps!r}")
     p = check_points(points)
+    if not np.isfinite(kappa_eps) or kappa_eps <= 0:
+        raise ParameterError(f"kappa_eps must be a positive curvature in 1/mm, got {kappa_eps!r}")
+    # of the whole tour: RDP may drop its extreme points
+    box = resolve_bounds(bounds, p, min_size=EDGE_MIN_SIZE_R / float(kappa_eps))
     base = dedupe(p, closed=closed)
     q = p[base]
     t0 = time.perf_counter()
     kept = base[simplify(q, d_eps, closed=closed, preserve_topology=preserve_topology)] if len(q) else base
     t1 = time.perf_counter()
-    sm = smooth(p[kept], kappa_eps, closed=closed and len(kept) > 2, max_deviation=max_deviation)
+    sm = smooth(p[kept], kappa_eps, closed=closed and len(kept) > 2, max_deviation=max_deviation,
+                bounds=None if box is None else tuple(box))
     t2 = time.perf_counter()
     st = sm.stats
     lim = DEFAULT_MAX_DEVIATION_MM if max_deviation is None else float(max_deviation)
@@ -133,6 +153,9 @@ def optimize_path(points: np.ndarray, *, d_eps: float = 0.5, kappa_eps: float = 
         "vertices_moved": st.get("vertices_moved", 0),
         "max_vertex_move_mm": st.get("max_vertex_move_mm", 0.0),
         "segments": len(sm.beziers),
+        "bounds_mm": None if box is None else [float(v) for v in box],
+        "segments_outside_bounds": st.get("segments_outside_bounds", 0),
+        "outside_bounds_mm": st.get("outside_bounds_mm", 0.0),
         "crossings_simplified": st["crossings_polyline"],
         "crossings_after": st["crossings_curve"],
         "seconds_simplify": t1 - t0,

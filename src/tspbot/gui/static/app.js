@@ -293,6 +293,7 @@ function showPlan(run) {
   for (const id of ["reach", "sim"]) {
     const img = $(`#${id}`);
     if (plan.includes(`${id}.png`)) { img.src = fileUrl(run.id, `plan/${id}.png`) + v; img.hidden = false; }
+    else if (id === "reach" && run.outputs.art.length) showCellReach();  // the preset's, before a plan
     else img.hidden = true;
   }
   const links = $("#plan-links");
@@ -300,6 +301,11 @@ function showPlan(run) {
   if (plan.includes("animation.html")) links.append(el("button", { type: "button", text: "3D viewer", onclick: () => view(run.id, "plan/animation.html") }));
   if (plan.includes("report.html")) links.append(el("button", { type: "button", text: "plan report", onclick: () => view(run.id, "plan/report.html") }));
   for (const p of run.outputs.programs || []) links.append(el("a", { class: "button", href: fileUrl(run.id, `plan/programs/${p}`, true), text: p }));
+  // folders download as zips that unzip to the folder (a ROS 2 user runs `ros2 bag play rosbag2_plan`)
+  const folders = [["rosbag2_plan", "ROS 2 bag (zip)"], ["ros2_goals", "trajectory goals (zip)"], ["trajectories", "trajectory CSVs (zip)"]];
+  for (const [name, label] of folders) {
+    if (plan.includes(name)) links.append(el("a", { class: "button", href: `/api/runs/${encodeURIComponent(run.id)}/zip/${name}`, text: label, "data-folder": name }));
+  }
   if (run.plan_state === "failed" && run.plan_error) $("#plan-error").textContent = run.plan_error;
   if (!plan.length) $("#viewer").hidden = true;
 }
@@ -404,8 +410,8 @@ async function init() {
   pal.value = "cmyk";
   pal.addEventListener("change", paletteChanged);
   for (const c of state.config.cells) $("#cell").append(el("option", { value: c, text: c }));
+  // the reach figure is computed on first use: only once the robot step shows, not beside a first run
   $("#cell").addEventListener("change", showCellReach);
-  showCellReach();
   for (const g of state.config.gcode_profiles) $("#gcode-profile").append(el("option", { value: g, text: g }));
   $("#points").value = String(state.config.defaults.points);
   $("#kmeans-suggest").addEventListener("click", suggestPens);
