@@ -191,7 +191,7 @@ def _art_common(f):
                      help="Darkness below which the paper stays white (no pen) [default: 0.04]."),
         click.option("--workers", type=int, default=None, expose_value=False, callback=tone_value,
                      help="Tours solved at once, a pen per worker process [default: one per pen up "
-                          "to the cores, for 60,000 points or more]; the tours do not change."),
+                          "to the cores, from 60,000 points on 4 cores or more]; the tours do not change."),
         click.option("--scheduler", default=None, expose_value=False, callback=tone_value,
                      metavar="local|tcp://HOST:PORT",
                      help="Solve the tours on Dask: a local cluster of --workers processes, or the "

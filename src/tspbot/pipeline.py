@@ -98,8 +98,8 @@ class ArtOptions:
     workers : int or None
         Tours solved at once, one pen per worker process (:mod:`tspbot.tour.distribute`); the
         tours are the same for any number. ``None``: one per pen up to the cores, for drawings of
-        at least :data:`PARALLEL_TOUR_POINTS` points (below that, starting workers costs more than
-        it saves); 1: one after the other.
+        at least :data:`PARALLEL_TOUR_POINTS` points on :data:`PARALLEL_TOUR_CORES` cores or more
+        (below that, starting workers costs more than it saves); 1: one after the other.
     scheduler : str or None
         Solve the tours on Dask instead: ``"local"`` (a cluster of ``workers`` processes here) or
         a scheduler's address (``tcp://host:8786``), for walls beyond one machine.
@@ -581,7 +581,8 @@ def art(
             jobs.append(TourJob(pts_mm, time_limit=budget, max_kicks=kicks, seed=child_seeds[k],
                                 closed=opts.closed))
     workers = opts.workers
-    if workers is None and opts.scheduler is None and sum(len(j.points) for j in jobs) < PARALLEL_TOUR_POINTS:
+    if workers is None and opts.scheduler is None and (
+            sum(len(j.points) for j in jobs) < PARALLEL_TOUR_POINTS or (os.cpu_count() or 1) < PARALLEL_TOUR_CORES):
         workers = 1
     if jobs:
         _await_tour_kernels()  # workers load the compiled kernels from the cache, not compile them
@@ -700,9 +701,12 @@ def art(
     return ArtResult(drawing, report, work, sep, stipples_px, tours_mm, scale, off)
 
 
-#: Points over the tours to solve from which art() solves the pens' tours in worker processes by
-#: default (starting a worker and loading the compiled kernels takes a few seconds).
+#: Points over the tours to solve, and cores, from which art() solves the pens' tours in worker
+#: processes by default. Starting a worker and loading the compiled kernels takes a few seconds, and
+#: one tour already keeps two cores busy (its kick batches run in parallel): on 2 cores, Starry Night
+#: at 81,591 points took 39.3 / 43.6 s serially and 41.1 / 48.9 s with 2 workers.
 PARALLEL_TOUR_POINTS = 60_000
+PARALLEL_TOUR_CORES = 4
 
 #: The largest image the stipple stage works on (``--work-mp``), as the image reader's own limit.
 MAX_WORK_PIXELS = 50_000_000

@@ -165,7 +165,7 @@ class ArtEstimate(_Estimate):
 #: the motion), and a fixed part plus a part per second of the plan's own duration (gates, replay,
 #: writing the outputs); fitted to ``tspbot plan`` on dual-ur5e of a 3,000-point drawing (28.6k
 #: poses, 4.6 and 12.2 min plans) and of the 81k-point Starry Night (41 min).
-PLAN_RATES = {"place_per_pose": 4e-5, "motion_per_pose": 3.5e-4, "plan_s_per_pose": 0.026,
+PLAN_RATES = {"place_per_pose": 4e-5, "motion_per_pose": 1.5e-4, "plan_s_per_pose": 0.012,
               "validate_s": 0.5, "validate_per_plan_s": 6e-3, "simulate_s": 2.0,
               "simulate_per_plan_s": 4e-3, "write_s": 3.0, "write_per_plan_s": 1.8e-2}
 _PLAN_LINE = re.compile(r"^(split|place|motion|validate|simulate|wrote)\s")

@@ -26,6 +26,8 @@ __all__ = ["CHECKPOINT_NAME", "INDEX_NAME", "drawn_index", "read_checkpoint", "r
            "write_checkpoint", "write_drawn_index"]
 
 INDEX_NAME = "drawn.npz"
+#: Drawing-mm spacing of the pen-down samples kept in the index.
+STEP_MM = 0.5
 CHECKPOINT_NAME = "run-checkpoint.json"
 _FORMAT = "tspbot-run-checkpoint"
 
@@ -56,13 +58,38 @@ def drawn_index(plan: Any, cell: Any, placement: Any, drawing: Drawing) -> dict[
         start = np.ones(len(down), bool)
         if len(down) > 1:
             start[1:] = (np.diff(down) != 1) | (pid[1:] != pid[:-1])
+        xy = frame.to_drawing(tip)
+        keep = _thinned(xy, start, STEP_MM)
         out["arms"].append(traj.arm)
-        out[f"{traj.arm}/t"] = t[down]
+        out[f"{traj.arm}/t"] = t[down][keep]
         # float32: under 0.001 mm on a 10 m drawing, a thousandth of the planner's 1 mm sampling
-        out[f"{traj.arm}/xy"] = frame.to_drawing(tip).astype(np.float32)
-        out[f"{traj.arm}/pen"] = pid
-        out[f"{traj.arm}/start"] = start
+        out[f"{traj.arm}/xy"] = xy[keep].astype(np.float32)
+        out[f"{traj.arm}/pen"] = pid[keep]
+        out[f"{traj.arm}/start"] = start[keep]
     return out
+
+
+def _thinned(xy: np.ndarray, start: np.ndarray, step: float) -> np.ndarray:
+    """Samples to keep: every polyline's first and last, and the first in each ``step`` of its length.
+
+    Joining them leaves the drawn curve by at most step² / (8 r) (0.06 mm at step 0.5 mm on the
+    tightest 0.5 mm radius of the path stage): well inside the planner's 1 mm sampling.
+    """
+    n = len(xy)
+    if n < 3:
+        return np.ones(n, bool)
+    seg = np.zeros(n)
+    seg[1:] = np.hypot(*np.diff(xy, axis=0).T)
+    seg[start] = 0.0
+    s = np.cumsum(seg)
+    first = np.flatnonzero(start)
+    s -= np.repeat(s[first], np.diff(np.append(first, n)))  # length along each polyline
+    b = np.floor(s / step)
+    keep = start.copy()
+    keep[1:] |= b[1:] != b[:-1]
+    keep[:-1] |= start[1:]  # each polyline's last sample
+    keep[-1] = True
+    return keep
 
 
 def write_drawn_index(path: str | Path, index: dict[str, Any]) -> Path:

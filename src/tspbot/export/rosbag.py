@@ -283,6 +283,10 @@ def joint_trajectory_cdr(joint_names: list[str], time_from_start_s: np.ndarray,
     """A ``trajectory_msgs/msg/JointTrajectory`` (zero stamp, empty ``frame_id``, no accelerations
     or effort) as CDR bytes, byte for byte what rosbags' ``serialize_cdr`` gives, in one numpy pass.
 
+    Written here because rosbags serialises from one Python message object per trajectory point,
+    which for a mural's millions of points costs most of the bag's time and memory; the tests
+    compare these bytes with rosbags' own serialiser.
+
     ``time_from_start_s`` (s, ``(N,)``) is rounded to whole nanoseconds as ``round(s * 1e9)``;
     ``positions`` and ``velocities`` are ``(N, dof)`` float64.
     """
