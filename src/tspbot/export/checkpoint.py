@@ -47,13 +47,14 @@ def drawn_index(plan: Any, cell: Any, placement: Any, drawing: Drawing) -> dict[
 
     frame = drawing_frame(placement)
     pens = [layer.pen.name for layer in drawing.layers]
+    lut = {name: k for k, name in enumerate(pens)}
     out: dict[str, Any] = {"arms": [], "pens": pens, "canvas_mm": placement.canvas.as_list(),
                            "size_mm": [float(drawing.width_mm), float(drawing.height_mm)]}
     for traj in arm_trajectories(plan):
         t, _q, pen = trajectory_arrays(traj)
         down = np.flatnonzero(pen == 1)
         names = sample_pens(traj, t)
-        pid = np.array([pens.index(names[i]) if names[i] in pens else -1 for i in down], np.int16)
+        pid = np.array([lut.get(names[i], -1) for i in down], np.int16)
         tip = tip_in_canvas(traj, cell)[down, :2]
         start = np.ones(len(down), bool)
         if len(down) > 1:
