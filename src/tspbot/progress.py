@@ -164,7 +164,8 @@ class ArtEstimate(_Estimate):
 #: Seconds of each robot-planning stage on the 2-core reference machine: per placed pose (placing,
 #: the motion), and a fixed part plus a part per second of the plan's own duration (gates, replay,
 #: writing the outputs); fitted to ``tspbot plan`` on dual-ur5e of a 3,000-point drawing (28.6k
-#: poses, 4.6 and 12.2 min plans) and of the 81k-point Starry Night (41 min).
+#: poses, 4.6 and 12.2 min plans), with issue 26's stage times of the 81k-point Starry Night
+#: (41 min: validation 15.5 s, replay 11.6 s, writing 50 s) for the larger plans.
 PLAN_RATES = {"place_per_pose": 4e-5, "motion_per_pose": 1.5e-4, "plan_s_per_pose": 0.012,
               "validate_s": 0.5, "validate_per_plan_s": 6e-3, "simulate_s": 2.0,
               "simulate_per_plan_s": 4e-3, "write_s": 3.0, "write_per_plan_s": 1.8e-2}

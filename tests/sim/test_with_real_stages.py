@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from tspbot.drawing import Drawing, Layer, Pen, Stroke
+from viewer_fixtures import two_pen_drawing
 
 
 @pytest.fixture(scope="module")
@@ -15,22 +15,7 @@ def real_plan():
     from tspbot.cell import load_cell, place
     from tspbot.motion import plan_motion
 
-    bz = np.array(
-        [[[10, 10], [40, 0], [60, 40], [90, 20]], [[90, 20], [100, 15], [110, 40], [100, 60]]]
-    )
-    d = Drawing(
-        120,
-        80,
-        [
-            Layer(
-                Pen("cyan", "#00ffff", 0.8), [Stroke(bz[:, [0, 3]].reshape(-1, 2)[[0, 1, 3]], bz)]
-            ),
-            Layer(
-                Pen("yellow", "#ffff00", 0.8),
-                [Stroke([[20, 70], [100, 70], [60, 30]], closed=True)],
-            ),
-        ],
-    )
+    d = two_pen_drawing()
     cell = load_cell("dual-ur5e")
     pl = place(d, cell)
     return d, cell, pl, plan_motion(pl, cell)

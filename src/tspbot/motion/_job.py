@@ -332,12 +332,17 @@ class ArmPlanner:
                    dock_index: int = -1) -> None:
         h = self.o.heights
         self.tl.dock = dock_index
+        moves: list[np.ndarray] | None = None  # the straight moves, where the branch choice made them
         if first_to_ready:
             ready = tc.stage_pose(dock, h["ready"])
             what = f"tool change {pen!r}, ready pose"
             q_ready = None
             for cand in clear_seeds(self.robot, ready, self.clear, self.tl.q_end):
-                if self.clear is None or self.toolchange_moves(cand, dock, ops, pen, dock_index) is not None:
+                if self.clear is None:
+                    q_ready = cand
+                    break
+                moves = self.toolchange_moves(cand, dock, ops, pen, dock_index)
+                if moves is not None:
                     q_ready = cand
                     break
             if q_ready is None:  # no branch keeps the margin: the nearest; the gate will say where it fails
@@ -352,8 +357,12 @@ class ArmPlanner:
                     self.clear.grip(op.command)
                 self.tl.hold(self.o.gripper_s, "toolchange", layer=pen)
                 continue
-            poses = tc.line_poses(dock, op.h0, op.h1, self.o.step_m)
-            q = follow(self.robot, poses, self.tl.q_end, free_yaw=False, what=f"tool change {pen!r}, {op.stage}")
+            if moves:
+                q = moves.pop(0)
+            else:
+                poses = tc.line_poses(dock, op.h0, op.h1, self.o.step_m)
+                q = follow(self.robot, poses, self.tl.q_end, free_yaw=False,
+                           what=f"tool change {pen!r}, {op.stage}")
             self.move_path(q, "toolchange", layer=pen)
         if self.clear is not None:
             self.clear.dock = -1

@@ -574,12 +574,7 @@ def tasks_from_placement(placement, cell) -> tuple[list[ArmTask], list[str], tup
         pens = []
         for pw in aw.pens:
             layer_of[pw.pen.name] = pw.layer
-            dock_index = -1
-            if pw.dock_pose is not None:
-                world = np.asarray(aw.base) @ np.asarray(pw.dock_pose)
-                for k, d in enumerate(cell.docks):
-                    if d.arm == aw.name and np.allclose(np.asarray(d.pose), world, atol=1e-6):
-                        dock_index = k
+            dock_index = -1 if pw.dock_pose is None else _cell_dock_index(cell, aw, pw.dock_pose)
             docked = pw.dock_pose is not None and cell.tool.gripper != "fixed"
             pens.append(PenTask(
                 pen=pw.pen.name, layer=pw.layer, strokes=[s.poses for s in pw.strokes],
@@ -587,7 +582,8 @@ def tasks_from_placement(placement, cell) -> tuple[list[ArmTask], list[str], tup
                 dock=np.asarray(pw.dock_pose) if docked else None,
                 canvas_mm=[s.canvas_mm for s in pw.strokes], dock_index=dock_index,
                 runs=[int(s.run) for s in pw.strokes], max_length_m=pw.max_length_m,
-                spares=[(np.asarray(pose), _index_of(cell.docks, d)) for d, pose in pw.spares] if docked else []))
+                spares=[(np.asarray(pose), _cell_dock_index(cell, aw, pose)) for _d, pose in pw.spares]
+                if docked else []))
         rest = [] if pens or cell.tool.gripper == "fixed" else [
             inv_pose(aw.base) @ np.asarray(d.pose) for d in cell.docks if d.arm == aw.name]
         tasks.append(ArmTask(arm=aw.name, robot=robot, pens=pens, canvas_in_base=np.stack(aw.canvas_in_base),
@@ -600,8 +596,11 @@ def tasks_from_placement(placement, cell) -> tuple[list[ArmTask], list[str], tup
     return tasks, order, (w, h)
 
 
-def _index_of(items: Sequence[Any], item: Any) -> int:
-    return next(k for k, x in enumerate(items) if x is item)
+def _cell_dock_index(cell, aw, dock_pose: np.ndarray) -> int:
+    """Index in ``cell.docks`` of the dock of arm ``aw`` seated at ``dock_pose`` (its base frame); -1."""
+    world = np.asarray(aw.base) @ np.asarray(dock_pose)
+    return next((k for k, d in enumerate(cell.docks)
+                 if d.arm == aw.name and np.allclose(np.asarray(d.pose), world, atol=1e-6)), -1)
 
 
 def plan_motion(placement, cell, *, speed_scale: float | None = None, **options: Any) -> MotionPlan:

@@ -127,14 +127,21 @@ def table_i(report: Mapping[str, Any]) -> list[tuple[str, str]]:
     The canvas is its physical size, ``w × h mm`` (the last two of ``canvas_mm``).
     """
     rows = []
-    for label, key, unit in _TABLE_I:
-        v = _lookup(report, key)
-        if v is None or isinstance(v, Mapping):
-            continue
+    for label, key, unit, v in _table_i_values(report):
         if key == "canvas_mm" and isinstance(v, (list, tuple)) and len(v) >= 2:
             v = list(v)[-2:]
         rows.append((label, f"{_fmt(v)} {unit}".strip()))
     return rows
+
+
+def _table_i_values(report: Mapping[str, Any]) -> list[tuple[str, str, str, Any]]:
+    """(label, key, unit, value) of each Table I row that ``report`` has a plain value for."""
+    out = []
+    for label, key, unit in _TABLE_I:
+        v = _lookup(report, key)
+        if v is not None and not isinstance(v, Mapping):
+            out.append((label, key, unit, v))
+    return out
 
 
 def _td(report: Mapping[str, Any], key: str, unit: str = "", scale: float = 1.0) -> str:
@@ -204,10 +211,7 @@ details{margin-top:1em}pre{background:#f7f7f7;padding:1em;overflow:auto;font-siz
 
 def _section_table_i(report: Mapping[str, Any]) -> list[str]:
     rows = []
-    for label, key, unit in _TABLE_I:
-        v = _lookup(report, key)
-        if v is None or isinstance(v, Mapping):
-            continue
+    for label, key, unit, v in _table_i_values(report):
         if key == "canvas_mm" and isinstance(v, (list, tuple)) and len(v) >= 2:
             w, h = list(v)[-2:]  # [x, y, w, h] of a placed canvas: its size
             raw = escape(json.dumps(v), quote=True)
