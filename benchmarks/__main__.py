@@ -5,6 +5,7 @@
     python -m benchmarks tour --quick    # one stage
     python -m benchmarks fidelity        # how much drawings look like their input (issue 25)
     python -m benchmarks params          # the d_eps x kappa_eps study
+    python -m benchmarks scale           # art and plan from 10k points towards a million (issue 26)
     python -m benchmarks --list
 
 Each stage benchmark prints its own table (medians, CPU beside wall time, ratios against a baseline run
@@ -21,7 +22,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 STAGES = ["colour", "stipple", "tour", "path", "robot", "cell", "motion", "collision", "export", "fidelity",
-          "params", "gui", "table1"]
+          "params", "gui", "viewer", "scale", "table1"]
 
 
 def _load(stage: str):

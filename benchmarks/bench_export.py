@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.robot:
         return robot_main(args.minutes, repeats)
 
-    from tspbot.export._bezier import stroke_polyline
+    from tspbot.geometry import stroke_polyline
     from tspbot.export.gcode import drawing_to_gcode
     from tspbot.export.svg import drawing_to_svg, write_svg
     from tspbot.sim.render import render_drawing

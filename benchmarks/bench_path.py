@@ -117,7 +117,7 @@ def _quality(tour: np.ndarray, kept: np.ndarray, bz: np.ndarray, d_eps: float, k
     """The same measurement for every version (this checkout's compiled kernels)."""
     from tspbot.path import count_crossings, max_curvature, sample_chain
     from tspbot.path._geom import polyline_segments
-    from tspbot.path.bezier import deviation_figures
+    from tspbot.path.smooth import deviation_figures
 
     km = max_curvature(bz, samples=256)
     simp = tour[kept]

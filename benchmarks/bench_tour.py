@@ -9,7 +9,10 @@ no known optimum: their gap is to the shortest tour of any method in the run, LK
 ``--lkh SECONDS`` is given (LKH through the optional ``elkai`` package, academic/non-commercial
 licence, a comparison only; Delaunay candidates, 100-iteration ascent, ``TIME_LIMIT`` SECONDS plus
 its preprocessing). Their lengths are Euclidean, unrounded. ``--compare-candidates`` adds each case
-with the candidate lists of the engine before issue 27 (Delaunay + 5 nearest on every set).
+with the candidate lists of the engine before issue 27 (Delaunay + 5 nearest on every set);
+``--compare-schedule`` without the clustered threshold schedule (the "large" one, as before);
+``--compare-merge`` as two half-budget kick runs merged by partition crossover, on the sets given
+alpha lists only and on every set (both off by default). See docs/tour-tuning.md for both.
 
 For every instance and budget: TSPLIB length, gap to the best known length, crossings, wall and CPU
 time, ILS kicks; beside it the baseline measured in the same run (our greedy-edge tour improved by
@@ -156,6 +159,8 @@ def run_case(
                 "kicks_restored": res.stats.get("kicks_restored"),
                 "local_search_gap_pct": _gap(name, res.stats.get("local_search_length", length)),
                 "candidate_kind": res.stats.get("candidate_kind"),
+                "merge_gain": res.stats.get("merge_gain"),
+                "accept_schedule": res.stats.get("accept_schedule"),
             }
         )
     med = {
@@ -191,6 +196,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "--compare-candidates",
         action="store_true",
         help="also run each case with the candidate lists before issue 27 (Delaunay + nearest)",
+    )
+    ap.add_argument(
+        "--compare-schedule",
+        action="store_true",
+        help="also run each case without the clustered threshold schedule (issue 27, the one before)",
+    )
+    ap.add_argument(
+        "--compare-merge",
+        action="store_true",
+        help="also run each case as two merged half runs (alpha-list sets only; every set)",
     )
     ap.add_argument(
         "--lkh",
@@ -255,6 +270,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 variants.append((" descent", {"_ACCEPT": 0.0}))
             if args.compare_candidates:
                 variants.append((" delaunay", {"_CANDIDATES": "delaunay"}))
+            if args.compare_schedule:
+                variants.append((" large-schedule", {"_CLUSTERED_SCHEDULE": float("inf")}))
+            if args.compare_merge:
+                variants.append((" merged-alpha", {"_MERGE_RUNS_ALPHA": 2}))
+                variants.append((" merged", {"_MERGE_RUNS": dict.fromkeys(_solver._SCHEDULES, 2)}))
             for tag, overrides in variants:
                 case = run_case(name, inst, budget, seeds, overrides=overrides)
                 case["variant"] = tag.strip() or "default"

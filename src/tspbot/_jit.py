@@ -30,7 +30,7 @@ __all__ = ["Prewarm", "active", "cache_is_cold", "start", "wait"]
 # Modules whose kernels each stage compiles; a stage is cold when one of them has no valid cache.
 STAGE_MODULES: dict[str, tuple[str, ...]] = {
     "tour": ("tspbot.tour._local_search", "tspbot.tour._crossings", "tspbot.tour._construct"),
-    "path": ("tspbot.path._bezier", "tspbot.path._geom", "tspbot.path._dubins"),
+    "path": ("tspbot.path._bezier_kernels", "tspbot.path._geom", "tspbot.path._dubins", "tspbot.geometry.bezier"),
     "plan": ("tspbot.robot._kin", "tspbot.motion._topp", "tspbot.motion._spline"),
 }
 

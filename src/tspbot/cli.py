@@ -391,9 +391,11 @@ def _plan_cmd_impl(drawing_dir: Path, cell: str, out_dir: Path, *, speed: float,
               help="Physical canvas: 'drawing' (the drawing's own size), 'max' (the largest the cell "
                    "reaches, same aspect) or a size such as 400x300mm.")
 @click.option("--json", "json_too", is_flag=True, help="Also write the trajectories as JSON.")
-@click.option("--csv-format", type=click.Choice(["csv", "csv.gz"]), default="csv", show_default=True,
-              help="Trajectory CSVs as text, or gzip-compressed (<arm>.csv.gz, a third of the size "
-                   "or less; numpy, pandas and `tspbot run` read it as it is).")
+@click.option("--trajectory-format", "--csv-format", "csv_format",
+              type=click.Choice(["csv", "csv.gz", "parquet"]), default="csv", show_default=True,
+              help="Trajectories as CSV text, gzip-compressed CSV (<arm>.csv.gz, a third of the size "
+                   "or less; numpy, pandas and `tspbot run` read it as it is) or Parquet "
+                   "(<arm>.parquet, zstd, typed columns; needs pip install 'tspbot[parquet]').")
 @click.option("--no-animation", is_flag=True, help="Skip the 3D HTML animation.")
 @click.option("--bag-storage", type=click.Choice(["mcap", "sqlite3"]), default="mcap", show_default=True,
               help="Storage of the ROS 2 bag (MCAP, the default since ROS 2 Iron; Humble reads it with the rosbag2_storage_mcap plugin, or use sqlite3).")

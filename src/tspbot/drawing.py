@@ -112,7 +112,7 @@ class Stroke:
         the vertices are returned (with the first repeated at the end for a closed stroke).
         """
         if self.beziers is not None and len(self.beziers) and step_mm is not None:
-            from tspbot.path import sample_chain
+            from tspbot.geometry import sample_chain
 
             return sample_chain(self.beziers, step_mm)
         if self.beziers is not None and len(self.beziers):

@@ -418,54 +418,14 @@ def _await_tour_kernels() -> None:
         pw.wait("tour")
 
 
-def art(
-    image: str | Path | np.ndarray,
-    options: ArtOptions | None = None,
-    *,
-    cache_dir: str | Path | None = None,
-    progress: Progress | None = None,
-    on_stage: Callable[[StageEvent], None] | None = None,
-) -> ArtResult:
-    """Turn an image into a multi-pen TSP drawing.
-
-    Parameters
-    ----------
-    image : path or ndarray
-        The input image (any format Pillow reads) or an RGB(A)/grey array.
-    options : ArtOptions
-        Pipeline parameters.
-    cache_dir : path, optional
-        Where finished stages are cached; ``None`` disables the cache.
-    progress : callable, optional
-        Called with one line of text per finished stage.
-    on_stage : callable, optional
-        Called with a :class:`StageEvent` after each stage line (the colour separation, and each
-        pen's stipples, tour and path), with the outputs finished so far (e.g. for live pictures).
-
-    Returns
-    -------
-    ArtResult
-    """
+def _colour_stage(work: np.ndarray, opts: ArtOptions
+                  ) -> tuple[Any, list[int], Any, tuple[float, float], float, Any, dict[str, Any]]:
+    """The colour stage: the toned work image separated into pens, the points per pen and the channels
+    to stipple (with ``tone="drawn"``, the densities that draw each tone after the path stage), the
+    canvas (mm), its mm per pixel and offset, and the tone report."""
     from tspbot.colour import allocate_points, separate
     from tspbot.colour import tone as tone_mod
-    from tspbot.imageio import darkness, load_image
-    from tspbot.path import optimize_path
-    from tspbot.stipple import stipple
-    from tspbot.tour.distribute import TourBatch, TourJob
 
-    opts = options or ArtOptions()
-    opts.check()
-    say = progress or (lambda _msg: None)
-    cache = StageCache(Path(cache_dir) if cache_dir is not None else None, note=say)
-    t_all = time.perf_counter()
-
-    t0 = time.perf_counter()
-    rgb = load_image(image, allow_huge=opts.allow_huge)
-    work = _work_image(rgb, opts.max_work_pixels)
-    if work.shape[:2] != rgb.shape[:2]:
-        say(f"input     {rgb.shape[1]} x {rgb.shape[0]} px stippled at {work.shape[1]} x "
-            f"{work.shape[0]} px (--work-mp {opts.max_work_pixels / 1e6:g})")
-    img_key = StageCache.key(work)
     toned = tone_mod.apply_tone_curve(work, gamma=opts.gamma, contrast=opts.contrast)
     sep = separate(toned, opts.palette, rng=opts.seed)
     canvas, scale, off = fit_image_to_canvas(work.shape[:2], opts.canvas_mm)
@@ -499,28 +459,16 @@ def art(
     else:
         counts = allocate_points(sep, int(opts.points))
         stipple_channels = sep.channels
-    t_colour = time.perf_counter() - t0
-    say(f"colour    {sep.mode}: {len(sep.pens)} pen(s) "
-        f"[{', '.join(p.name for p in sep.pens)}] in {t_colour:.2f} s")
-    for d in getattr(sep, "dropped", []) or []:
-        say(f"          pen {d.get('pen')!r} left out: {d.get('reason')}")
+    return sep, counts, stipple_channels, canvas, scale, off, tone_report
 
-    def emit(stage: str, pen: Any = None) -> None:
-        if on_stage is not None:
-            on_stage(StageEvent(stage, pen, sep, [int(c) for c in counts], canvas,
-                                list(stipples_px), list(tours_mm), list(layers)))
 
-    _check_budget(counts, sep, canvas, opts, dark_max=float(darkness(work).max()))
-    n_total = max(1, int(sum(counts)))
-    tsp_total = opts.tsp_time
+def _stipple_stage(cache: StageCache, opts: ArtOptions, img_key: str, counts: list[int],
+                   stipple_channels: Any, child_seeds: list[int]
+                   ) -> tuple[list[str], dict[int, tuple[np.ndarray, float, bool]], float]:
+    """Every pen's stipples (points, seconds, from the cache): their cache keys, the stipples by pen
+    index and the wall time."""
+    from tspbot.stipple import stipple
 
-    layers: list[Layer] = []
-    layer_reports: list[dict[str, Any]] = []
-    stipples_px: list[np.ndarray] = []
-    tours_mm: list[np.ndarray] = []
-    emit("colour")
-    ss = np.random.SeedSequence(opts.seed)
-    child_seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(max(1, len(sep.pens)))]
     # Stipple every channel first, in parallel threads (the kernels release the GIL), from the cache
     # where a previous run finished them.
     # the channel itself is in the key: it carries the palette's content, the tone settings, the
@@ -553,7 +501,18 @@ def art(
                 cache.put("stipple", skeys[k], points=pts, seconds=np.float64(secs))
                 stippled[k] = (pts, secs, False)
     t_stipple_wall = time.perf_counter() - t_stipple_wall
+    return skeys, stippled, t_stipple_wall
 
+
+def _tour_jobs(cache: StageCache, opts: ArtOptions, counts: list[int],
+               stippled: dict[int, tuple[np.ndarray, float, bool]], skeys: list[str], child_seeds: list[int],
+               canvas: tuple[float, float], scale: float, off: Any) -> tuple[dict[int, dict[str, Any]], list]:
+    """Per pen: its stipples in pixels and on the canvas, its tour's cache key and cached tour, and its
+    job among the tours still to solve (``TourJob`` list, solved together by the workers)."""
+    from tspbot.tour.distribute import TourJob
+
+    n_total = max(1, int(sum(counts)))
+    tsp_total = opts.tsp_time
     # Every pen's stipples on the canvas, and its tour from the cache or from the workers, which
     # solve the missing ones at once (the same tours as one after the other).
     edge = min(2.0 * opts.d_eps, 0.25 * min(canvas))
@@ -580,85 +539,53 @@ def art(
             prep[k]["job"] = len(jobs)
             jobs.append(TourJob(pts_mm, time_limit=budget, max_kicks=kicks, seed=child_seeds[k],
                                 closed=opts.closed))
-    workers = opts.workers
-    if workers is None and opts.scheduler is None and (
+    return prep, jobs
+
+
+def _tour_workers(opts: ArtOptions, jobs: list) -> int | None:
+    """Worker processes for the tours to solve: one (in process) for small batches or few cores unless
+    the options ask otherwise."""
+    if opts.workers is None and opts.scheduler is None and (
             sum(len(j.points) for j in jobs) < PARALLEL_TOUR_POINTS or (os.cpu_count() or 1) < PARALLEL_TOUR_CORES):
-        workers = 1
-    if jobs:
-        _await_tour_kernels()  # workers load the compiled kernels from the cache, not compile them
-    with TourBatch(jobs, workers=workers, scheduler=opts.scheduler) as batch:
-        for k, (pen, count) in enumerate(zip(sep.pens, counts)):
-            rep: dict[str, Any] = {"pen": pen.name, "color": pen.color, "width_mm": pen.width_mm,
-                                   "points_requested": int(count)}
-            if count <= 0:
-                rep.update(points=0, stipple_s=0.0, tsp_s=0.0, tour_length_mm=0.0,
-                           points_after_simplify=0)
-                layer_reports.append(rep)
-                continue
-            _pts, stipple_s, cached = stippled[k]
-            pts_px, pts_mm, hit = prep[k]["px"], prep[k]["mm"], prep[k]["hit"]
-            stipples_px.append(pts_px)
-            say(f"stipple   {pen.name}: {len(pts_px):,} points in {stipple_s:.2f} s"
-                + (" (cached)" if cached else ""))
-            emit("stipple", pen)
-            if len(pts_px) == 0:
-                rep.update(points=0, stipple_s=stipple_s, tsp_s=0.0, tour_length_mm=0.0,
-                           points_after_simplify=0)
-                layer_reports.append(rep)
-                continue
-            if hit is not None:
-                order = hit["order"]
-                tsp_s = float(hit["seconds"])
-            else:
-                order, tsp_s = batch.result(prep[k]["job"])
-                cache.put("tour", prep[k]["key"], order=order, seconds=np.float64(tsp_s))
-            tour_pts = pts_mm[order]
-            tours_mm.append(tour_pts)
-            seg = np.diff(np.vstack([tour_pts, tour_pts[:1]]) if opts.closed else tour_pts, axis=0)
-            tour_len = float(np.hypot(seg[:, 0], seg[:, 1]).sum())
-            say(f"tour      {pen.name}: {tour_len / 1000:.2f} m in {tsp_s:.2f} s"
-                + (" (cached)" if hit is not None else ""))
-            emit("tour", pen)
+        return 1
+    return opts.workers
 
-            t0 = time.perf_counter()
-            # the curve stays on the canvas (its control polygon inside it): any drawing that fits plans
-            path = optimize_path(tour_pts, d_eps=opts.d_eps, kappa_eps=opts.kappa_eps, closed=opts.closed,
-                                 bounds=(0.0, 0.0, float(canvas[0]), float(canvas[1])))
-            path_s = time.perf_counter() - t0
-            stroke = Stroke(path.points, path.beziers, closed=opts.closed)
-            # line length the path stage drew against the tour's: the tone it gave up (or added)
-            from tspbot.export._bezier import stroke_polyline
 
-            drawn = stroke_polyline(stroke, 0.02)
-            drawn_len = float(np.hypot(*np.diff(drawn, axis=0).T).sum()) if len(drawn) > 1 else 0.0
-            layers.append(Layer(pen, [stroke]))
-            pstats = dict(path.stats)
-            say(f"path      {pen.name}: {len(pts_px):,} -> {len(path.points):,} points, "
-                f"max curvature {pstats.get('max_curvature_per_mm', float('nan')):.2f}/mm "
-                f"in {path_s:.2f} s")
-            emit("path", pen)
-            rep.update(
-                points=int(len(pts_px)),
-                stipple_s=round(stipple_s, 4),
-                tsp_s=round(tsp_s, 4),
-                tour_length_mm=round(tour_len, 3),
-                points_after_simplify=int(len(path.points)),
-                path_s=round(path_s, 4),
-                path=pstats,
-                drawn_length_mm=round(drawn_len, 3),
-                length_lost_share=round(1.0 - drawn_len / tour_len, 4) if tour_len > 0 else 0.0,
-            )
-            layer_reports.append(rep)
+def _tour_result(entry: dict[str, Any], batch: Any, cache: StageCache) -> tuple[np.ndarray, float]:
+    """A pen's tour (visiting order) and seconds: from the cache, else from the workers (then cached)."""
+    hit = entry["hit"]
+    if hit is not None:
+        return hit["order"], float(hit["seconds"])
+    order, tsp_s = batch.result(entry["job"])
+    cache.put("tour", entry["key"], order=order, seconds=np.float64(tsp_s))
+    return order, tsp_s
 
-    drawing = Drawing(canvas[0], canvas[1], layers, metadata={
-        "source": str(image) if not isinstance(image, np.ndarray) else "<array>",
-        "tspbot_version": __version__,
-        "image_px": [int(work.shape[1]), int(work.shape[0])],
-        "mm_per_px": scale,
-        "offset_mm": list(off),
-    })
-    if sep.pen_lengths:  # the palette's max_length_m, read by the plotter exports
-        drawing.metadata["pen_max_length_m"] = dict(sep.pen_lengths)
+
+def _path_stage(tour_pts: np.ndarray, opts: ArtOptions, canvas: tuple[float, float]
+                ) -> tuple[Stroke, Any, float, float]:
+    """One pen's path stage: its stroke, the path result, seconds and the length drawn (mm)."""
+    from tspbot.geometry import stroke_polyline
+    from tspbot.path import optimize_path
+
+    t0 = time.perf_counter()
+    # the curve stays on the canvas (its control polygon inside it): any drawing that fits plans
+    path = optimize_path(tour_pts, d_eps=opts.d_eps, kappa_eps=opts.kappa_eps, closed=opts.closed,
+                         bounds=(0.0, 0.0, float(canvas[0]), float(canvas[1])))
+    path_s = time.perf_counter() - t0
+    stroke = Stroke(path.points, path.beziers, closed=opts.closed)
+    # line length the path stage drew against the tour's: the tone it gave up (or added)
+    drawn = stroke_polyline(stroke, 0.02)
+    drawn_len = float(np.hypot(*np.diff(drawn, axis=0).T).sum()) if len(drawn) > 1 else 0.0
+    return stroke, path, path_s, drawn_len
+
+
+def _art_report(opts: ArtOptions, drawing: Drawing, rgb: np.ndarray, work: np.ndarray, sep: Any,
+                canvas: tuple[float, float], counts: list[int], layer_reports: list[dict[str, Any]],
+                tone_report: dict[str, Any], seconds: dict[str, float]) -> dict[str, Any]:
+    """``report.json`` of an art run (``seconds``: ``colour_s``, ``stipple_wall_s`` and ``t_all``, the
+    ``perf_counter`` at its start)."""
+    t_colour, t_stipple_wall, t_all = seconds["colour_s"], seconds["stipple_wall_s"], seconds["t_all"]
+    tsp_total = opts.tsp_time
     totals = {
         "points": int(sum(r.get("points", 0) for r in layer_reports)),
         "stipple_s": round(sum(r.get("stipple_s", 0.0) for r in layer_reports), 4),
@@ -696,6 +623,140 @@ def art(
         # the length the path stage gave up, as drawn coverage (line area per canvas area)
         lost = [r.get("length_lost_share", 0.0) for r in layer_reports if r.get("points", 0)]
         tone_report["length_lost_share_max"] = max(lost) if lost else 0.0
+    return report
+
+
+def art(
+    image: str | Path | np.ndarray,
+    options: ArtOptions | None = None,
+    *,
+    cache_dir: str | Path | None = None,
+    progress: Progress | None = None,
+    on_stage: Callable[[StageEvent], None] | None = None,
+) -> ArtResult:
+    """Turn an image into a multi-pen TSP drawing.
+
+    Parameters
+    ----------
+    image : path or ndarray
+        The input image (any format Pillow reads) or an RGB(A)/grey array.
+    options : ArtOptions
+        Pipeline parameters.
+    cache_dir : path, optional
+        Where finished stages are cached; ``None`` disables the cache.
+    progress : callable, optional
+        Called with one line of text per finished stage.
+    on_stage : callable, optional
+        Called with a :class:`StageEvent` after each stage line (the colour separation, and each
+        pen's stipples, tour and path), with the outputs finished so far (e.g. for live pictures).
+
+    Returns
+    -------
+    ArtResult
+    """
+    from tspbot.imageio import darkness, load_image
+    from tspbot.tour.distribute import TourBatch
+
+    opts = options or ArtOptions()
+    opts.check()
+    say = progress or (lambda _msg: None)
+    cache = StageCache(Path(cache_dir) if cache_dir is not None else None, note=say)
+    t_all = time.perf_counter()
+
+    t0 = time.perf_counter()
+    rgb = load_image(image, allow_huge=opts.allow_huge)
+    work = _work_image(rgb, opts.max_work_pixels)
+    if work.shape[:2] != rgb.shape[:2]:
+        say(f"input     {rgb.shape[1]} x {rgb.shape[0]} px stippled at {work.shape[1]} x "
+            f"{work.shape[0]} px (--work-mp {opts.max_work_pixels / 1e6:g})")
+    img_key = StageCache.key(work)
+    sep, counts, stipple_channels, canvas, scale, off, tone_report = _colour_stage(work, opts)
+    t_colour = time.perf_counter() - t0
+    say(f"colour    {sep.mode}: {len(sep.pens)} pen(s) "
+        f"[{', '.join(p.name for p in sep.pens)}] in {t_colour:.2f} s")
+    for d in getattr(sep, "dropped", []) or []:
+        say(f"          pen {d.get('pen')!r} left out: {d.get('reason')}")
+
+    def emit(stage: str, pen: Any = None) -> None:
+        if on_stage is not None:
+            on_stage(StageEvent(stage, pen, sep, [int(c) for c in counts], canvas,
+                                list(stipples_px), list(tours_mm), list(layers)))
+
+    _check_budget(counts, sep, canvas, opts, dark_max=float(darkness(work).max()))
+
+    layers: list[Layer] = []
+    layer_reports: list[dict[str, Any]] = []
+    stipples_px: list[np.ndarray] = []
+    tours_mm: list[np.ndarray] = []
+    emit("colour")
+    ss = np.random.SeedSequence(opts.seed)
+    child_seeds = [int(s.generate_state(1)[0]) for s in ss.spawn(max(1, len(sep.pens)))]
+    skeys, stippled, t_stipple_wall = _stipple_stage(cache, opts, img_key, counts, stipple_channels,
+                                                     child_seeds)
+
+    prep, jobs = _tour_jobs(cache, opts, counts, stippled, skeys, child_seeds, canvas, scale, off)
+    if jobs:
+        _await_tour_kernels()  # workers load the compiled kernels from the cache, not compile them
+    with TourBatch(jobs, workers=_tour_workers(opts, jobs), scheduler=opts.scheduler) as batch:
+        for k, (pen, count) in enumerate(zip(sep.pens, counts)):
+            rep: dict[str, Any] = {"pen": pen.name, "color": pen.color, "width_mm": pen.width_mm,
+                                   "points_requested": int(count)}
+            if count <= 0:
+                rep.update(points=0, stipple_s=0.0, tsp_s=0.0, tour_length_mm=0.0,
+                           points_after_simplify=0)
+                layer_reports.append(rep)
+                continue
+            _pts, stipple_s, cached = stippled[k]
+            pts_px, pts_mm, hit = prep[k]["px"], prep[k]["mm"], prep[k]["hit"]
+            stipples_px.append(pts_px)
+            say(f"stipple   {pen.name}: {len(pts_px):,} points in {stipple_s:.2f} s"
+                + (" (cached)" if cached else ""))
+            emit("stipple", pen)
+            if len(pts_px) == 0:
+                rep.update(points=0, stipple_s=stipple_s, tsp_s=0.0, tour_length_mm=0.0,
+                           points_after_simplify=0)
+                layer_reports.append(rep)
+                continue
+            order, tsp_s = _tour_result(prep[k], batch, cache)
+            tour_pts = pts_mm[order]
+            tours_mm.append(tour_pts)
+            seg = np.diff(np.vstack([tour_pts, tour_pts[:1]]) if opts.closed else tour_pts, axis=0)
+            tour_len = float(np.hypot(seg[:, 0], seg[:, 1]).sum())
+            say(f"tour      {pen.name}: {tour_len / 1000:.2f} m in {tsp_s:.2f} s"
+                + (" (cached)" if hit is not None else ""))
+            emit("tour", pen)
+
+            stroke, path, path_s, drawn_len = _path_stage(tour_pts, opts, canvas)
+            layers.append(Layer(pen, [stroke]))
+            pstats = dict(path.stats)
+            say(f"path      {pen.name}: {len(pts_px):,} -> {len(path.points):,} points, "
+                f"max curvature {pstats.get('max_curvature_per_mm', float('nan')):.2f}/mm "
+                f"in {path_s:.2f} s")
+            emit("path", pen)
+            rep.update(
+                points=int(len(pts_px)),
+                stipple_s=round(stipple_s, 4),
+                tsp_s=round(tsp_s, 4),
+                tour_length_mm=round(tour_len, 3),
+                points_after_simplify=int(len(path.points)),
+                path_s=round(path_s, 4),
+                path=pstats,
+                drawn_length_mm=round(drawn_len, 3),
+                length_lost_share=round(1.0 - drawn_len / tour_len, 4) if tour_len > 0 else 0.0,
+            )
+            layer_reports.append(rep)
+
+    drawing = Drawing(canvas[0], canvas[1], layers, metadata={
+        "source": str(image) if not isinstance(image, np.ndarray) else "<array>",
+        "tspbot_version": __version__,
+        "image_px": [int(work.shape[1]), int(work.shape[0])],
+        "mm_per_px": scale,
+        "offset_mm": list(off),
+    })
+    if sep.pen_lengths:  # the palette's max_length_m, read by the plotter exports
+        drawing.metadata["pen_max_length_m"] = dict(sep.pen_lengths)
+    report = _art_report(opts, drawing, rgb, work, sep, canvas, counts, layer_reports, tone_report,
+                         {"colour_s": t_colour, "stipple_wall_s": t_stipple_wall, "t_all": t_all})
     # the drawing's fidelity needs its render: write_art measures it on the preview
     # (report.json color_fidelity.drawing), tspbot.sim._fidelity.art_fidelity on an ArtResult
     return ArtResult(drawing, report, work, sep, stipples_px, tours_mm, scale, off)
@@ -724,6 +785,23 @@ def preview_dpi(size_mm: tuple[float, float]) -> float:
     """150 dpi, or less for a canvas whose preview would exceed :data:`PREVIEW_MAX_PIXELS`."""
     area_in2 = size_mm[0] * size_mm[1] / 25.4**2
     return float(min(150.0, (PREVIEW_MAX_PIXELS / area_in2) ** 0.5))
+
+
+def release_memory() -> None:
+    """Give the memory a finished stage freed back to the system (a stage's temporaries are freed,
+    but the C allocator keeps the pages for the next request; the robot half of a mural would
+    otherwise hold each stage's high-water mark to the end)."""
+    import gc
+
+    gc.collect()
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import ctypes.util
+
+        try:
+            ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim(0)
+        except (OSError, AttributeError):  # another C library (musl): nothing to trim
+            pass
 
 
 def peak_rss_mb() -> float:
@@ -994,6 +1072,7 @@ def plan_drawing(
     placement = place(drawing, c, canvas=size, mode=mode, step_mm=step_mm,
                       pen_lengths_m=pen_lengths(drawing, pen_length_m))
     t_place = time.perf_counter() - t0
+    release_memory()
     rep_p = placement.report
     cw_mm, ch_mm = rep_p["canvas_mm"][-2:]
     say(f"place     {c.name}: canvas {cw_mm:.0f} x {ch_mm:.0f} mm, "
@@ -1001,6 +1080,7 @@ def plan_drawing(
     t0 = time.perf_counter()
     motion = plan_motion(placement, c, speed_scale=speed_scale, on_progress=on_motion)
     t_motion = time.perf_counter() - t0
+    release_memory()
     say(f"motion    {len(motion.arms)} arm(s), {motion.total_min:.1f} min of drawing, planned in "
         f"{t_motion:.2f} s")
     longest = max((tr.duration for tr in motion.arms.values()), default=0.0)
@@ -1012,6 +1092,7 @@ def plan_drawing(
     t0 = time.perf_counter()
     val = validate(motion, robots, cell=c)
     t_val = time.perf_counter() - t0
+    release_memory()
     coll = val.collision or {}
     mins = ", ".join(f"{k} {v['min_mm']:.0f} mm" for k, v in (coll.get("classes") or {}).items() if v)
     say(f"validate  ok: limits, path, contact; collision margin {coll.get('margin_mm', 0):g} mm kept "
@@ -1022,8 +1103,11 @@ def plan_drawing(
         from tspbot.sim import simulate as run_sim
 
         t0 = time.perf_counter()
-        sim = run_sim(motion, c, drawing, placement=placement, reference_rgb=_canvas_reference(drawing))
+        # at the preview's resolution: 150 dpi, less for a mural (a 3.6 m wall at 150 dpi is 50 MP)
+        sim = run_sim(motion, c, drawing, placement=placement, reference_rgb=_canvas_reference(drawing),
+                      dpi=preview_dpi(drawing.size_mm))
         t_sim = time.perf_counter() - t0
+        release_memory()
         dev = sim.stats.get("deviation", {})
         say(f"simulate  max deviation {dev.get('max_deviation_mm', float('nan')):.3f} mm, "
             f"coverage {100 * dev.get('coverage', float('nan')):.2f} % ({t_sim:.2f} s)")
@@ -1122,9 +1206,10 @@ def plan(
     from its home pose with the pen up, so the approach to the first stroke is planned and checked
     like every other.
 
-    Writes ``trajectories/<arm>.csv`` (uniform samples, 8 ms UR / 10 ms iiwa; columns ``t``, the
+    Writes ``trajectories/<arm>.csv`` (uniform samples, 8 ms UR / 5 ms iiwa; columns ``t``, the
     joints, ``pen_down``, ``pen_name``) with its ``<arm>.csv-metadata.json`` (units, limits, events,
-    sync points), ``<arm>.json`` when ``formats`` asks; ``programs/<arm>_pNNN.script`` (UR arms, split
+    sync points), or ``<arm>.csv.gz`` / ``<arm>.parquet`` and ``<arm>.json`` as ``formats`` asks
+    (:func:`tspbot.export.write_trajectories`); ``programs/<arm>_pNNN.script`` (UR arms, split
     under the controller's program size, with ``RUN.txt``); ``rosbag2_plan/`` (ROS 2 bag, MCAP, the
     controllers' ``JointTrajectory`` topics) and ``ros2_goals/<arm>.json`` (``FollowJointTrajectory``
     goals); ``sim.png``, ``reach.png``, ``animation.html``, ``report.json`` (the art report merged
@@ -1167,16 +1252,20 @@ def plan(
     with fsutil.output_dir(out, "plan", force=force, protect=(drawing_dir,), legacy=PLAN_OUTPUTS) as tmp:
         write_trajectories(res.motion, tmp / "trajectories", formats=formats)
         paths["trajectories"] = out / "trajectories"
+        release_memory()
         if write_urscript(res.motion, tmp / "programs", skip_unsplittable=True):
             paths["programs"] = out / "programs"
         write_rosbag(res.motion, tmp / "rosbag2_plan", storage=bag_storage)
         paths["rosbag"] = out / "rosbag2_plan"
+        release_memory()
         write_goals(res.motion, tmp / "ros2_goals")
         paths["ros2_goals"] = out / "ros2_goals"
+        release_memory()
         from tspbot.export.checkpoint import INDEX_NAME, drawn_index, write_drawn_index
 
         # what each arm draws when, so that a run that stops can resume where it stopped
         write_drawn_index(tmp / INDEX_NAME, drawn_index(res.motion, res.cell, res.placement, drawing))
+        release_memory()
         if res.sim is not None:
             from tspbot.sim.figures import save_figure, sim_figure
 

@@ -103,6 +103,58 @@ def test_gzip_csv_holds_the_csv_and_every_reader_takes_it(long_plan, tmp_path):
     assert again[0].read_bytes() == gz[0].read_bytes()
 
 
+def test_blockwise_csv_reader_equals_one_block(long_plan, tmp_path, monkeypatch):
+    write_trajectories(long_plan, tmp_path, formats=("csv",))
+    whole = read_csv(tmp_path / "left.csv")
+    monkeypatch.setattr(trajectories, "_ROWS", 97)  # the reader parses in blocks too
+    f = read_csv(tmp_path / "left.csv")
+    assert len(f.t) > 1000
+    np.testing.assert_array_equal(f.t, whole.t)
+    np.testing.assert_array_equal(f.q, whole.q)
+    np.testing.assert_array_equal(f.pen_down, whole.pen_down)
+    assert f.pen_name == whole.pen_name and f.columns == whole.columns and f.meta == whole.meta
+
+
+def test_parquet_holds_the_csv_and_pyarrow_reads_it(long_plan, tmp_path, monkeypatch):
+    pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow is the tspbot[parquet] extra")
+    write_trajectories(long_plan, tmp_path / "csv" / "trajectories", formats=("csv",))
+    monkeypatch.setattr(trajectories, "_ROWS", 61)  # several row groups
+    files = write_trajectories(long_plan, tmp_path / "pq" / "trajectories", formats=("parquet",))
+    assert [p.name for p in files] == ["left.parquet", "right.parquet"]
+    for arm in ("left", "right"):
+        ref = read_csv(tmp_path / "csv" / "trajectories" / f"{arm}.csv")
+        table = pq.read_table(files[0 if arm == "left" else 1])  # the consumer's own reader
+        assert table.column_names == ref.columns
+        assert pq.ParquetFile(files[0]).metadata.num_row_groups > 1
+        np.testing.assert_array_equal(table.column("t").to_numpy(), ref.t)
+        for j, name in enumerate(ref.columns[1:-2]):
+            np.testing.assert_array_equal(table.column(name).to_numpy(), ref.q[:, j])
+        assert table.column("pen_name").to_pylist() == ref.pen_name
+        assert table.column("pen_down").type == "int8"
+        meta = json.loads(table.schema.metadata[b"tspbot"])
+        assert meta["arm"] == arm and meta == json.loads(
+            (tmp_path / "csv" / "trajectories" / f"{arm}.csv-metadata.json").read_text())["tspbot"]
+    back, csv_back = read_plan_dir(tmp_path / "pq"), read_plan_dir(tmp_path / "csv")
+    assert sorted(back) == ["left", "right"]
+    for arm in back:
+        np.testing.assert_array_equal(back[arm].q, csv_back[arm].q)
+        assert back[arm].segments == csv_back[arm].segments and back[arm].events == csv_back[arm].events
+
+
+def test_not_a_trajectory_parquet_is_a_clear_error(tmp_path):
+    pa = pytest.importorskip("pyarrow", reason="pyarrow is the tspbot[parquet] extra")
+    import pyarrow.parquet as pq
+
+    from tspbot.errors import InputError
+
+    pq.write_table(pa.table({"x": [1.0, 2.0]}), tmp_path / "x.parquet")
+    with pytest.raises(InputError, match="not a tspbot trajectory Parquet"):
+        trajectories.read_parquet(tmp_path / "x.parquet")
+    (tmp_path / "bad.parquet").write_bytes(b"PAR1 not really")
+    with pytest.raises(InputError, match="cannot read trajectory Parquet"):
+        trajectories.read_parquet(tmp_path / "bad.parquet")
+
+
 def test_csv_and_csv_gz_together_are_refused(long_plan, tmp_path):
     from tspbot.errors import ParameterError
 
@@ -250,8 +302,12 @@ def test_streamed_goals_are_the_in_memory_document(which, request, tmp_path, mon
     for spec, g, p in zip(specs, gz, plain):
         doc = goal_document(rosbag._arm_out(spec, None, 200, True))
         assert len(doc["goals"]) == 1 if which == "long_plan" else len(doc["goals"]) >= 3
-        text = json.dumps(doc) + "\n"
-        assert p.read_text(encoding="utf-8") == text  # byte for byte what json.dumps writes
+        text = p.read_text(encoding="utf-8")
+        # the same numbers (9-decimal text parses back to the stream's rounded values exactly);
+        # compared as booleans: pytest's diff of megabytes of JSON would take minutes
+        same = json.loads(text) == doc
+        assert same
+        assert text.endswith("}\n") and "NaN" not in text
         assert gzip.decompress(g.read_bytes()).decode("utf-8") == text
         assert g.stat().st_size < p.stat().st_size / 2
 

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from tspbot.drawing import Drawing, Layer, Pen, Stroke
 from tspbot.errors import InputError, ParameterError
-from tspbot.export._bezier import flatten_chain, flatten_chain_reference, pieces_per_segment
+from tspbot.geometry import flatten_chain, flatten_chain_reference, pieces_per_segment
 from tspbot.export.gcode import (
     GcodeProfile,
     drawing_to_gcode,

@@ -26,6 +26,7 @@ from tspbot.export.gcode import (
 from tspbot.export.layout import layout_drawing
 from tspbot.export.plotter import plotter_job
 from tspbot.export.plotter_time import plot_time, polyline_time
+from tspbot.geometry import densify
 from tspbot.path.resume import parse_from, position_at_length, total_length
 from tspbot.path.split import (
     DrawPosition,
@@ -257,16 +258,6 @@ def test_parse_from_forms_and_errors():
             parse_from(bad)
 
 
-def _densify(p: np.ndarray, step: float) -> np.ndarray:
-    """A polyline with points at most ``step`` apart along it."""
-    seg = np.hypot(*np.diff(p, axis=0).T)
-    out = [p[:1]]
-    for a, b, ln in zip(p[:-1], p[1:], seg, strict=True):
-        k = max(1, int(np.ceil(ln / step)))
-        out.append(a + (b - a) * (np.arange(1, k + 1)[:, None] / k))
-    return np.vstack(out)
-
-
 def _draw_lines(text: str) -> list[np.ndarray]:
     return [p for p in _polylines(text) if len(p) > 1]
 
@@ -293,7 +284,7 @@ def test_resumed_export_joined_with_its_prefix_reproduces_the_path(art, tmp_path
     from scipy.spatial import cKDTree
 
     joined = np.vstack(head + tail)
-    dense = np.vstack([_densify(p, 0.005) for p in full])
+    dense = np.vstack([densify(p, 0.005) for p in full])
     assert cKDTree(dense).query(joined)[0].max() < 0.03  # within the flattening tolerance
     assert "resumed part-way" in tail_text
     rows = tail_text.splitlines()

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from tspbot.drawing import Drawing, Layer, Pen, Stroke
 from tspbot.errors import ParameterError
-from tspbot.export._bezier import flatten_chain
+from tspbot.geometry import flatten_chain
 from tspbot.export.svg import drawing_to_svg, write_svg
 
 NS = {"svg": "http://www.w3.org/2000/svg", "ink": "http://www.inkscape.org/namespaces/inkscape"}

@@ -239,7 +239,7 @@ def test_stroke_at_the_edge_of_the_reach_is_approached_on_a_branch_that_reaches_
 
 
 def test_unwrap_and_wrap_centre_keep_poses_and_limits():
-    from tspbot.motion._job import unwrap_to, wrap_centre
+    from tspbot.motion._arm_planner import unwrap_to, wrap_centre
 
     lo, hi = np.full(2, -2 * np.pi), np.full(2, 2 * np.pi)
     q = np.array([[4.9, 0.1], [5.0, 0.2]])

@@ -37,3 +37,22 @@ def test_polyline_distance_exact_next_to_a_dense_cluster():
                       for p in pts])
     big = np.repeat(pts, 10_000, axis=0)  # past the small-input shortcut, through the tree path
     assert np.allclose(polyline_distance(big, curve, k=4), np.repeat(brute, 10_000))
+
+
+def test_polyline_distance_exact_with_long_jumps_and_blocks(monkeypatch):
+    """Dense wiggles joined by long jumps (a tour crossing empty paper): the long segments are cut
+    for the tree search and the points queried in blocks, and every distance is still the exact one."""
+    import importlib
+
+    poly = importlib.import_module("tspbot.geometry.polyline")
+    rng = np.random.default_rng(3)
+    parts = [np.cumsum(rng.normal(0, 0.01, (200, 3)), axis=0) + rng.uniform(-5, 5, 3) for _ in range(6)]
+    curve = np.vstack(parts)  # five jumps of metres between clusters of centimetre steps
+    pts = np.vstack([curve[rng.integers(0, len(curve), 300)] + rng.normal(0, 0.02, (300, 3)),
+                     rng.uniform(-5, 5, (100, 3))])  # near the wiggles, and anywhere (near a jump)
+    A, AB = curve[:-1], np.diff(curve, axis=0)
+    f = np.clip(np.einsum("mij,ij->mi", pts[:, None] - A, AB) / (AB**2).sum(1), 0, 1)
+    brute = np.linalg.norm(pts[:, None] - (A + f[..., None] * AB), axis=2).min(axis=1)
+    assert len(poly._split_long(curve)) > len(curve)  # the jumps were cut
+    monkeypatch.setattr(poly, "_QUERY_BLOCK", 37)
+    np.testing.assert_allclose(poly.polyline_distance(pts, curve), brute, atol=1e-12)

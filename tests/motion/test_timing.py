@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from tspbot.errors import ParameterError
 from tspbot.motion import ptp, time_path
-from tspbot.motion._timing import SplinePathTiming
+from tspbot.motion._profiles import SplinePathTiming
 from tspbot.motion._topp import solve_topp, solve_topp_reference
 
 ROBOT = SimpleNamespace(name="limits", dof=3, vmax=np.array([3.0, 2.0, 3.0]), amax=np.array([5.0, 8.0, 5.0]))

@@ -119,6 +119,52 @@ def test_contact_outside_pen_down(base):
     assert any(f"sample {i - 2})" in v and "travel segment" in v for v in rep.violations), rep.violations
 
 
+def test_blocks_change_nothing(base, monkeypatch):
+    """The checks run block by block (bounded memory on a mural's millions of samples): with tiny
+    blocks, a broken plan gets the same report, each violation at the same sample, as in one block."""
+    import importlib
+
+    val = importlib.import_module("tspbot.motion.validate")  # the package's name is the function
+    plan, robots = base
+    arm = plan.arms["left"]
+    q, t = arm.q.copy(), arm.t.copy()
+    i = draw_sample(arm, 1)
+    q[i:, 3] = robots["left"].upper[3] + 0.01  # position
+    q[i // 2, 1] += 0.2  # a jump (and its velocity and acceleration)
+    t[i // 3 + 1 :] -= 0.5 * (t[i // 3 + 1] - t[i // 3])  # a faster interval
+    bad = with_arm(plan, "left", q=q, t=t)
+    one = validate(bad, robots, raise_on_error=False)
+    monkeypatch.setattr(val, "_BLOCK", 7)
+    blocked = validate(bad, robots, raise_on_error=False)
+    assert {"position", "jump", "velocity", "acceleration"} <= {
+        k for k in ("position", "jump", "velocity", "acceleration") for v in one.violations if k in v}
+    assert blocked.violations == one.violations
+    assert blocked.arms == one.arms
+
+
+@pytest.mark.parametrize("stray", [0, 5, 400])
+def test_stroke_distance_is_exact_above_tolerance_and_at_its_maximum(stray):
+    """The validator's fast distance (ordered search, then the exact tree search where it counts)
+    gives the exact figure for every sample beyond the tolerance and for the largest, also when
+    samples stray from their place along the curve (where the ordered search only bounds them)."""
+    import importlib
+
+    val = importlib.import_module("tspbot.motion.validate")
+    rng = np.random.default_rng(stray)
+    t = np.linspace(0, 12 * np.pi, 6000)
+    curve = np.column_stack([np.cos(t), np.sin(t), 0.02 * t]) * 0.1
+    pts = np.repeat(curve, 2, axis=0)[::3] + rng.normal(0, 2e-5, (4000, 3))  # in order, 20 µm off
+    jump = rng.choice(len(pts), stray, replace=False)
+    pts[jump] = curve[rng.integers(0, len(curve), stray)] + rng.normal(0, 1e-4, (stray, 3))
+    exact = polyline_distance(pts, curve)
+    got = val._stroke_distance(np.ascontiguousarray(pts), curve, 1e-4)
+    assert np.all(got >= exact - 1e-15)  # never below the truth
+    big = exact > 1e-4
+    np.testing.assert_allclose(got[big], exact[big], rtol=0, atol=1e-15)
+    assert got.max() == pytest.approx(exact.max(), abs=1e-15)
+    assert np.count_nonzero(got > 1e-4) == np.count_nonzero(big)
+
+
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 10_000), n=st.integers(2, 30))
 def test_polyline_distance_matches_brute_force(seed, n):

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from tspbot.errors import ParameterError
 from tspbot.path import bezier_curvature, optimize_path, sample_chain, smooth
 from tspbot.path._geom import polyline_segments
-from tspbot.path.bezier import resolve_bounds
+from tspbot.path.smooth import resolve_bounds
 
 from ._tourgen import _hilbert_index, _window_2opt
 

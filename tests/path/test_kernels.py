@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tspbot.path import bezier_curvature, max_curvature
-from tspbot.path._bezier import seg_eval
+from tspbot.path._bezier_kernels import seg_eval
 from tspbot.path._geom import (
     control_boxes,
     cubic_chords,

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from tspbot.errors import InputError, ParameterError
 from tspbot.path import bezier_curvature, max_curvature, sample_chain, smooth
 from tspbot.path._geom import count_crossings_ref, polyline_segments
-from tspbot.path._smooth import _sub_segments
+from tspbot.path._curvature_repair import sub_segments
 
 from ._tourgen import stipple_tour
 
@@ -116,7 +116,7 @@ def test_tour_reported_figures_match_independent_checks(closed):
         assert k <= KAPPA
     assert curve_to_polyline(r.beziers, tour, closed) <= r.stats["max_deviation_mm"] + 0.01
     # no new crossings (the same piecewise-linear approximation, counted by brute force)
-    assert count_crossings_ref(_sub_segments(r.beziers, 6)) == r.stats["crossings_curve"]
+    assert count_crossings_ref(sub_segments(r.beziers, 6)) == r.stats["crossings_curve"]
     assert r.stats["crossings_curve"] <= count_crossings_ref(polyline_segments(tour, closed))
 
 

@@ -9,7 +9,7 @@ import numpy as np
 from plan_samples import segment, trajectory
 
 from tspbot.drawing import Drawing
-from tspbot.export._bezier import stroke_polyline
+from tspbot.geometry import stroke_polyline
 from tspbot.motion.trajectory import ArmTrajectory
 
 
@@ -120,7 +120,7 @@ def plan_from_drawing(
     for layer in drawing.layers:
         for s in layer.strokes:
             p = stroke_polyline(s, 0.01)
-            from tspbot.sim._geometry import densify
+            from tspbot.geometry import densify
 
             p = densify(p, step_mm)
             emit(p[:1], lift_mm, 0, "travel", layer.pen.name)

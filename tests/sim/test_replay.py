@@ -7,7 +7,7 @@ from sim_fixtures import make_cell, plan_from_drawing
 
 from tspbot.drawing import Drawing, Layer, Pen, Stroke
 from tspbot.errors import InputError, ParameterError
-from tspbot.sim._geometry import densify, densify_reference
+from tspbot.geometry import densify, densify_reference
 from tspbot.sim.render import render_drawing
 from tspbot.sim.replay import compare, replay, simulate, tip_in_canvas
 
@@ -64,6 +64,29 @@ def test_mobile_base_poses_per_sample(two_pen_drawing, cell, scara):
     shifted = make_cell(base_xyz=(0.3, 0.0, 0.0))  # nominal base elsewhere ...
     plan.base_poses = np.broadcast_to(cell.robot("arm").base, (len(plan.t), 4, 4)).copy()  # ... but
     assert compare(replay(plan, shifted), two_pen_drawing)["max_deviation_mm"] < 0.05  # logged here
+
+
+def test_tip_positions_in_blocks_and_rows(two_pen_drawing, cell, scara, monkeypatch):
+    """FK runs block by block (a mural's millions of samples) and can take some rows only: both give
+    exactly the whole array's numbers, per-sample base poses included."""
+    import importlib
+
+    rp = importlib.import_module("tspbot.sim.replay")
+    plan = plan_from_drawing(two_pen_drawing, cell, scara)
+    moved = cell.robot("arm").base.copy()
+    moved[0, 3] += 0.01
+    plan.base_poses = np.stack([cell.robot("arm").base, moved])  # two regions, 10 mm apart
+    plan.base_pose_index = (np.arange(len(plan.t)) * 2 // len(plan.t)).astype(np.int64)
+    whole = tip_in_canvas(plan, cell)
+    monkeypatch.setattr(rp, "_FK_BLOCK", 7)
+    np.testing.assert_array_equal(tip_in_canvas(plan, cell), whole)
+    rows = np.flatnonzero(plan.pen == 1)[::3]
+    np.testing.assert_array_equal(tip_in_canvas(plan, cell, rows=rows), whole[rows])
+    plan.base_pose_index = np.zeros(len(plan.t), np.int64)  # every sample from the first base
+    shift = np.linalg.norm(whole - tip_in_canvas(plan, cell), axis=1)
+    second = (np.arange(len(plan.t)) * 2 // len(plan.t)) == 1
+    np.testing.assert_allclose(shift[second], 10.0, atol=1e-9)  # the second region's tips, 10 mm off
+    np.testing.assert_allclose(shift[~second], 0.0, atol=1e-12)
 
 
 def test_fidelity_against_reference(two_pen_drawing, cell, scara):

@@ -9,10 +9,11 @@ import re
 
 import numpy as np
 import pytest
-from viewer_fixtures import dual_plan, pipeline_run
+from viewer_fixtures import dual_plan, mobile_plan, pipeline_run
 
-from tspbot.sim.animate import animation_html
-from tspbot.sim.viewer import Q_STEP, viewer_data
+from tspbot.errors import InputError
+from tspbot.sim.animate import animation_html, page_data, page_html
+from tspbot.sim.viewer import Q_STEP, TABLE_HEIGHT_M, viewer_data
 
 
 def _arr(p: dict) -> np.ndarray:
@@ -79,7 +80,7 @@ def test_the_page_chain_reproduces_the_collision_capsules(data):
 
 
 def test_the_ink_is_the_drawing_and_appears_in_time(data):
-    from tspbot.export._bezier import stroke_polyline
+    from tspbot.geometry import stroke_polyline
     from tspbot.sim._geometry import nearest_distance, stack_dense
     d, _cell, pl, plan = dual_plan()
     planned = stack_dense(
@@ -147,23 +148,7 @@ def test_the_page_is_standalone_and_safe():
 
 def test_a_mobile_cell_is_shown_with_its_base_and_wall():
     """The mobile iiwa: its base rides with the arm (a track per keyframe over the regions)."""
-    from tspbot.cell import load_cell, place
-    from tspbot.drawing import Drawing, Layer, Pen, Stroke
-    from tspbot.motion import plan_motion
-
-    cell = load_cell("mobile-iiwa")
-    d = Drawing(
-        1400,
-        200,
-        [
-            Layer(
-                Pen("black", "#000000", 0.5),
-                [Stroke([[20, 100], [1380, 120]]), Stroke([[700, 20], [700, 180]])],
-            )
-        ],
-    )
-    pl = place(d, cell)
-    plan = plan_motion(pl, cell)
+    d, cell, pl, plan = mobile_plan()
     data = viewer_data(plan, cell, d, placement=pl, max_frames=300)
     (A,) = data["arms"]
     names = {b["name"] for b in data["boxes"]}
@@ -176,6 +161,88 @@ def test_a_mobile_cell_is_shown_with_its_base_and_wall():
         assert np.ptp(xyz[:, 0]) > 0.2  # the base drives along the wall
         region = _arr(A["base_track"]["region"])
         assert set(region.tolist()) == set(range(len(tr.base_poses)))
+
+
+def _corners(pose: np.ndarray, size: list[float]) -> np.ndarray:
+    h = np.asarray(size, float) / 2
+    c = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
+    return c @ pose[:3, :3].T + pose[:3, 3]
+
+
+def _inside(p: np.ndarray, pose: np.ndarray, size: list[float], tol: float = 1e-6) -> bool:
+    local = (p - pose[:3, 3]) @ pose[:3, :3]
+    return bool(np.all(np.abs(local) <= np.asarray(size, float) / 2 + tol))
+
+
+def test_the_table_stands_on_legs_down_to_the_floor(data):
+    """Four legs under the table, inside its footprint, from its underside to a floor
+    TABLE_HEIGHT_M below its top (the dual cell has no floor box); the grid lies on that floor."""
+    table = next(b for b in data["boxes"] if b["name"] == "table")
+    tp, ts = _m(table["pose"]), table["size"]
+    top, bottom = tp[2, 3] + ts[2] / 2, tp[2, 3] - ts[2] / 2
+    legs = [s for s in data["solids"] if s["kind"] == "leg"]
+    assert [s["name"] for s in legs] == [f"table leg {k}" for k in range(1, 5)]
+    floor = top - TABLE_HEIGHT_M
+    assert data["scene"]["floor_z"] == pytest.approx(floor, abs=1e-4)
+    xy = []
+    for s in legs:
+        c = _corners(_m(s["pose"]), s["size"])
+        assert c[:, 2].min() == pytest.approx(floor, abs=1e-4)
+        assert c[:, 2].max() == pytest.approx(bottom, abs=1e-4)
+        top_face = c.copy()
+        top_face[:, 2] = tp[2, 3]
+        assert all(_inside(p, tp, ts) for p in top_face)  # under the table, not beside it
+        xy.append(_m(s["pose"])[:2, 3])
+    xy = np.array(xy)
+    assert np.ptp(xy[:, 0]) > 0.8 * ts[0] and np.ptp(xy[:, 1]) > 0.6 * ts[1]  # at its corners
+    assert not any(s["kind"] in ("wheel", "chassis") for s in data["solids"])
+
+
+def test_the_mobile_base_has_wheels_inside_its_collision_box():
+    """The chassis and four wheels stay inside the body's collision box (nothing shown that the
+    collision check does not hold), the wheels stand on the floor at its corners and roll along its
+    longer side."""
+    d, cell, pl, plan = mobile_plan()
+    data = viewer_data(plan, cell, d, placement=pl, max_frames=300)
+    body = next(b for b in data["boxes"] if b["kind"] == "mobile_base")
+    bp, bs = _m(body["pose"]), body["size"]
+    wheels = [s for s in data["solids"] if s["kind"] == "wheel"]
+    (chassis,) = [s for s in data["solids"] if s["kind"] == "chassis"]
+    assert len(wheels) == 4 and {s["arm"] for s in wheels + [chassis]} == {body["arm"]}
+    assert all(_inside(p, bp, bs) for p in _corners(_m(chassis["pose"]), chassis["size"]))
+    long_axis = bp[:3, int(np.argmax(bs[:2]))]
+    centres = []
+    for w in wheels:
+        wp = _m(w["pose"])
+        size = [2 * w["radius"], 2 * w["radius"], w["length"]]  # the cylinder's box, axis z
+        assert all(_inside(p, bp, bs) for p in _corners(wp, size))
+        assert abs(wp[:3, 2] @ long_axis) < 1e-9  # the axle across the driving direction
+        assert wp[2, 3] - w["radius"] == pytest.approx(bp[2, 3] - bs[2] / 2, abs=1e-6)  # on the floor
+        centres.append((wp[:3, 3] - bp[:3, 3]) @ bp[:3, :3])
+    signs = {tuple(np.sign(c[:2]).astype(int)) for c in centres}
+    assert signs == {(-1, -1), (-1, 1), (1, -1), (1, 1)}  # one at each corner
+    # the wheels are below the chassis' underside by their radius: half of each shows
+    under = ((_corners(_m(chassis["pose"]), chassis["size"]) - bp[:3, 3]) @ bp[:3, :3])[:, 2].min()
+    for w, c in zip(wheels, centres):
+        assert c[2] == pytest.approx(under, abs=1e-6)
+
+
+def test_the_page_is_built_in_steps_and_its_data_read_back():
+    """animation_html = page_html(viewer_data(...)); page_data reads the data back, so that a
+    benchmark or a newer viewer script can rewrap an old page; a page without data is refused."""
+    d, cell, pl, plan = dual_plan()
+    data = viewer_data(plan, cell, d, placement=pl, max_frames=200, title="a <b> & c")
+    page = page_html(data)
+    same = page == animation_html(plan, cell, d, placement=pl, max_frames=200, title="a <b> & c")
+    assert same  # (booleans: pytest would diff megabytes of page text)
+    assert page_data(page) == data
+    other = page_html(data, viewer_js="window.tspViewer = 1;")
+    swapped = "window.tspViewer = 1;" in other and "function mergedRects" not in other
+    assert swapped and "function mergedRects" in page
+    with pytest.raises(InputError, match="script end tag"):
+        page_html(data, viewer_js="x = '</script>';")
+    with pytest.raises(InputError, match="not a TSP-Bot viewer page"):
+        page_data("<html><body>hello</body></html>")
 
 
 # ----------------------------------------------------------------------------- figures and reports

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from browser_support import launched
-from viewer_fixtures import pipeline_run
+from viewer_fixtures import mobile_plan, pipeline_run
 
 #: what the web app sends with a run's files (tspbot.gui.server): a sandbox, an opaque origin
 GUI_CSP = "sandbox allow-scripts; frame-ancestors 'self'"
@@ -110,6 +110,70 @@ def test_viewer_plays_pauses_and_frames_the_canvas(browser, run):
             f"\nviewer: opened in {opened:.2f} s, {fps:.1f} frames/s playing (headless chromium, "
             f"SwiftShader, 900 x 600)"
         )
+
+
+def test_frames_redrawn_in_part_equal_a_whole_redraw(browser, run):
+    """A frame redraws only the rectangles of what changed (the arms, taken dock pens, new ink);
+    after many such frames the picture is the one a whole redraw makes, bar single pixels of
+    1-px lines along a rectangle's edge, at full resolution and at the reduced one of playing.
+    The cell's solids include the table's legs."""
+    with Page(browser, 1000, 700) as p:
+        _open_viewer(p, (run / "plan" / "animation.html").as_uri())
+        pg = p.page
+        for ratio in (0.6, 1.0):
+            pg.evaluate(
+                f"tspViewer.pause(); tspViewer.seek(2); tspViewer.renderer.setPixelRatio({ratio});"
+                " const v = document.getElementById('view');"
+                " tspViewer.renderer.setSize(v.clientWidth, v.clientHeight, false);"
+                " tspViewer.redrawAll()"
+            )
+            pg.wait_for_timeout(300)
+            full0 = pg.evaluate("tspViewer.stats.renders")
+            for _ in range(30):  # paused steps: each redrawn in part
+                pg.evaluate("tspViewer.seek(tspViewer.state.t + 0.7)")
+                pg.wait_for_timeout(40)
+            assert pg.evaluate("tspViewer.stats.renders") > full0 + 20
+            assert pg.evaluate("tspViewer.stats.drawnShare") < 0.6  # most redrew a part only
+            part = _shot(pg)
+            pg.evaluate("tspViewer.redrawAll(); tspViewer.state.dirty = true")
+            pg.wait_for_timeout(300)
+            whole = _shot(pg)
+            diff = np.abs(part - whole).sum(axis=-1) > 40
+            assert diff.mean() < 5e-4, f"{diff.sum()} pixels differ at pixel ratio {ratio}"
+        solids = {s["name"]: s for s in pg.evaluate("tspViewer.solids()")}
+        for k in range(1, 5):
+            assert solids[f"table leg {k}"]["visible"]
+        assert {"table", "paper"} <= set(solids)
+        # shadows: key s turns them on (the picture changes, the switch shows it) and off
+        pg.focus("#view")
+        pg.keyboard.press("s")
+        pg.wait_for_timeout(400)
+        assert pg.evaluate("document.getElementById('shadows').checked") is True
+        shadowed = _shot(pg)
+        assert np.abs(shadowed - whole).sum(axis=-1).astype(bool).mean() > 0.001
+        pg.keyboard.press("s")
+        pg.wait_for_timeout(400)
+        assert pg.evaluate("document.getElementById('shadows').checked") is False
+        assert p.errors == []
+
+
+def test_the_mobile_base_rolls_on_wheels(browser, tmp_path):
+    from tspbot.sim.animate import page_html
+    from tspbot.sim.viewer import viewer_data
+
+    d, cell, pl, plan = mobile_plan()
+    page = tmp_path / "animation.html"
+    page.write_text(page_html(viewer_data(plan, cell, d, placement=pl, max_frames=300)))
+    with Page(browser, 900, 600) as p:
+        _open_viewer(p, page.as_uri())
+        solids = {s["name"]: s for s in p.page.evaluate("tspViewer.solids()")}
+        body = "clearpath-ridgeback body"
+        for w in ("front left", "front right", "rear left", "rear right"):
+            assert solids[f"{body} wheel {w}"]["visible"]
+        assert solids[f"{body} chassis"]["visible"] and body not in solids  # the chassis instead
+        p.page.evaluate("tspViewer.seek(tspViewer.state.t + 5)")
+        p.page.wait_for_timeout(300)
+        assert p.errors == []
 
 
 def test_viewer_runs_in_the_web_apps_sandbox(browser, run):

@@ -1,6 +1,7 @@
 """Real plans for the viewer, figure and report tests, each built once per session.
 
 - :func:`dual_plan`: the two-pen test drawing placed and planned on the dual-UR5e cell (a few seconds);
+- :func:`mobile_plan`: two strokes on a wall canvas planned for the mobile iiwa (a few seconds);
 - :func:`pipeline_run`: ``tspbot art`` (250 points of a 96 x 75 px Starry Night) and ``tspbot plan``
   on the dual-UR5e cell, written into a folder laid out like the web app's runs (``art/``, ``plan/``).
 """
@@ -48,6 +49,28 @@ def dual_plan():
 
     d = two_pen_drawing()
     cell = load_cell("dual-ur5e")
+    pl = place(d, cell)
+    return d, cell, pl, plan_motion(pl, cell)
+
+
+@cache
+def mobile_plan():
+    """(drawing, cell, placement, plan) of two strokes along a 1.4 m wall canvas on the mobile iiwa
+    (the base drives between regions; a few seconds)."""
+    from tspbot.cell import load_cell, place
+    from tspbot.motion import plan_motion
+
+    cell = load_cell("mobile-iiwa")
+    d = Drawing(
+        1400,
+        200,
+        [
+            Layer(
+                Pen("black", "#000000", 0.5),
+                [Stroke([[20, 100], [1380, 120]]), Stroke([[700, 20], [700, 180]])],
+            )
+        ],
+    )
     pl = place(d, cell)
     return d, cell, pl, plan_motion(pl, cell)
 

@@ -166,3 +166,33 @@ def test_alpha_lists_on_degenerate_sets():
         assert np.all(neigh != np.arange(pts.shape[0])[:, None])
         res = solve_tour(pts, time_limit=None, max_kicks=200, seed=0)
         assert np.array_equal(np.sort(res.order), np.arange(pts.shape[0]))
+
+
+def test_clustered_sets_get_their_own_schedule(monkeypatch):
+    # from _LARGE_MIN points, a set that the candidates' test finds clustered gets the clustered
+    # threshold schedule; stipple-like and grid-like sets keep theirs, and small sets stay "small"
+    pts = clustered_points(1500, 9)
+    x, y = pts[:, 0].copy(), pts[:, 1].copy()
+    neigh = _construct.candidate_lists(pts, 8)
+    big = _solver._LARGE_MIN
+    assert _solver._instance_kind(x, y, neigh, big, 0.1) == "clustered"
+    assert _solver._instance_kind(x, y, neigh, big, 0.0005) == "large"
+    assert _solver._instance_kind(x, y, neigh, big, None) == "large"
+    assert _solver._instance_kind(x, y, neigh, big - 1, 0.1) == "small"
+    grid = grid_points(30, 30)
+    gn = _construct.candidate_lists(grid, 8)
+    assert _solver._instance_kind(grid[:, 0].copy(), grid[:, 1].copy(), gn, big, 0.1) == "plateau"
+    monkeypatch.setattr(_solver, "_LARGE_MIN", 1000)
+    res = solve_tour(pts, time_limit=None, max_kicks=3000, seed=1)
+    assert res.stats["long_edge_share"] >= _solver._CLUSTERED_SCHEDULE
+    assert res.stats["accept_schedule"] == "clustered"
+    assert res.stats["accept_top"] == _solver._SCHEDULES["clustered"][1]
+    assert res.stats["lk_depth"] == _solver._LK_DEPTH["clustered"]
+    assert count_crossings(pts, res.order) == 0
+    # the delaunay lists (an A/B override) measure the share too, so the schedule is the same
+    monkeypatch.setattr(_solver, "_CANDIDATES", "delaunay")
+    res = solve_tour(pts, time_limit=None, max_kicks=3000, seed=1)
+    assert res.stats["candidate_kind"] == "delaunay"
+    assert res.stats["accept_schedule"] == "clustered"
+    uni = solve_tour(random_points(1500, 3), time_limit=None, max_kicks=100, seed=1)
+    assert uni.stats["accept_schedule"] == "large"

@@ -23,7 +23,7 @@ from tspbot.cell.cell import Cell, PenDock
 from tspbot.cell.reach import ReachMap, Rect, canvas_poses, get_robot, reachable_poses
 from tspbot.drawing import Drawing, Pen, Stroke
 from tspbot.errors import ParameterError, ReachabilityError
-from tspbot.geometry import inv_pose
+from tspbot.geometry import densify, inv_pose
 from tspbot.path.split import pen_run_pieces
 
 __all__ = ["ArmWork", "PenWork", "PlacedStroke", "Placement", "drawing_to_canvas", "place", "sample_stroke"]
@@ -251,16 +251,6 @@ def drawing_to_canvas(pts_mm: np.ndarray, origin_mm: Sequence[float], scale: flo
     raise ParameterError(f"mirror must be 'x' or 'y', got {mirror!r}")
 
 
-def _densify(p: np.ndarray, step: float) -> np.ndarray:
-    """Insert points on straight segments so that no gap exceeds ``step`` (same geometry)."""
-    if len(p) < 2:
-        return p
-    n = np.maximum(np.ceil(np.hypot(*np.diff(p, axis=0).T) / step).astype(np.int64), 1)
-    seg = np.repeat(np.arange(len(p) - 1), n)
-    t = (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
-    return np.vstack([p[seg] + t[:, None] * (p[seg + 1] - p[seg]), p[-1:]])
-
-
 #: Largest turn of the pen direction between two poses on a curve (rad).
 MAX_TURN_RAD = 0.5
 
@@ -308,7 +298,7 @@ def sample_stroke(stroke: Stroke, step_mm: float, *, max_turn_rad: float = MAX_T
     if stroke.beziers is not None and len(stroke.beziers):
         fine = np.asarray(stroke.polyline(step_mm / 8.0), dtype=np.float64)
         return _adaptive(fine, step_mm, max_turn_rad)
-    return _densify(np.asarray(stroke.polyline(), dtype=np.float64), step_mm)
+    return densify(np.asarray(stroke.polyline(), dtype=np.float64), step_mm)
 
 
 def _dock_for(cell: Cell, layer: int, pen: Pen, arm: str | None = None) -> PenDock | None:
@@ -330,6 +320,160 @@ def _too_big(cell: Cell, mode: str, best: Rect, aspect_best: Rect | None, what: 
         msg += (f", or {aspect_best.w:.0f} x {aspect_best.h:.0f} mm at ({aspect_best.x:.0f}, "
                 f"{aspect_best.y:.0f}) mm with the drawing's aspect ratio")
     return ReachabilityError(msg)
+
+
+def _check_place_options(cell: Cell, mode: str, step_mm: float) -> None:
+    if mode not in MODES:
+        raise ParameterError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if mode == "concurrent" and (len(cell.robots) != 2 or cell.is_mobile):
+        raise ParameterError(f"mode 'concurrent' needs a cell with two fixed arms; {cell.name} has "
+                             f"{len(cell.robots)} arm(s){' on a mobile base' if cell.is_mobile else ''}")
+    if not np.isfinite(step_mm) or step_mm <= 0:
+        raise ParameterError(f"step_mm must be a positive number of mm, got {step_mm!r}")
+
+
+def _mobile_canvas(cell: Cell, canvas: Rect | tuple[float, float] | None, dw: float, dh: float,
+                   margin: float, resolution_m: float, reach: ReachMap | None,
+                   standoffs_m: Sequence[float] | None) -> tuple[Cell, list[Region], Rect, Rect, float]:
+    """A mobile cell's canvas: the cell at the chosen wall standoff, its base regions, the canvas
+    rectangle, the largest canvas and the reachable area (m²)."""
+    if standoffs_m is not None:
+        size = (dw, dh) if canvas is None else (canvas.w, canvas.h) if isinstance(canvas, Rect) else canvas
+        regs = plan_regions(cell, float(size[0]), float(size[1]), resolution_m=resolution_m,
+                            margin_mm=margin, standoffs_m=standoffs_m,
+                            at_mm=(canvas.x, canvas.y) if isinstance(canvas, Rect) else None)
+        arm0 = next(r for r in cell.robots if r.mobile)
+        d = float(np.dot(regs[0].bases[arm0.name][:3, 3] - cell.canvas.pose[:3, 3], cell.canvas.normal))
+        cell = with_standoff(cell, d)
+        reach = None
+    rm = reach if reach is not None else mobile_reach(cell, resolution_m)
+    if canvas is None:
+        crect = None
+        size = (dw, dh)
+    elif isinstance(canvas, Rect):
+        crect, size = canvas, (canvas.w, canvas.h)
+    else:
+        crect, size = None, (float(canvas[0]), float(canvas[1]))
+    regions = plan_regions(cell, size[0], size[1], at_mm=None if crect is None else (crect.x, crect.y),
+                           margin_mm=margin, reach=rm)
+    x0 = min(r.rect.x for r in regions)
+    y0 = min(r.rect.y for r in regions)
+    target = Rect(x0, y0, size[0], size[1])
+    best = largest_canvas(rm.mask, margin_mm=margin, resolution_mm=rm.resolution_mm, origin_mm=rm.origin_mm)
+    return cell, regions, target, best, rm.area_m2()
+
+
+def _static_canvas(cell: Cell, canvas: Rect | tuple[float, float] | None, mode: str, aspect: float,
+                   margin: float, resolution_m: float, reach: ReachMap | None
+                   ) -> tuple[list[Region], Rect, Rect, float]:
+    """A fixed cell's canvas: its one region, the canvas rectangle (checked against the reach grid
+    before any IK), the largest canvas and the reachable area (m²)."""
+    reach_mode = "split" if mode == "concurrent" else mode
+    info = drawable_canvas(cell, mode=reach_mode, resolution_m=resolution_m, margin_mm=margin, reach=reach)
+    rm = info["reach"]
+    m = rm.mask if mode == "shared" else rm.union
+    best = info["rect"]
+    best_aspect = largest_canvas(m, aspect=aspect, margin_mm=margin, resolution_mm=rm.resolution_mm,
+                                 origin_mm=rm.origin_mm)
+    if best_aspect.w <= 0:
+        raise ReachabilityError(f"cell {cell.name}: no point of its canvas plane is reachable "
+                                f"(mode {mode}); check the base and canvas poses")
+    if canvas is None:
+        target = best_aspect
+    elif isinstance(canvas, Rect):
+        target = canvas
+    else:
+        w, h = float(canvas[0]), float(canvas[1])
+        if w <= 0 or h <= 0:
+            raise ParameterError(f"canvas size must be positive, got {canvas!r}")
+        cand = largest_canvas(m, aspect=w / h, margin_mm=margin, resolution_mm=rm.resolution_mm,
+                              origin_mm=rm.origin_mm)
+        if cand.w + 1e-6 < w:
+            raise _too_big(cell, mode, best, cand, f"a {w:.0f} x {h:.0f} mm canvas")
+        target = Rect(cand.x + (cand.w - w) / 2, cand.y + (cand.h - h) / 2, w, h)
+    if target.w <= 0 or target.h <= 0:
+        raise ParameterError(f"canvas size must be positive, got {target.w} x {target.h} mm")
+    # Whole-rectangle check on the grid, before any IK on the strokes.
+    probe = _rect_probe(target, rm.resolution_mm)
+    inside = rm.lookup(probe) if mode == "shared" else _lookup_union(rm, probe)
+    if not inside.all():
+        raise _too_big(cell, mode, best, best_aspect,
+                       f"the {target.w:.0f} x {target.h:.0f} mm canvas at ({target.x:.0f}, {target.y:.0f}) mm")
+    regions = [Region(0, 0, 0, target, {r.name: r.base.copy() for r in cell.robots})]
+    return regions, target, best, info["reachable_area_m2"]
+
+
+class _PenWorks:
+    """The :class:`PenWork` of each (arm, layer), made on first use with its dock and spare docks (a
+    pen whose dock another arm holds is drawn with a duplicate pen, counted in ``stats``)."""
+
+    def __init__(self, cell: Cell, mode: str, works: dict[str, ArmWork], limits: Mapping[str, float],
+                 stats: dict[str, Any]) -> None:
+        self.cell, self.mode, self.works, self.limits, self.stats = cell, mode, works, limits, stats
+        self.pen_of: dict[tuple[str, int], PenWork] = {}
+
+    def get(self, arm: str, li: int, pen: Pen) -> PenWork:
+        key = (arm, li)
+        if key not in self.pen_of:
+            cell, works = self.cell, self.works
+            dock = _dock_for(cell, li, pen, arm if self.mode == "concurrent" else None)
+            if dock is not None and dock.arm != arm:
+                self.stats["pens_duplicated"].append({"pen": pen.name, "arm": arm})
+                dock = None
+            dpose = None if dock is None else inv_pose(works[arm].base) @ dock.pose
+            spares = [] if dock is None else [
+                (d, inv_pose(works[arm].base) @ d.pose) for d in cell.docks
+                if d is not dock and d.arm == dock.arm and d.pen == dock.pen]
+            self.pen_of[key] = PenWork(pen, li, dock, dpose, spares=spares,
+                                       max_length_m=self.limits.get(pen.name))
+            works[arm].pens.append(self.pen_of[key])
+        return self.pen_of[key]
+
+
+def _layer_items(drawing: Drawing, limits: Mapping[str, float], scale: float) -> list[list[tuple]]:
+    """(source stroke, pen run, stroke) per layer: a layer whose pen runs dry is cut into runs first."""
+    return [[(si, 0, st) for si, st in enumerate(layer.strokes)] if layer.pen.name not in limits else
+            [(si, r, st) for r, run in enumerate(pen_run_pieces(layer.strokes,
+                                                                limits[layer.pen.name] * 1e3 / scale))
+             for si, _off, st in run]
+            for layer in drawing.layers]
+
+
+def _concurrent_pieces(pts: np.ndarray, split_x: float, sides: list[str], stats: dict[str, Any]
+                       ) -> list[tuple[str, np.ndarray]]:
+    """A stroke cut on the line between the two arms' sides (each run to its side's arm), and again
+    where each side's run crosses the edge of the band along the line, so that a stroke lies either
+    near the other arm's side or clear of it."""
+    assigned = _split_at_x(pts, split_x, sides)
+    stats["handovers"] += len(assigned) - 1
+    cut = []
+    for arm, run in assigned:
+        edge = split_x + (CONCURRENT_NEAR_MM if arm == sides[1] else -CONCURRENT_NEAR_MM)
+        cut += [(arm, r) for _side, r in _split_at_x(run, edge, sides)]
+    return cut
+
+
+def _check_poses(works: dict[str, ArmWork], robots: dict[str, Any], cell: Cell, mode: str, best: Rect,
+                 target: Rect) -> int:
+    """Every pose through the robot's own check (the grid only samples cell centres); strokes in
+    region order. Returns the number of poses; raises :class:`ReachabilityError` naming the first
+    one out of reach."""
+    n_poses = 0
+    for w in works.values():
+        for pw in w.pens:
+            pw.strokes.sort(key=lambda s: s.region)
+            for s in pw.strokes:
+                ok = reachable_poses(robots[w.name], s.poses, options=cell.reach_options)
+                n_poses += len(ok)
+                if not ok.all():
+                    k = int(np.flatnonzero(~ok)[0])
+                    c = s.canvas_mm[k]
+                    raise _too_big(cell, mode, best, None,
+                                   f"canvas point ({c[0]:.1f}, {c[1]:.1f}) mm with arm {w.name} (pen "
+                                   f"{pw.pen.name}) on the {target.w:.0f} x {target.h:.0f} mm canvas at "
+                                   f"({target.x:.0f}, {target.y:.0f}) mm; use a smaller canvas or a "
+                                   "larger margin_mm")
+    return n_poses
 
 
 def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | None = None,
@@ -383,77 +527,15 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
     ReachabilityError
         The requested canvas, or a pose on it, is out of reach; the message gives the largest canvas.
     """
-    if mode not in MODES:
-        raise ParameterError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    if mode == "concurrent" and (len(cell.robots) != 2 or cell.is_mobile):
-        raise ParameterError(f"mode 'concurrent' needs a cell with two fixed arms; {cell.name} has "
-                             f"{len(cell.robots)} arm(s){' on a mobile base' if cell.is_mobile else ''}")
-    if not np.isfinite(step_mm) or step_mm <= 0:
-        raise ParameterError(f"step_mm must be a positive number of mm, got {step_mm!r}")
+    _check_place_options(cell, mode, step_mm)
     dw, dh = drawing.size_mm
-    aspect = dw / dh
     margin = cell.canvas.margin_mm if margin_mm is None else float(margin_mm)
     mobile = cell.is_mobile
-    if mobile and standoffs_m is not None:
-        size = (dw, dh) if canvas is None else (canvas.w, canvas.h) if isinstance(canvas, Rect) else canvas
-        regs = plan_regions(cell, float(size[0]), float(size[1]), resolution_m=resolution_m,
-                            margin_mm=margin, standoffs_m=standoffs_m,
-                            at_mm=(canvas.x, canvas.y) if isinstance(canvas, Rect) else None)
-        arm0 = next(r for r in cell.robots if r.mobile)
-        d = float(np.dot(regs[0].bases[arm0.name][:3, 3] - cell.canvas.pose[:3, 3], cell.canvas.normal))
-        cell = with_standoff(cell, d)
-        reach = None
     if mobile:
-        rm = reach if reach is not None else mobile_reach(cell, resolution_m)
-        if canvas is None:
-            crect = None
-            size = (dw, dh)
-        elif isinstance(canvas, Rect):
-            crect, size = canvas, (canvas.w, canvas.h)
-        else:
-            crect, size = None, (float(canvas[0]), float(canvas[1]))
-        regions = plan_regions(cell, size[0], size[1], at_mm=None if crect is None else (crect.x, crect.y),
-                               margin_mm=margin, reach=rm)
-        x0 = min(r.rect.x for r in regions)
-        y0 = min(r.rect.y for r in regions)
-        target = Rect(x0, y0, size[0], size[1])
-        best = largest_canvas(rm.mask, margin_mm=margin, resolution_mm=rm.resolution_mm,
-                              origin_mm=rm.origin_mm)
-        area = rm.area_m2()
+        cell, regions, target, best, area = _mobile_canvas(cell, canvas, dw, dh, margin, resolution_m, reach,
+                                                           standoffs_m)
     else:
-        reach_mode = "split" if mode == "concurrent" else mode
-        info = drawable_canvas(cell, mode=reach_mode, resolution_m=resolution_m, margin_mm=margin, reach=reach)
-        rm = info["reach"]
-        m = rm.mask if mode == "shared" else rm.union
-        best = info["rect"]
-        area = info["reachable_area_m2"]
-        best_aspect = largest_canvas(m, aspect=aspect, margin_mm=margin, resolution_mm=rm.resolution_mm,
-                                     origin_mm=rm.origin_mm)
-        if best_aspect.w <= 0:
-            raise ReachabilityError(f"cell {cell.name}: no point of its canvas plane is reachable "
-                                    f"(mode {mode}); check the base and canvas poses")
-        if canvas is None:
-            target = best_aspect
-        elif isinstance(canvas, Rect):
-            target = canvas
-        else:
-            w, h = float(canvas[0]), float(canvas[1])
-            if w <= 0 or h <= 0:
-                raise ParameterError(f"canvas size must be positive, got {canvas!r}")
-            cand = largest_canvas(m, aspect=w / h, margin_mm=margin, resolution_mm=rm.resolution_mm,
-                                  origin_mm=rm.origin_mm)
-            if cand.w + 1e-6 < w:
-                raise _too_big(cell, mode, best, cand, f"a {w:.0f} x {h:.0f} mm canvas")
-            target = Rect(cand.x + (cand.w - w) / 2, cand.y + (cand.h - h) / 2, w, h)
-        if target.w <= 0 or target.h <= 0:
-            raise ParameterError(f"canvas size must be positive, got {target.w} x {target.h} mm")
-        # Whole-rectangle check on the grid, before any IK on the strokes.
-        probe = _rect_probe(target, rm.resolution_mm)
-        inside = rm.lookup(probe) if mode == "shared" else _lookup_union(rm, probe)
-        if not inside.all():
-            raise _too_big(cell, mode, best, best_aspect,
-                           f"the {target.w:.0f} x {target.h:.0f} mm canvas at ({target.x:.0f}, {target.y:.0f}) mm")
-        regions = [Region(0, 0, 0, target, {r.name: r.base.copy() for r in cell.robots})]
+        regions, target, best, area = _static_canvas(cell, canvas, mode, dw / dh, margin, resolution_m, reach)
     scale = min(target.w / dw, target.h / dh)
     off = np.array([target.x + (target.w - scale * dw) / 2, target.y + (target.h - scale * dh) / 2])
 
@@ -464,33 +546,11 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
                              [inv_pose(reg.bases[r.name]) @ cell.canvas.pose for reg in regions])
              for r in arms}
     robots = {r.name: get_robot(r.model, r.tcp_m) for r in arms}
-    pen_of: dict[tuple[str, int], PenWork] = {}
     stats = {"pieces": 0, "handovers": 0, "max_gap_mm": 0.0, "pens_duplicated": []}
-
-    def penwork(arm: str, li: int, pen: Pen) -> PenWork:
-        key = (arm, li)
-        if key not in pen_of:
-            dock = _dock_for(cell, li, pen, arm if mode == "concurrent" else None)
-            if dock is not None and dock.arm != arm:
-                stats["pens_duplicated"].append({"pen": pen.name, "arm": arm})
-                dock = None
-            dpose = None if dock is None else inv_pose(works[arm].base) @ dock.pose
-            spares = [] if dock is None else [
-                (d, inv_pose(works[arm].base) @ d.pose) for d in cell.docks
-                if d is not dock and d.arm == dock.arm and d.pen == dock.pen]
-            pen_of[key] = PenWork(pen, li, dock, dpose, spares=spares,
-                                  max_length_m=limits.get(pen.name))
-            works[arm].pens.append(pen_of[key])
-        return pen_of[key]
-
     mirror = cell.canvas.mirror_axis
     limits = _pen_limits(drawing, pen_lengths_m)
-    # (source stroke, pen run, stroke) per layer: a layer whose pen runs dry is cut into runs first
-    items = [[(si, 0, st) for si, st in enumerate(layer.strokes)] if layer.pen.name not in limits else
-             [(si, r, st) for r, run in enumerate(pen_run_pieces(layer.strokes,
-                                                                 limits[layer.pen.name] * 1e3 / scale))
-              for si, _off, st in run]
-             for layer in drawing.layers]
+    penworks = _PenWorks(cell, mode, works, limits, stats)
+    items = _layer_items(drawing, limits, scale)
     all_polys = [[drawing_to_canvas(sample_stroke(s, step_mm / scale if scale > 0 else step_mm), off,
                                     scale, (dw, dh), mirror)
                   for _si, _r, s in layer_items] for layer_items in items]
@@ -504,8 +564,7 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
     for li, layer in enumerate(drawing.layers):
         dock = _dock_for(cell, li, layer.pen)
         home = dock.arm if dock is not None and dock.arm in names else names[li % len(names)]
-        polys = all_polys[li]
-        pieces = clip_strokes_to_regions(polys, regions)
+        pieces = clip_strokes_to_regions(all_polys[li], regions)
         for ii, plist in enumerate(pieces):
             si, pen_run = items[li][ii][:2]
             for k, (reg, pts) in enumerate(plist):
@@ -513,49 +572,26 @@ def place(drawing: Drawing, cell: Cell, *, canvas: Rect | tuple[float, float] | 
                     assigned = _split_between_arms(pts, home, names, works, robots, stats,
                                                    cell.reach_options, lift_m=cell.travel_mm * 1e-3)
                 elif mode == "concurrent":
-                    assigned = _split_at_x(pts, split_at[li], sides)
-                    stats["handovers"] += len(assigned) - 1
-                    # and where each side's run crosses the edge of the band along the line, so
-                    # that a stroke lies either near the other arm's side or clear of it
-                    cut = []
-                    for arm, run in assigned:
-                        edge = split_at[li] + (CONCURRENT_NEAR_MM if arm == sides[1] else -CONCURRENT_NEAR_MM)
-                        cut += [(arm, r) for _side, r in _split_at_x(run, edge, sides)]
-                    assigned = cut
+                    assigned = _concurrent_pieces(pts, split_at[li], sides, stats)
                 else:
                     assigned = [(home, pts)]
                 for arm, q in assigned:
                     poses = canvas_poses(works[arm].canvas_in_base[reg], q)
-                    penwork(arm, li, layer.pen).strokes.append(
+                    penworks.get(arm, li, layer.pen).strokes.append(
                         PlacedStroke(poses, q, reg, li, si, k, pen_run))
                     stats["pieces"] += 1
     if mode == "concurrent":
         for arm_i, arm in enumerate(sides):
             for pw in works[arm].pens:
                 pw.strokes = _zone_order(pw.strokes, split_at[pw.layer], near_first=arm_i == 0)
-    # Every pose must pass the robot's own check (the grid only samples cell centres).
-    n_poses = 0
-    for w in works.values():
-        for pw in w.pens:
-            pw.strokes.sort(key=lambda s: s.region)
-            for s in pw.strokes:
-                ok = reachable_poses(robots[w.name], s.poses, options=cell.reach_options)
-                n_poses += len(ok)
-                if not ok.all():
-                    k = int(np.flatnonzero(~ok)[0])
-                    c = s.canvas_mm[k]
-                    raise _too_big(cell, mode, best, None,
-                                   f"canvas point ({c[0]:.1f}, {c[1]:.1f}) mm with arm {w.name} (pen "
-                                   f"{pw.pen.name}) on the {target.w:.0f} x {target.h:.0f} mm canvas at "
-                                   f"({target.x:.0f}, {target.y:.0f}) mm; use a smaller canvas or a "
-                                   "larger margin_mm")
+    n_poses = _check_poses(works, robots, cell, mode, best, target)
     report = {
         "cell": cell.name, "mode": mode, "canvas_mm": target.as_list(), "scale": float(scale),
         "regions": [r.to_dict() for r in regions], "n_regions": len(regions),
         "base_moves": count_base_moves(regions), "reachable_area_m2": float(area),
         "max_canvas_mm": best.as_list(),
-        "standoff_m": None if cell.mobile_base is None else cell.mobile_base.standoff_m, "n_poses": n_poses, "step_mm": float(step_mm),
-        "lift_mm": cell.lift_mm, "travel_mm": cell.travel_mm,
+        "standoff_m": None if cell.mobile_base is None else cell.mobile_base.standoff_m, "n_poses": n_poses,
+        "step_mm": float(step_mm), "lift_mm": cell.lift_mm, "travel_mm": cell.travel_mm,
         "arms": {w.name: {"model": w.model, "pens": [p.pen.name for p in w.pens],
                           "n_strokes": int(sum(len(p.strokes) for p in w.pens)), "n_poses": w.n_poses}
                  for w in works.values()},

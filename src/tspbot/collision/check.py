@@ -240,7 +240,7 @@ def arm_samples(
     T_end = traj.duration
     t_first = float(traj.t[0]) if len(traj.t) else 0.0
     tt = np.clip(t, t_first, T_end)  # before its first sample / after its last an arm holds still
-    q = _hermite(traj, tt)
+    q = _joints_at(traj, tt)
     # base pose per sample (the trajectory's per-region world poses, else the cell's): the region's,
     # blended between regions during a base move (one pose per moving sample, after the regions')
     bp = np.asarray(traj.base_poses if traj.base_poses is not None else base_world[None], float)
@@ -335,16 +335,16 @@ def motion_bound(
     )
 
 
-def _hermite(traj: Any, t: np.ndarray) -> np.ndarray:
-    """Joint values at times ``t`` (within the trajectory's span): cubic Hermite through its samples,
-    as :meth:`~tspbot.motion.ArmTrajectory.resample` (and the exporters) interpolate it."""
-    from scipy.interpolate import CubicHermiteSpline
+def _joints_at(traj: Any, t: np.ndarray) -> np.ndarray:
+    """Joint values at times ``t`` (within the trajectory's span), as the exporters stream them
+    (:func:`tspbot.motion.interpolate.interpolate_joints`: two-phase constant acceleration through
+    the samples' positions and velocities, evaluated block by block)."""
+    from tspbot.motion.interpolate import interpolate_joints
 
-    keep = np.concatenate([[True], np.diff(traj.t) > 0])
-    if keep.sum() < 2:
-        return np.ascontiguousarray(np.repeat(np.asarray(traj.q[:1], float), len(t), 0))
-    spl = CubicHermiteSpline(traj.t[keep], traj.q[keep], traj.qd[keep], axis=0)
-    return np.ascontiguousarray(spl(t))
+    qd = getattr(traj, "qd", None)
+    q, _ = interpolate_joints(traj.t, np.asarray(traj.q, float),
+                              None if qd is None else np.asarray(qd, float), t)
+    return np.ascontiguousarray(q)
 
 
 def _box_arrays(boxes: list[Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

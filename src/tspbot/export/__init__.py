@@ -24,6 +24,7 @@ from tspbot.export.rtde import RunControl, RunResult, run_plan, stream_trajector
 from tspbot.export.svg import drawing_to_svg, write_svg
 from tspbot.export.trajectories import (
     read_csv,
+    read_parquet,
     trajectory_csv,
     trajectory_json,
     trajectory_table,
@@ -40,6 +41,7 @@ __all__ = [
     "list_profiles",
     "load_profile",
     "read_csv",
+    "read_parquet",
     "read_rosbag",
     "run_plan",
     "stream_trajectory",

@@ -77,11 +77,13 @@ def arm_model(traj: ArmTrajectory, cell: Any = None) -> Any:
     return robot.load(model, tcp=cell.robot(traj.arm).tcp_m)
 
 
-def base_poses(traj: ArmTrajectory, cell: Any, n: int) -> np.ndarray:
-    """World pose of the arm's base frame per sample, shape (n, 4, 4) (m).
+def base_pose_table(traj: ArmTrajectory, cell: Any, n: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """The arm's base poses in the world ``(R, 4, 4)`` (m) and the index of each of the ``n`` samples'
+    pose ``(n,)`` (None: one fixed pose for all).
 
     A trajectory with ``base_poses`` (the regions of a mobile arm) is placed by them through
     ``base_pose_index``; otherwise the cell's fixed base pose is used (the identity without a cell).
+    The per-sample (n, 4, 4) array is never built: a mural's would be gigabytes.
     """
     if traj.base_poses is not None:
         a = np.asarray(traj.base_poses, dtype=np.float64)
@@ -92,10 +94,10 @@ def base_poses(traj: ArmTrajectory, cell: Any, n: int) -> np.ndarray:
         if len(idx) != n or (n and (idx.min() < 0 or idx.max() >= len(a))):
             raise InputError(f"trajectory of arm {traj.arm!r}: base_pose_index does not fit its "
                              f"{len(a)} base poses")
-        return a[idx]
+        return a, idx
     if cell is None:
-        return np.broadcast_to(np.eye(4), (n, 4, 4))
-    return np.broadcast_to(np.asarray(cell.robot(traj.arm).base, dtype=np.float64), (n, 4, 4))
+        return np.eye(4)[None], None
+    return np.asarray(cell.robot(traj.arm).base, dtype=np.float64)[None], None
 
 
 def canvas_pose(cell: Any) -> np.ndarray:
@@ -109,16 +111,28 @@ def segment_span(seg: Segment) -> tuple[int, int]:
     return int(seg.i0), int(seg.i1) + 1
 
 
-def sample_pens(traj: ArmTrajectory, t: np.ndarray) -> list[str | None]:
-    """Per sample of ``traj``, the pen (layer name) its segments work for; None where none does."""
-    out: list[str | None] = [None] * len(t)
+def sample_pen_index(traj: ArmTrajectory, n: int) -> tuple[np.ndarray, list[str]]:
+    """Per sample of ``traj`` (``n`` of them), the pen its segments work for, as an index into the
+    returned names (int32, -1 where none does): a mural's millions of samples as one small array.
+    Where segments overlap (their shared boundary sample), the later one's pen wins."""
+    idx = np.full(n, -1, np.int32)
+    names: list[str] = []
+    lut: dict[str, int] = {}
     for seg in traj.segments:
         if seg.layer is None:
             continue
         i0, i1 = segment_span(seg)
-        for i in range(max(i0, 0), min(i1, len(t))):
-            out[i] = seg.layer
-    return out
+        k = lut.setdefault(seg.layer, len(names))
+        if k == len(names):
+            names.append(seg.layer)
+        idx[max(i0, 0) : min(i1, n)] = k
+    return idx, names
+
+
+def sample_pens(traj: ArmTrajectory, t: np.ndarray) -> list[str | None]:
+    """Per sample of ``traj``, the pen (layer name) its segments work for; None where none does."""
+    idx, names = sample_pen_index(traj, len(t))
+    return [names[k] if k >= 0 else None for k in idx]
 
 
 def gripper_events(traj: ArmTrajectory) -> list[dict[str, Any]]:

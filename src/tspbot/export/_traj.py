@@ -9,6 +9,7 @@ import numpy as np
 
 from tspbot.errors import InputError, ParameterError, ValidationError
 from tspbot.export import _plan
+from tspbot.motion.interpolate import interpolate_joints
 from tspbot.motion.trajectory import ArmTrajectory, Segment, SyncPoint
 
 UR_JOINTS = (
@@ -31,7 +32,7 @@ DEFAULT_DT = {"ur": 0.008, "iiwa": 0.005}
 #: tightens any interval whose exact in-between speed or acceleration exceeds a limit by 2 %).
 LIMIT_TOL = 0.02
 
-#: Samples per block of the resampling and limit checks (bounds their temporaries: about
+#: Samples per block of the limit checks (bounds their temporaries: about
 #: 30 arrays of ``_BLOCK x dof`` float64, 25 MB for 7 joints).
 _BLOCK = 1 << 14
 
@@ -83,13 +84,13 @@ def _seg_dict(seg: Segment, t: np.ndarray) -> dict[str, Any]:
 
 
 def _sync_dict(sp: SyncPoint) -> dict[str, Any]:
-    """A :class:`~tspbot.motion.SyncPoint` as a plain dict.
+    """A :class:`~tspbot.motion.trajectory.SyncPoint` as a plain dict.
 
     The sample index ``i`` is left out: it refers to the planner's samples, and the exporters
     resample, so the time ``t`` places the sync point.
     """
     if not isinstance(sp, SyncPoint):
-        raise InputError(f"sync point {sp!r} is not a tspbot.motion.SyncPoint")
+        raise InputError(f"sync point {sp!r} is not a tspbot.motion.trajectory.SyncPoint")
     return {"t": float(sp.t), "index": int(sp.index), "other": str(sp.other),
             "wait_for": int(sp.wait_for), "reason": str(sp.reason)}
 
@@ -208,47 +209,13 @@ def prepare(traj: Any, dt: float | None) -> Track:
     return resample(tr, dt)
 
 
-def _two_phase(t: np.ndarray, q: np.ndarray, qd: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per interval and joint, the two constant accelerations ``a1``, ``a2`` (rad/s^2) and the
-    switch time ``c`` (s from the interval's start) of a C1 interpolant through the samples'
-    positions and velocities at both ends.
-
-    Where the samples allow a velocity between the two end velocities, the interpolant is the one
-    of least peak acceleration among those: accelerate, then coast (or coast, then accelerate).
-    Elsewhere it is the least-peak bang-bang (``a``, then ``-a``). The planner's joint motions are
-    bang-coast-bang moves and time-optimal paths with piecewise-constant path acceleration, so this
-    keeps the plan's acceleration limit between samples, where a cubic through the same samples
-    overshoots it (by 5.6 % at 5 ms on the iiwa's 10 ms travel samples).
-    """
-    h = np.diff(t)[:, None]
-    v0 = qd[:-1]
-    dv = qd[1:] - v0
-    p = (q[1:] - q[:-1]) / h - v0  # mean velocity over the interval, above v0
-    # bang-bang: x = a h solves x^2 + (2 dv - 4 p) x - dv^2 = 0; its root with |x| >= |dv| puts
-    # the switch inside the interval (written without the cancellation of the textbook form)
-    w = 2 * p - dv
-    x = w + np.where(w >= 0, 1.0, -1.0) * np.sqrt(w * w + dv * dv)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        switch = np.where(x != 0, (dv / x + 1) / 2, 0.5)
-        r = np.where(dv != 0, p / dv, np.inf)  # where the mean lies between v0 and v1
-        mono = (r > 0) & (r < 1)
-        front = r >= 0.5
-        frac = 2 * np.where(front, 1 - r, r)  # share of the interval spent accelerating
-        a_m = np.where(mono, dv / (frac * h), 0.0)
-    a_b = x / h
-    a1 = np.where(mono, np.where(front, a_m, 0.0), a_b)
-    a2 = np.where(mono, np.where(front, 0.0, a_m), -a_b)
-    c = np.where(mono, np.where(front, frac, 1 - frac), switch) * h
-    return a1, a2, c
-
-
 def resample(tr: Track, dt: float) -> Track:
     """The track on the uniform grid ``t0 + k * dt`` (s), k = 0 .. ceil((t_end - t0) / dt).
 
-    With velocities (the motion plan's), positions follow the two-phase constant-acceleration
-    interpolant of :func:`_two_phase` through the samples' positions and velocities, so that the
-    stream keeps the plan's acceleration limit between its samples; without, straight lines. A
+    Positions come from :func:`tspbot.motion.interpolate.interpolate_joints`: with velocities (the
+    motion plan's), the two-phase constant-acceleration interpolant through the samples' positions
+    and velocities, so that the stream keeps the plan's acceleration limit between its samples;
+    without, straight lines. A
     grid point after the last sample holds the last pose, so every step is exactly ``dt``. ``pen``
     is that of the last sample at or before the grid point.
     """
@@ -260,35 +227,7 @@ def resample(tr: Track, dt: float) -> Track:
     n = int(np.ceil((t[-1] - t[0]) / dt - 1e-9)) + 1
     tn = t[0] + np.arange(n) * dt
     te = np.minimum(tn, t[-1])
-    qdn = None
-    keep = np.concatenate([np.diff(t) > 0, [True]])  # the last of samples at one time
-    if tr.qd is not None and keep.sum() >= 2:
-        rows = np.flatnonzero(keep)  # the plan's samples used; q and qd are gathered per block
-        tk = t[rows]
-        qn = np.empty((n, tr.q.shape[1]))
-        qdn = np.empty((n, tr.q.shape[1]))
-        k_all = np.clip(np.searchsorted(tk, te, side="right") - 1, 0, len(tk) - 2)
-        # in blocks of grid points: the interpolant is per interval, so each block needs only the
-        # intervals under it, and the temporaries stay small however long the plan is
-        for g0 in range(0, n, _BLOCK):
-            g1 = min(g0 + _BLOCK, n)
-            k = k_all[g0:g1]
-            k0, k1 = int(k[0]), int(k[-1]) + 2
-            qk, vk = tr.q[rows[k0:k1]], tr.qd[rows[k0:k1]]
-            a1, a2, c = _two_phase(tk[k0:k1], qk, vk)
-            kl = k - k0
-            tau = np.clip(te[g0:g1] - tk[k], 0.0, tk[k + 1] - tk[k])[:, None]
-            v0, ck, a1k, a2k = vk[kl], c[kl], a1[kl], a2[kl]
-            first = tau <= ck
-            u = tau - ck
-            vc = v0 + a1k * ck
-            qc = qk[kl] + v0 * ck + a1k * ck**2 / 2
-            qn[g0:g1] = np.where(first, qk[kl] + v0 * tau + a1k * tau**2 / 2,
-                                 qc + vc * u + a2k * u**2 / 2)
-            qdn[g0:g1] = np.where(first, v0 + a1k * tau, vc + a2k * u)
-        qdn[tn > t[-1]] = 0.0
-    else:
-        qn = np.column_stack([np.interp(te, t, tr.q[:, j]) for j in range(tr.q.shape[1])])
+    qn, qdn = interpolate_joints(t, tr.q, tr.qd, tn)
     idx = np.clip(np.searchsorted(t, te + 1e-12, side="right") - 1, 0, len(t) - 1)
     out = Track(
         tr.arm,
@@ -461,6 +400,59 @@ def ur_order(names: list[str]) -> np.ndarray | None:
             return None
         order.append(hits[0])
     return np.array(order)
+
+
+def ur_servo_stream(traj: ArmTrajectory | Track, dt: float | None, *, what: str,
+                    decimals: int | None = None, check: bool = True) -> tuple[Track, float]:
+    """One UR arm's servo stream, as URScript ``servoj`` and RTDE ``servoJ`` send it.
+
+    Resampled at the servo period (:func:`prepare`), in the controller's joint order, rounded to
+    ``decimals`` when given (what a program's text holds), and checked against the plan's limits.
+
+    Parameters
+    ----------
+    traj : ArmTrajectory or Track
+    dt : float, optional
+        Servo period (s), in [0.002, 0.2]; default the trajectory's own period when it is uniform and
+        in that range, else 8 ms (the controller's 125 Hz).
+    what : str
+        What the stream is for, in the limit check's message ("RTDE stream").
+    decimals : int, optional
+        Round the joint values to this many decimals before the check.
+    check : bool
+        Check positions, speeds and accelerations (:func:`check_stream`).
+
+    Returns
+    -------
+    (Track, float)
+        The stream and its period (s).
+
+    Raises
+    ------
+    InputError
+        If the trajectory is not a 6-joint UR arm's.
+    ParameterError
+        If ``dt`` is outside [0.002, 0.2] s.
+    ValidationError
+        If ``check`` and the stream leaves the limits.
+    """
+    tr = track(traj)
+    if family(tr.model_name) != "ur" or tr.q.shape[1] != 6:
+        raise InputError(f"arm {tr.arm} ({tr.model_name or 'unknown model'}, {tr.q.shape[1]} joints) "
+                         f"is not a 6-joint UR arm: the {what} drives UR arms only")
+    step = dt
+    if step is None:  # the trajectory's own period when it has one a servo can run at
+        own = uniform_dt(tr.t)
+        step = own if own is not None and 0.002 <= own <= 0.2 else DEFAULT_DT["ur"]
+    if not 0.002 <= step <= 0.2:
+        raise ParameterError(f"servo period dt must be in [0.002, 0.2] s, got {step!r}")
+    tr = reorder_ur(prepare(tr, step))
+    if decimals is not None:
+        tr.q = np.round(tr.q, decimals) + 0.0  # what the program says, checked as such
+    if check:
+        rounded = f" (rounded to {decimals} decimals)" if decimals is not None else ""
+        check_stream(tr, what=f"{step * 1000:g} ms {what}{rounded}")
+    return tr, float(step)
 
 
 def reorder_ur(tr: Track) -> Track:

@@ -42,7 +42,7 @@ def drawn_index(plan: Any, cell: Any, placement: Any, drawing: Drawing) -> dict[
         ``pens``, ``start`` (K,) True where a new pen-down polyline begins; ``canvas_mm`` ``[x, y, w,
         h]`` of the placement's canvas.
     """
-    from tspbot.export._plan import arm_trajectories, sample_pens, trajectory_arrays
+    from tspbot.export._plan import arm_trajectories, sample_pen_index, trajectory_arrays
     from tspbot.sim.replay import drawing_frame, tip_in_canvas
 
     frame = drawing_frame(placement)
@@ -53,9 +53,10 @@ def drawn_index(plan: Any, cell: Any, placement: Any, drawing: Drawing) -> dict[
     for traj in arm_trajectories(plan):
         t, _q, pen = trajectory_arrays(traj)
         down = np.flatnonzero(pen == 1)
-        names = sample_pens(traj, t)
-        pid = np.array([lut.get(names[i], -1) for i in down], np.int16)
-        tip = tip_in_canvas(traj, cell)[down, :2]
+        idx, names = sample_pen_index(traj, len(t))
+        to_drawing = np.array([lut.get(n, -1) for n in names] + [-1], np.int16)  # [-1]: no pen
+        pid = to_drawing[idx[down]]
+        tip = tip_in_canvas(traj, cell, rows=down)[:, :2]
         start = np.ones(len(down), bool)
         if len(down) > 1:
             start[1:] = (np.diff(down) != 1) | (pid[1:] != pid[:-1])

@@ -21,7 +21,7 @@ import numpy as np
 from tspbot import __version__, fsutil
 from tspbot.drawing import Drawing, Layer, Stroke
 from tspbot.errors import ParameterError
-from tspbot.export._bezier import pieces_per_segment, stroke_polyline
+from tspbot.geometry import pieces_per_segment, stroke_polyline
 from tspbot.export._gcode_profile import GcodeProfile, list_profiles, load_profile
 from tspbot.export._numfmt import compact, number
 from tspbot.export.plotter_time import PlotTime, format_duration, plot_time, stroke_times

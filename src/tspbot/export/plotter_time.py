@@ -32,7 +32,7 @@ import numba
 import numpy as np
 
 from tspbot.drawing import Drawing
-from tspbot.export._bezier import stroke_polyline
+from tspbot.geometry import stroke_polyline
 
 __all__ = ["PenTime", "PlotTime", "format_duration", "plot_time", "polyline_time", "stroke_times"]
 

@@ -436,14 +436,21 @@ _GOAL_BLOCK = 4096  # goal points formatted at a time
 
 
 def _points_json(q: np.ndarray, v: np.ndarray, ns: np.ndarray) -> str:
-    """The ``points`` of a goal as JSON text, what ``json.dumps`` gives for them (Python's float
-    ``repr``, which is also ``json``'s), without building a dict per point."""
-    sec, nsec = (ns // 1_000_000_000).tolist(), (ns % 1_000_000_000).tolist()
-    return ", ".join([
-        f'{{"positions": {p!r}, "velocities": {w!r}, "accelerations": [], "effort": [], '
-        f'"time_from_start": {{"sec": {s}, "nanosec": {n}}}}}'
-        for p, w, s, n in zip(q.tolist(), v.tolist(), sec, nsec)
-    ])
+    """The ``points`` of a goal as JSON text, without building a dict per point.
+
+    Positions and velocities are written with 9 decimals: the stream is rounded to them (nrad,
+    nrad/s), so the text parses back to exactly the stream's numbers, and ``%.9f`` formats three
+    times faster than the shortest ``repr`` (a mural's goals hold tens of millions of numbers).
+    """
+    d = q.shape[1]
+    one = ('{"positions": [' + ", ".join(["%.9f"] * d) + '], "velocities": [' + ", ".join(["%.9f"] * d)
+           + '], "accelerations": [], "effort": [], "time_from_start": {"sec": %d, "nanosec": %d}}')
+    if not len(q):
+        return ""
+    cols = np.empty((len(q), 2 * d + 2), dtype=object)  # floats, then two ints: one flat tuple for %
+    cols[:, :d], cols[:, d : 2 * d] = q.tolist(), v.tolist()
+    cols[:, 2 * d], cols[:, 2 * d + 1] = (ns // 1_000_000_000).tolist(), (ns % 1_000_000_000).tolist()
+    return ", ".join([one] * len(q)) % tuple(cols.ravel().tolist())
 
 
 def _goal_head(a: _ArmOut, dt: Any) -> dict[str, Any]:

@@ -28,12 +28,9 @@ import numpy as np
 from tspbot.errors import InputError, ParameterError, TspBotError, ValidationError
 from tspbot.export._traj import (
     Track,
-    check_stream,
     family,
-    prepare,
-    reorder_ur,
-    track,
     uniform_dt,
+    ur_servo_stream,
 )
 
 __all__ = [
@@ -94,7 +91,9 @@ def stream_trajectory(
         An ``RTDEControlInterface`` (or anything with its ``moveJ``, ``servoJ``, ``initPeriod``,
         ``waitPeriod``, ``servoStop``, ``stopScript`` methods).
     dt : float, optional
-        Servo period, s; default the trajectory's step if uniform, else 0.008.
+        Servo period, s, in [0.002, 0.2]; default the trajectory's step if uniform and in that range,
+        else 0.008 (the stream is that of URScript's ``servoj``: :func:`tspbot.export._traj.ur_servo_stream`;
+        :class:`~tspbot.errors.InputError` for a trajectory that is not a 6-joint UR arm's).
     lookahead_time, gain
         ``servoJ`` parameters (0.03–0.2 s, 100–2000).
     move_speed, move_accel
@@ -114,15 +113,7 @@ def stream_trajectory(
         raise ParameterError(f"lookahead_time must be in [0.03, 0.2] s, got {lookahead_time!r}")
     if not 100 <= gain <= 2000:
         raise ParameterError(f"gain must be in [100, 2000], got {gain!r}")
-    tr = track(traj)
-    if tr.q.shape[1] != 6:
-        raise ParameterError(f"arm {tr.arm}: RTDE streaming needs a 6-joint UR trajectory")
-    step = dt if dt is not None else (uniform_dt(tr.t) or 0.008)
-    if not 0.002 <= step <= 0.2:
-        raise ParameterError(f"servo period dt must be in [0.002, 0.2] s, got {step!r}")
-    tr = reorder_ur(prepare(traj, step))
-    if check:
-        check_stream(tr, what=f"{step * 1000:g} ms RTDE stream")
+    tr, step = ur_servo_stream(traj, dt, what="RTDE stream", check=check)
     if tr.events and on_event is None:
         raise ParameterError(
             f"arm {tr.arm}: the trajectory has {len(tr.events)} gripper event(s); "
@@ -313,15 +304,12 @@ class RunResult:
 
 
 def _ur_stream(tr: Track) -> Track:
-    if family(tr.model_name) != "ur" or tr.q.shape[1] != 6:
-        raise ParameterError(f"arm {tr.arm} ({tr.model_name or 'unknown model'}) is not a UR arm; "
-                             "RTDE streaming drives UR arms only")
-    if uniform_dt(tr.t) is None:
+    """A plan directory's stream as it is streamed: on its own uniform grid (never resampled)."""
+    step = uniform_dt(tr.t)
+    if step is None:
         raise InputError(f"arm {tr.arm}: the trajectory CSV is not on a uniform grid; plan again "
                          "with the default dt")
-    tr = reorder_ur(tr)
-    check_stream(tr, what="RTDE stream")
-    return tr
+    return ur_servo_stream(tr, step, what="RTDE stream")[0]
 
 
 def run_plan(

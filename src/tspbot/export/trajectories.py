@@ -19,14 +19,16 @@ one per joint           joint position, rad, named as the robot's joints, in the
 The units and columns are also stated in a sidecar ``<arm>.csv-metadata.json`` (the file name the
 W3C *CSV on the Web* recommendation looks for), which holds the arm, model, joint names, sample
 period, the plan's limits, the gripper events and the dual-arm sync points as well. ``<arm>.json``
-(``format_version`` 2) holds the same arrays and fields in one file. :func:`read_csv` reads a CSV
-with its sidecar back.
+(``format_version`` 2) holds the same arrays and fields in one file. ``<arm>.parquet`` (with
+``pyarrow``) holds the CSV's columns, typed and zstd-compressed, with the sidecar's metadata inside
+the file. :func:`read_csv` reads a CSV with its sidecar back, :func:`read_parquet` a Parquet file.
 """
 
 from __future__ import annotations
 
 import csv
 import gzip
+import itertools
 import json
 import zlib
 from collections.abc import Iterator
@@ -46,6 +48,7 @@ __all__ = [
     "TrajectoryFile",
     "arm_stream",
     "read_csv",
+    "read_parquet",
     "read_plan_dir",
     "trajectory_csv",
     "trajectory_json",
@@ -63,7 +66,7 @@ _GZIP_LEVEL = 1  # 3.0x smaller than the text, in a third of level 6's time (whi
 
 #: Trajectory file formats :func:`write_trajectories` knows: the CSV, the same CSV gzip-compressed
 #: (``<arm>.csv.gz``; numpy and pandas read it as it is), and the JSON.
-TRAJECTORY_FORMATS = ("csv", "csv.gz", "json")
+TRAJECTORY_FORMATS = ("csv", "csv.gz", "parquet", "json")
 
 
 def arm_stream(traj: Any, dt: Any = None, *, check: bool = True) -> Track:
@@ -192,6 +195,38 @@ def _write_csv(path: Path, tr: Track, compress: bool) -> Path:
     return path
 
 
+def _pyarrow() -> Any:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ParameterError("Parquet trajectories need pyarrow: pip install 'tspbot[parquet]' "
+                             "(or write csv / csv.gz)") from None
+    return pa, pq
+
+
+def _write_parquet(path: Path, tr: Track, step: float | None) -> Path:
+    """Write the stream as Parquet (zstd), row group by row group, atomically: the CSV's columns
+    with their types (``pen_down`` int8, ``pen_name`` dictionary-encoded) and the sidecar's
+    ``tspbot`` metadata in the file's key-value metadata (``tspbot``, JSON)."""
+    pa, pq = _pyarrow()
+    code, pens = _pen_codes(tr)
+    names = ["t", *tr.joint_names]
+    fields = [pa.field(n, pa.float64()) for n in names]
+    fields += [pa.field("pen_down", pa.int8()), pa.field("pen_name", pa.dictionary(pa.int32(), pa.string()))]
+    meta = _meta(tr, step) | {"columns": _columns(tr)}
+    schema = pa.schema(fields, metadata={"tspbot": json.dumps(meta)})
+    pen_values = pa.array(pens, pa.string())
+    with fsutil.atomic_open(path, "wb") as fh, pq.ParquetWriter(fh, schema, compression="zstd") as w:
+        for s0 in range(0, len(tr.t), 8 * _ROWS):
+            s1 = min(s0 + 8 * _ROWS, len(tr.t))
+            cols = [pa.array(tr.t[s0:s1])] + [pa.array(tr.q[s0:s1, j] + 0.0) for j in range(tr.q.shape[1])]
+            cols += [pa.array(tr.pen[s0:s1].astype(np.int8)),
+                     pa.DictionaryArray.from_arrays(pa.array(code[s0:s1], pa.int32()), pen_values)]
+            w.write_table(pa.Table.from_arrays(cols, schema=schema))
+    return path
+
+
 def _sidecar(tr: Track, step: float | None, csv_name: str) -> dict[str, Any]:
     cols = _columns(tr)
     return {
@@ -260,9 +295,11 @@ def write_trajectories(
     plan : MotionPlan or ArmTrajectory or sequence of them
     out_dir : path
         Directory to write into (each file atomically).
-    formats : tuple of {"csv", "csv.gz", "json"}
+    formats : tuple of {"csv", "csv.gz", "parquet", "json"}
         ``csv.gz`` is the same CSV, gzip-compressed (about a third of the size; ``numpy.loadtxt``
-        and ``pandas.read_csv`` read it as it is, and so does :func:`read_csv`).
+        and ``pandas.read_csv`` read it as it is, and so does :func:`read_csv`). ``parquet`` writes
+        ``<arm>.parquet`` (zstd; the sidecar's metadata inside the file; needs ``pyarrow``, the
+        ``tspbot[parquet]`` extra; :func:`read_parquet` reads it back).
     dt : float, mapping of arm to float, None or "plan"
         Sample period, s (see :func:`arm_stream`).
     check : bool
@@ -283,6 +320,8 @@ def write_trajectories(
         )
     if {"csv", "csv.gz"} <= set(formats):
         raise ParameterError("write the trajectories as csv or as csv.gz, not both")
+    if "parquet" in formats:
+        _pyarrow()  # say so before any file is written
     trajs = plan_arms(plan)
     stems = names.unique_slugs([str(tr.arm) for tr in trajs], "arm")
     out = []
@@ -295,6 +334,8 @@ def write_trajectories(
                 out.append(_write_csv(Path(out_dir) / name, tr, compress=fmt == "csv.gz"))
                 out.append(fsutil.write_json(Path(out_dir) / f"{name}-metadata.json",
                                              _sidecar(tr, step, name)))
+        if "parquet" in formats:
+            out.append(_write_parquet(Path(out_dir) / f"{stem}.parquet", tr, step))
         if "json" in formats:
             out.append(fsutil.write_json(Path(out_dir) / f"{stem}.json",
                                          _json_obj(traj, tr, step), indent=None))
@@ -336,7 +377,8 @@ class TrajectoryFile:
 
 def read_csv(path: str | Path) -> TrajectoryFile:
     """Read a trajectory CSV written by :func:`write_trajectories` (and its sidecar, if present);
-    a name ending in ``.gz`` is read as gzip-compressed.
+    a name ending in ``.gz`` is read as gzip-compressed. Rows are parsed in blocks, so a mural's
+    stream needs little more memory than its arrays.
 
     Raises
     ------
@@ -344,25 +386,33 @@ def read_csv(path: str | Path) -> TrajectoryFile:
         If the file is not a format-2 trajectory CSV (header ``t, joints..., pen_down, pen_name``).
     """
     p = Path(path)
+    blocks: list[np.ndarray] = []
+    pen_name: list[str] = []
+    names: dict[str, str] = {}  # one string object per pen name, not one per sample
     try:
         opener = gzip.open if p.name.endswith(".gz") else open
         with opener(p, "rt", encoding="utf-8", newline="") as fh:
-            rows = list(csv.reader(fh))
-    except (OSError, EOFError, zlib.error, UnicodeDecodeError) as exc:  # gzip: EOF, zlib
+            reader = csv.reader(fh)
+            cols = next(reader, [])
+            if cols[:1] != ["t"] or cols[-2:] != ["pen_down", "pen_name"]:
+                raise InputError(
+                    f"{p} is not a tspbot trajectory CSV (header t, joints..., pen_down, pen_name); "
+                    "files from tspbot before format 2 have a 'pen' column: plan again to rewrite them"
+                )
+            while True:
+                body = list(itertools.islice(reader, _ROWS))
+                if not body:
+                    break
+                if any(len(r) != len(cols) for r in body):
+                    raise InputError(f"{p}: a row does not have the {len(cols)} columns of the header")
+                try:
+                    blocks.append(np.array([r[:-1] for r in body], dtype=np.float64))
+                except ValueError as exc:
+                    raise InputError(f"{p}: a value is not a number: {exc}") from None
+                pen_name += [names.setdefault(r[-1], r[-1]) for r in body]
+    except (OSError, EOFError, zlib.error, UnicodeDecodeError, csv.Error) as exc:  # gzip: EOF, zlib
         raise InputError(f"cannot read trajectory CSV {p}: {exc}") from None
-    if not rows or rows[0][:1] != ["t"] or rows[0][-2:] != ["pen_down", "pen_name"]:
-        raise InputError(
-            f"{p} is not a tspbot trajectory CSV (header t, joints..., pen_down, pen_name); "
-            "files from tspbot before format 2 have a 'pen' column: plan again to rewrite them"
-        )
-    cols = rows[0]
-    body = rows[1:]
-    if any(len(r) != len(cols) for r in body):
-        raise InputError(f"{p}: a row does not have the {len(cols)} columns of the header")
-    try:
-        num = np.array([r[:-1] for r in body], dtype=np.float64).reshape(len(body), len(cols) - 1)
-    except ValueError as exc:
-        raise InputError(f"{p}: a value is not a number: {exc}") from None
+    num = np.concatenate(blocks) if blocks else np.empty((0, len(cols) - 1))
     meta: dict[str, Any] = {}
     side = p.with_name(p.name + "-metadata.json")
     if side.is_file():
@@ -370,8 +420,43 @@ def read_csv(path: str | Path) -> TrajectoryFile:
             meta = json.loads(side.read_text(encoding="utf-8")).get("tspbot", {})
         except ValueError as exc:
             raise InputError(f"cannot read the trajectory sidecar {side}: {exc}") from None
-    return TrajectoryFile(cols, num[:, 0], num[:, 1:-1], num[:, -1].astype(np.int8),
-                          [r[-1] for r in body], meta)
+    return TrajectoryFile(cols, num[:, 0], num[:, 1:-1], num[:, -1].astype(np.int8), pen_name, meta)
+
+
+def read_parquet(path: str | Path) -> TrajectoryFile:
+    """Read a trajectory Parquet file written by :func:`write_trajectories` (``parquet``); its
+    ``tspbot`` metadata is in the file.
+
+    Raises
+    ------
+    InputError
+        If the file is not a tspbot trajectory Parquet file; ParameterError without pyarrow.
+    """
+    pa, pq = _pyarrow()
+    p = Path(path)
+    try:
+        table = pq.read_table(p)
+    except (OSError, pa.ArrowException) as exc:
+        raise InputError(f"cannot read trajectory Parquet file {p}: {exc}") from None
+    cols = table.column_names
+    raw = (table.schema.metadata or {}).get(b"tspbot")
+    if cols[:1] != ["t"] or cols[-2:] != ["pen_down", "pen_name"] or raw is None:
+        raise InputError(f"{p} is not a tspbot trajectory Parquet file (columns t, joints..., "
+                         "pen_down, pen_name and tspbot metadata)")
+    try:
+        meta = json.loads(raw)
+    except ValueError as exc:
+        raise InputError(f"{p}: its tspbot metadata is not JSON: {exc}") from None
+    q = np.column_stack([table.column(c).to_numpy() for c in cols[1:-2]]) if len(cols) > 3 else np.empty(
+        (table.num_rows, 0))
+    pens = table.column("pen_name").combine_chunks()
+    if isinstance(pens, pa.DictionaryArray):  # one string per pen, indexed per sample
+        labels = pens.dictionary.to_pylist()
+        pen_name = [labels[k] for k in pens.indices.to_numpy(zero_copy_only=False)]
+    else:
+        pen_name = pens.to_pylist()
+    return TrajectoryFile(cols, table.column("t").to_numpy().astype(np.float64), q.astype(np.float64),
+                          table.column("pen_down").to_numpy().astype(np.int8), pen_name, meta)
 
 
 def read_plan_dir(plan_dir: str | Path) -> dict[str, Track]:
@@ -389,12 +474,13 @@ def read_plan_dir(plan_dir: str | Path) -> dict[str, Track]:
         When the directory has no trajectory CSV, or a CSV has no sidecar (written before format 2).
     """
     d = Path(plan_dir) / "trajectories"
-    csvs = sorted([*d.glob("*.csv"), *d.glob("*.csv.gz")])
-    if not csvs:
-        raise InputError(f"{plan_dir} has no trajectories/*.csv; run `tspbot plan` to write one")
+    files = sorted([*d.glob("*.csv"), *d.glob("*.csv.gz"), *d.glob("*.parquet")])
+    if not files:
+        raise InputError(f"{plan_dir} has no trajectories/*.csv (or .csv.gz, .parquet); run "
+                         "`tspbot plan` to write one")
     out: dict[str, Track] = {}
-    for p in csvs:
-        f = read_csv(p)
+    for p in files:
+        f = read_parquet(p) if p.suffix == ".parquet" else read_csv(p)
         m = f.meta
         if not m:
             raise InputError(f"{p} has no sidecar {p.name}-metadata.json; plan again to write it")

@@ -36,12 +36,9 @@ from tspbot.errors import InputError, ParameterError
 from tspbot.export._numfmt import compact
 from tspbot.export._traj import (
     Track,
-    check_stream,
     plan_arms,
-    prepare,
-    reorder_ur,
     track,
-    uniform_dt,
+    ur_servo_stream,
 )
 
 __all__ = [
@@ -160,21 +157,7 @@ def _stream(traj: Any, dt: float | None, decimals: int, check: bool,
             'interlocks): it needs interlock="io"; interlock="none" would drop them'
         )
     _check_syncs(tr)
-    if tr.q.shape[1] != 6:
-        raise InputError(
-            f"arm {tr.arm}: URScript needs a 6-joint UR trajectory, got {tr.q.shape[1]} joints"
-        )
-    step = dt
-    if step is None:  # the trajectory's own period when it has one a servo can run at
-        own = uniform_dt(tr.t)
-        step = own if own is not None and 0.002 <= own <= 0.2 else 0.008
-    if not 0.002 <= step <= 0.2:
-        raise ParameterError(f"servoj period dt must be in [0.002, 0.2] s, got {step!r}")
-    tr = reorder_ur(prepare(traj, step))
-    tr.q = np.round(tr.q, decimals) + 0.0  # what the program says, checked as such
-    if check:
-        check_stream(tr, what=f"{step * 1000:g} ms servoj stream (rounded to {decimals} decimals)")
-    return tr, step
+    return ur_servo_stream(tr, dt, what="servoj stream", decimals=decimals, check=check)
 
 
 def _split(tr: Track, max_commands: int | None) -> list[tuple[int, int]]:

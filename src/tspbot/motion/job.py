@@ -35,16 +35,8 @@ from tspbot.geometry import inv_pose
 
 from . import toolchange as tc
 from .penwear import fresh_pen_starts, pen_lives
-from ._job import (
-    ArmPlanner,
-    Clearance,
-    Options,
-    Timeline,
-    follow_any,
-    ik_near,
-    translate_poses,
-    wrap_centre,
-)
+from ._arm_planner import ArmPlanner, Clearance, follow_any, ik_near, translate_poses, wrap_centre
+from ._timeline import Options, Timeline
 from .trajectory import ArmTrajectory, Event, MotionPlan
 
 __all__ = ["ArmTask", "PenTask", "assign_pens", "plan_motion", "plan_tasks", "tasks_from_placement"]
@@ -316,6 +308,141 @@ def _region_order(regions: set[int], current: int) -> list[int]:
     return order
 
 
+def _work_order(tasks: list[ArmTask], layer_order: Sequence[str] | None, concurrent: bool,
+                keep_layer_order: bool) -> tuple[list[str], dict[tuple[str, str], PenTask], list[tuple[str, str]]]:
+    """The layer order, each (arm, pen)'s task and the (arm, pen) blocks in the order they are drawn."""
+    names = [t.arm for t in tasks]
+    pen_of = {(t.arm, p.pen): p for t in tasks for p in t.pens if p.strokes}
+    if layer_order is None:
+        layer_order = [p.pen for _, p in sorted(((p.layer, p.pen), p) for t in tasks for p in t.pens)]
+        layer_order = list(dict.fromkeys(layer_order))
+    # seconds estimate per pen and arm: pen-down length at a nominal 30 mm/s (only the balance uses it)
+    costs: dict[str, dict[str, float]] = {}
+    for (arm, pen), p in pen_of.items():
+        costs.setdefault(pen, {})[arm] = p.length_m / 0.03 + 1.0
+    if concurrent:
+        order = [(t.arm, pen) for t in tasks for pen in layer_order if (t.arm, pen) in pen_of]
+    else:
+        order = assign_pens(costs, layer_order, names, keep_layer_order=keep_layer_order)
+    # A pen whose strokes are split between arms (placement mode "split") is drawn by every arm that
+    # holds some of them: the other arms follow right after the chosen one, with their own pen.
+    for arm_pen in pen_of:
+        if arm_pen not in order:
+            last = max(i for i, (_a, p) in enumerate(order) if p == arm_pen[1])
+            order.insert(last + 1, arm_pen)
+    return list(layer_order), pen_of, order
+
+
+@dataclass
+class _Tally:
+    """What the job planner counts while it appends pens: tool changes, pauses, base moves, the ink
+    of each pen of a colour (m, pen after pen) and the strokes done (for ``on_progress``)."""
+
+    n_strokes: int
+    on_progress: Callable[[float], None] | None
+    tool_changes: int = 0
+    pauses: int = 0
+    base_moves: int = 0
+    strokes_done: int = 0
+    ink: dict[str, list[float]] = field(default_factory=dict)
+
+
+def _pause(tl: Timeline, opts: Options, what: str, pen: str, tally: _Tally) -> None:
+    """A manual pen change: the operator's nominal time, as an event and a hold."""
+    tl.events.append(Event(tl.t_end, tl.t_end + opts.pause_s, "pause", what, tl.region))
+    tl.hold(opts.pause_s, "pause", layer=pen)
+    tally.pauses += 1
+
+
+def _take_pen(pl: ArmPlanner, tl: Timeline, opts: Options, pen: str, docks: list, li: int, n_lives: int,
+              tally: _Tally) -> None:
+    """Pen life ``li`` of ``n_lives`` into the gripper: the previous one back to its dock and the next
+    dock's picked (an operator refill once every dock's pen is used), or a manual change."""
+    note = f", pen {li + 1} of {n_lives}" if n_lives > 1 else ""
+    if not docks:
+        _pause(tl, opts, f"change pen to {pen}" if li == 0 else f"change to a fresh {pen} pen{note}", pen,
+               tally)
+        return
+    if li > 0:
+        prev = docks[(li - 1) % len(docks)]
+        pl.toolchange(prev[0], tc.place_ops(opts.heights), pen, first_to_ready=True, dock_index=prev[1])
+    dock, dock_index = docks[li % len(docks)]
+    if li >= len(docks):  # every dock's pen of this colour is used: the operator refills one
+        _pause(tl, opts, f"put a fresh {pen} pen in dock {dock_index}{note}", pen, tally)
+    pl.toolchange(dock, tc.pick_ops(opts.heights), pen, first_to_ready=True, dock_index=dock_index)
+    tally.tool_changes += 1
+
+
+def _draw_life(pl: ArmPlanner, tl: Timeline, opts: Options, task: ArmTask, p: PenTask, life: range,
+               park: np.ndarray, tally: _Tally) -> None:
+    """The strokes one pen life draws, region by region (a mobile base moves between them)."""
+    groups: dict[int, list[np.ndarray]] = {}
+    for j in life:
+        groups.setdefault(int(p.regions[j]), []).append(p.strokes[j])
+    far = True
+    for r in _region_order(set(groups), tl.region):
+        if r != tl.region:
+            pl.clear_ptp(park, tl.region, "park", layer=None)
+            d = float(np.linalg.norm(task.base_poses[r][:3, 3] - task.base_poses[tl.region][:3, 3]))
+            dur = d / opts.base_speed_m_s + opts.base_settle_s
+            tl.events.append(Event(tl.t_end, tl.t_end + dur, "base_move", f"move base to region {r}", r))
+            tl.hold(dur, "base_move", layer=None)
+            tl.region = r
+            tally.base_moves += 1
+            far = True
+        pl.draw_strokes(groups[r], p.pen, r, from_far=far)
+        far = False
+        tally.strokes_done += len(groups[r])
+        if tally.on_progress is not None:
+            tally.on_progress(tally.strokes_done / tally.n_strokes)
+
+
+def _draw_pen(pl: ArmPlanner, tl: Timeline, opts: Options, task: ArmTask, p: PenTask, park: np.ndarray,
+              tally: _Tally) -> None:
+    """One (arm, pen) block: every life of the pen (pens that run dry; the docks' pens used in turn)
+    picked and drawn, the last one put back."""
+    pen = p.pen
+    lengths = p.stroke_lengths_m
+    lives = pen_lives(len(p.strokes), fresh_pen_starts(lengths, p.runs, p.max_length_m))
+    docks = [] if p.dock is None else [(p.dock, p.dock_index), *p.spares]
+    for li, life in enumerate(lives):
+        _take_pen(pl, tl, opts, pen, docks, li, len(lives), tally)
+        tally.ink.setdefault(pen, []).append(float(lengths[life.start:life.stop].sum()))
+        _draw_life(pl, tl, opts, task, p, life, park, tally)
+    if docks:
+        last = docks[(len(lives) - 1) % len(docks)]
+        pl.toolchange(last[0], tc.place_ops(opts.heights), pen, first_to_ready=True, dock_index=last[1])
+
+
+def _trajectories(tasks: list[ArmTask], tls: dict[str, Timeline], planners: dict[str, ArmPlanner],
+                  opts: Options, canvas_size_mm: tuple[float, float] | None, clock: float, concurrent: bool
+                  ) -> tuple[dict[str, ArmTrajectory], dict[str, float], float, int]:
+    """Each arm's timeline as its :class:`ArmTrajectory` (held at park to ``clock`` unless the arms are
+    coordinated later), with the seconds per layer, the seconds of no layer and the sample count."""
+    arms: dict[str, ArmTrajectory] = {}
+    drawing_s: dict[str, float] = {}
+    other_s = 0.0
+    n_samples = 0
+    for t in tasks:
+        tl = tls[t.arm]
+        if not concurrent:
+            tl.hold(clock - tl.t_end, "park", layer=None, account=False)
+        tt, q, qd, pen_arr, base = tl.arrays()
+        n_samples += len(tt)
+        for name, s in tl.layer_s.items():
+            drawing_s[name] = drawing_s.get(name, 0.0) + s
+        other_s += tl.other_s
+        arms[t.arm] = ArmTrajectory(
+            arm=t.arm, model=str(getattr(t.robot, "name", "")), joint_names=list(t.robot.joint_names),
+            t=tt, q=q, qd=qd, pen=pen_arr, segments=tl.segments, gripper=tl.gripper, events=tl.events,
+            base_pose_index=base, base_poses=t.base_poses, canvas_in_base=t.canvas_in_base,
+            canvas_size_mm=None if canvas_size_mm is None else (float(canvas_size_mm[0]), float(canvas_size_mm[1])),
+            planned=planners[t.arm].planned, speed_scale=opts.speed_scale,
+            accel_scale=opts.accel_scale, docks={p.pen: p.dock_index for p in t.pens if p.dock_index >= 0},
+            syncs=list(tl.syncs))
+    return arms, drawing_s, other_s, n_samples
+
+
 def plan_tasks(
     tasks: Sequence[ArmTask],
     *,
@@ -406,50 +533,28 @@ def plan_tasks(
     names = [t.arm for t in tasks]
     if len(set(names)) != len(names):
         raise ParameterError(f"duplicate arm names: {names}")
+    if concurrent and (len(tasks) != 2 or collision is None or cell is None):
+        raise ParameterError("concurrent planning needs two arms, the collision model and the cell")
     by_arm = {t.arm: t for t in tasks}
-    pen_of = {(t.arm, p.pen): p for t in tasks for p in t.pens if p.strokes}
-    if layer_order is None:
-        layer_order = [p.pen for _, p in sorted(((p.layer, p.pen), p) for t in tasks for p in t.pens)]
-        layer_order = list(dict.fromkeys(layer_order))
-    # seconds estimate per pen and arm: pen-down length at a nominal 30 mm/s (only the balance uses it)
-    costs: dict[str, dict[str, float]] = {}
-    for (arm, pen), p in pen_of.items():
-        costs.setdefault(pen, {})[arm] = p.length_m / 0.03 + 1.0
-    if concurrent:
-        if len(tasks) != 2 or collision is None or cell is None:
-            raise ParameterError("concurrent planning needs two arms, the collision model and the cell")
-        order = [(t.arm, pen) for t in tasks for pen in layer_order if (t.arm, pen) in pen_of]
-    else:
-        order = assign_pens(costs, layer_order, names, keep_layer_order=keep_layer_order)
-    # A pen whose strokes are split between arms (placement mode "split") is drawn by every arm that
-    # holds some of them: the other arms follow right after the chosen one, with their own pen.
-    for arm_pen in pen_of:
-        if arm_pen not in order:
-            last = max(i for i, (_a, p) in enumerate(order) if p == arm_pen[1])
-            order.insert(last + 1, arm_pen)
+    layer_order, pen_of, order = _work_order(tasks, layer_order, concurrent, keep_layer_order)
 
     tls: dict[str, Timeline] = {}
     planners: dict[str, ArmPlanner] = {}
     parks: dict[str, np.ndarray] = {}
-    clears: dict[str, Clearance | None] = {}
     for t in tasks:
-        clears[t.arm] = None
+        clear = None
         if collision is not None and t.arm in collision.arms:
-            clears[t.arm] = Clearance(collision, t.robot, t.arm, t.base_poses[0], gripper=gripper)
-        parks[t.arm] = _park_q(t, opts, clears[t.arm])
+            clear = Clearance(collision, t.robot, t.arm, t.base_poses[0], gripper=gripper)
+        parks[t.arm] = _park_q(t, opts, clear)
         tls[t.arm] = Timeline(parks[t.arm], 0)
-        planners[t.arm] = ArmPlanner(t.robot, t.arm, tls[t.arm], opts, t.canvas_in_base, canvas_size_mm,
-                                     clears[t.arm])
+        planners[t.arm] = ArmPlanner(t.robot, t.arm, tls[t.arm], opts, t.canvas_in_base, canvas_size_mm, clear)
     clock = 0.0
-    tool_changes = pauses = base_moves = 0
-    ink: dict[str, list[float]] = {}  # metres each pen of a colour draws, pen after pen
-    n_strokes = max(1, sum(len(p.strokes) for p in pen_of.values()))
-    strokes_done = 0
+    tally = _Tally(max(1, sum(len(p.strokes) for p in pen_of.values())), on_progress)
     # Interlocks (two arms): an arm leaves its park pose only after the other has signalled that it is
     # back at its own; the hold before that is a "wait" (the programs wait on the signal, not the clock).
     passed: dict[str, int] = {a: 0 for a in names}
     for k, (arm, pen) in enumerate(order):
-        tl, pl, p = tls[arm], planners[arm], pen_of[(arm, pen)]
+        tl, pl = tls[arm], planners[arm]
         # concurrent: each arm on its own clock (coordinate() adds the waits and the interlocks)
         other = next((a for a in names if a != arm), None) if len(names) == 2 and not concurrent else None
         if other is not None and k > 0 and order[k - 1][0] != arm:
@@ -457,81 +562,15 @@ def plan_tasks(
             passed[arm] = tl.sync(other, passed[other], f"{other} back at its park pose; start {pen}")
         elif not concurrent:
             tl.hold(clock - tl.t_end, "park", layer=None, account=False)
-        # Pens that run dry: one life per pen of this colour; the docks' pens are used in turn.
-        lengths = p.stroke_lengths_m
-        lives = pen_lives(len(p.strokes), fresh_pen_starts(lengths, p.runs, p.max_length_m))
-        docks = [] if p.dock is None else [(p.dock, p.dock_index), *p.spares]
-        for li, life in enumerate(lives):
-            note = f", pen {li + 1} of {len(lives)}" if len(lives) > 1 else ""
-            if docks:
-                if li > 0:
-                    prev = docks[(li - 1) % len(docks)]
-                    pl.toolchange(prev[0], tc.place_ops(opts.heights), pen, first_to_ready=True,
-                                  dock_index=prev[1])
-                dock, dock_index = docks[li % len(docks)]
-                if li >= len(docks):  # every dock's pen of this colour is used: the operator refills one
-                    what = f"put a fresh {pen} pen in dock {dock_index}{note}"
-                    tl.events.append(Event(tl.t_end, tl.t_end + opts.pause_s, "pause", what, tl.region))
-                    tl.hold(opts.pause_s, "pause", layer=pen)
-                    pauses += 1
-                pl.toolchange(dock, tc.pick_ops(opts.heights), pen, first_to_ready=True, dock_index=dock_index)
-                tool_changes += 1
-            else:
-                what = f"change pen to {pen}" if li == 0 else f"change to a fresh {pen} pen{note}"
-                tl.events.append(Event(tl.t_end, tl.t_end + opts.pause_s, "pause", what, tl.region))
-                tl.hold(opts.pause_s, "pause", layer=pen)
-                pauses += 1
-            ink.setdefault(pen, []).append(float(lengths[life.start:life.stop].sum()))
-            groups: dict[int, list[np.ndarray]] = {}
-            for j in life:
-                groups.setdefault(int(p.regions[j]), []).append(p.strokes[j])
-            far = True
-            for r in _region_order(set(groups), tl.region):
-                if r != tl.region:
-                    pl.clear_ptp(parks[arm], tl.region, "park", layer=None)
-                    task = by_arm[arm]
-                    d = float(np.linalg.norm(task.base_poses[r][:3, 3] - task.base_poses[tl.region][:3, 3]))
-                    dur = d / opts.base_speed_m_s + opts.base_settle_s
-                    tl.events.append(Event(tl.t_end, tl.t_end + dur, "base_move", f"move base to region {r}", r))
-                    tl.hold(dur, "base_move", layer=None)
-                    tl.region = r
-                    base_moves += 1
-                    far = True
-                pl.draw_strokes(groups[r], pen, r, from_far=far)
-                far = False
-                strokes_done += len(groups[r])
-                if on_progress is not None:
-                    on_progress(strokes_done / n_strokes)
-        if docks:
-            last = docks[(len(lives) - 1) % len(docks)]
-            pl.toolchange(last[0], tc.place_ops(opts.heights), pen, first_to_ready=True, dock_index=last[1])
+        _draw_pen(pl, tl, opts, by_arm[arm], pen_of[(arm, pen)], parks[arm], tally)
         last_of_arm = k + 1 == len(order) or order[k + 1][0] != arm
         if last_of_arm:
             pl.clear_ptp(parks[arm], tl.region, "park", layer=None)
             if other is not None:
                 passed[arm] = tl.sync(other, 0, f"at the park pose after {pen}: {other} may go")
         clock = tl.t_end
-    arms: dict[str, ArmTrajectory] = {}
-    drawing_s: dict[str, float] = {}
-    other_s = 0.0
-    n_samples = 0
-    for t in tasks:
-        tl = tls[t.arm]
-        if not concurrent:
-            tl.hold(clock - tl.t_end, "park", layer=None, account=False)
-        tt, q, qd, pen_arr, base = tl.arrays()
-        n_samples += len(tt)
-        for name, s in tl.layer_s.items():
-            drawing_s[name] = drawing_s.get(name, 0.0) + s
-        other_s += tl.other_s
-        arms[t.arm] = ArmTrajectory(
-            arm=t.arm, model=str(getattr(t.robot, "name", "")), joint_names=list(t.robot.joint_names),
-            t=tt, q=q, qd=qd, pen=pen_arr, segments=tl.segments, gripper=tl.gripper, events=tl.events,
-            base_pose_index=base, base_poses=t.base_poses, canvas_in_base=t.canvas_in_base,
-            canvas_size_mm=None if canvas_size_mm is None else (float(canvas_size_mm[0]), float(canvas_size_mm[1])),
-            planned=planners[t.arm].planned, speed_scale=opts.speed_scale,
-            accel_scale=opts.accel_scale, docks={p.pen: p.dock_index for p in t.pens if p.dock_index >= 0},
-            syncs=list(tl.syncs))
+    arms, drawing_s, other_s, n_samples = _trajectories(tasks, tls, planners, opts, canvas_size_mm, clock,
+                                                        concurrent)
     coord = None
     if concurrent:
         from .coordinate import coordinate
@@ -540,12 +579,12 @@ def plan_tasks(
         clock = max(a.duration for a in arms.values())
         other_s = 0.0
     drawing_min = {p: drawing_s.get(p, 0.0) / 60.0 for p in layer_order if p in drawing_s}
-    stats = {"seconds": time.process_time() - start, "tool_changes": tool_changes, "pauses": pauses,
-             "sync_points": int(sum(len(tl.syncs) for tl in tls.values())),
-             "base_moves": base_moves, "samples": n_samples,
+    stats = {"seconds": time.process_time() - start, "tool_changes": tally.tool_changes,
+             "pauses": tally.pauses, "sync_points": int(sum(len(tl.syncs) for tl in tls.values())),
+             "base_moves": tally.base_moves, "samples": n_samples,
              "strokes": int(sum(pl.n_strokes for pl in planners.values())),
              "pens": {pen: {"ink_m": round(sum(v), 3), "pens_used": len(v),
-                            "ink_per_pen_m": [round(x, 3) for x in v]} for pen, v in ink.items()}}
+                            "ink_per_pen_m": [round(x, 3) for x in v]} for pen, v in tally.ink.items()}}
     if coord is not None:
         stats["concurrent"] = coord.to_dict()
         stats["sync_points"] = int(sum(len(a.syncs) for a in arms.values()))

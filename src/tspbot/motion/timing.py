@@ -23,7 +23,7 @@ import numpy as np
 
 from tspbot.errors import ParameterError
 
-from ._timing import LinearProfile, SplinePathTiming, check_q, dedupe, joint_limits
+from ._profiles import LinearProfile, SplinePathTiming, check_q, dedupe, joint_limits
 
 __all__ = ["TimedPath", "ptp", "time_path"]
 

@@ -10,11 +10,12 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline
 
 from tspbot.errors import ParameterError
+from tspbot.motion.interpolate import interpolate_joints
 
-__all__ = ["SEGMENT_KINDS", "ArmTrajectory", "Event", "GripperEvent", "MotionPlan", "Segment", "SyncPoint"]
+__all__ = ["SEGMENT_KINDS", "ArmTrajectory", "Event", "GripperEvent", "MotionPlan", "Segment", "SyncPoint",
+           "pen_and_regions"]
 
 #: Kinds of trajectory segment.
 SEGMENT_KINDS = ("draw", "travel", "approach", "lift", "toolchange", "park", "base_move", "pause", "wait")
@@ -100,6 +101,18 @@ class SyncPoint:
     reason: str = ""
 
 
+def pen_and_regions(segments: list[Segment], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample of a trajectory of ``n`` samples: ``pen`` (1 within a pen-down segment, its end
+    samples included) and the base region of the segment it lies in, (n,) int8 and (n,) int32."""
+    pen = np.zeros(n, np.int8)
+    base = np.zeros(n, np.int32)
+    for s in segments:  # a sample shared by two segments takes the later one's region
+        base[s.i0 : s.i1 + 1] = s.region
+        if s.pen:  # and is down if either segment is
+            pen[s.i0 : s.i1 + 1] = 1
+    return pen, base
+
+
 @dataclass(eq=False)
 class ArmTrajectory:
     """Everything one arm does, sampled.
@@ -179,22 +192,21 @@ class ArmTrajectory:
     def resample(self, dt: float) -> ArmTrajectory:
         """The same motion at a uniform time step ``dt`` (s), both ends included.
 
-        Positions are interpolated by cubic Hermite splines through the samples' positions and
-        velocities; ``pen`` and ``base_pose_index`` follow the segment each new sample falls in (a draw
-        segment's end samples keep pen 1).
+        Positions and velocities between the samples come from
+        :func:`~tspbot.motion.interpolate.interpolate_joints` (the exporters' interpolant, which keeps
+        the plan's acceleration limit); ``pen`` and ``base_pose_index`` follow the segment each new
+        sample falls in (a draw segment's end samples keep pen 1).
         """
         if not (np.isfinite(dt) and dt > 0):
             raise ParameterError(f"dt must be a positive number of seconds, got {dt!r}")
         T = self.duration
         n = max(int(np.ceil(T / dt)), 1)
         t = np.linspace(0.0, T, n + 1) if T > 0 else np.zeros(1)
-        # collapse repeated times so that the spline knots increase strictly
-        keep = np.concatenate([[True], np.diff(self.t) > 0])
-        if keep.sum() >= 2:
-            spl = CubicHermiteSpline(self.t[keep], self.q[keep], self.qd[keep], axis=0)
-            q, qd = spl(t), spl(t, 1)
-        else:
-            q, qd = np.repeat(self.q[:1], len(t), 0), np.zeros((len(t), self.dof))
+        if len(self.t) == 0:
+            raise ParameterError(f"arm {self.arm}: an empty trajectory cannot be resampled")
+        q, qd = interpolate_joints(self.t, self.q, self.qd, t)
+        if qd is None:  # a single instant: the pose held
+            qd = np.zeros((len(t), self.dof))
         seg_idx = self._segment_at(t)
         segs = []
         for k, s in enumerate(self.segments):
@@ -203,13 +215,7 @@ class ArmTrajectory:
                 continue
             i1 = min(int(m[-1]) + 1, n) if k + 1 < len(self.segments) else int(m[-1])
             segs.append(replace(s, i0=int(m[0]), i1=i1))
-        pen = np.zeros(len(t), np.int8)
-        base = np.zeros(len(t), np.int32)
-        for s in segs:
-            base[s.i0 : s.i1 + 1] = s.region
-        for s in segs:
-            if s.pen:
-                pen[s.i0 : s.i1 + 1] = 1
+        pen, base = pen_and_regions(segs, len(t))
         return replace(self, t=t, q=q, qd=qd, pen=pen, segments=segs, base_pose_index=base)
 
     def to_table(self) -> tuple[list[str], np.ndarray]:

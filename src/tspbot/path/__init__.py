@@ -6,9 +6,9 @@ Lengths in mm on the canvas, curvature in 1/mm. Defaults follow the paper: ``d_e
 
 from __future__ import annotations
 
-from tspbot.path.bezier import SmoothResult, bezier_curvature, max_curvature, smooth
+from tspbot.geometry import sample_chain
+from tspbot.path.smooth import SmoothResult, bezier_curvature, max_curvature, smooth
 from tspbot.path.optimize import PathResult, count_crossings, optimize_path
-from tspbot.path.sample import sample_chain
 from tspbot.path.simplify import simplify
 
 __all__ = [

@@ -7,7 +7,7 @@ misses the goal pose is discarded, so a degenerate configuration can never yield
 drawn as cubics of at most 60 degrees with the 4/3 tan(phi / 4) handle (curvature within 0.17 % of the
 circle's), straights as degenerate cubics (control points at thirds).
 
-Used by :mod:`tspbot.path._smooth` to replace any piece of the spline that still exceeds the curvature
+Used by :mod:`tspbot.path._curvature_repair` to replace any piece of the spline that still exceeds the curvature
 bound: the replacement meets the bound everywhere and keeps the end poses, so the chain stays G1.
 """
 

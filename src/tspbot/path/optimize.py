@@ -10,7 +10,7 @@ import numpy as np
 
 from tspbot.errors import ParameterError
 from tspbot.path import _geom
-from tspbot.path.bezier import (
+from tspbot.path.smooth import (
     DEFAULT_MAX_DEVIATION_MM,
     EDGE_MIN_SIZE_R,
     Bounds,

@@ -1,8 +1,9 @@
 """Compiled kinematics kernels (numba): DH forward kinematics, UR5e closed-form IK, iiwa arm-angle IK.
 
-All kernels work in the robot's DH frame 0 on the *flange* (DH frame ``dof``); the public model in
-``models.py`` converts to the URDF base frame and the pen tip. Plain numpy references of the same maths
-live in ``_reference.py`` and the tests check these kernels against them.
+All kernels work in the robot's DH frame 0 on the *flange* (DH frame ``dof``); the public model
+(:class:`tspbot.robot.RobotModel`, in ``_model.py``) converts to the URDF base frame and the pen tip.
+Plain numpy references of the same maths live in ``_reference.py`` and the tests check these kernels
+against them.
 
 Branch conventions
 ------------------
@@ -61,6 +62,27 @@ def dh_fk_batch(q, a, d, alpha):
     out = np.empty((n, 4, 4))
     for i in range(n):
         _dh_chain(q[i], a, d, alpha, out[i])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def dh_fk_framed(q, a, d, alpha, pre, post):
+    """``pre @ flange(q_i) @ post`` (N, 4, 4) for ``q (N, dof)``: the base-to-DH and flange-to-tool
+    transforms applied per sample in one pass (numpy's stacked 4 x 4 products of a mural's millions
+    of samples cost more than the chain itself, and two full-size temporaries)."""
+    n = q.shape[0]
+    out = np.empty((n, 4, 4))
+    T = np.empty((4, 4))
+    M = np.empty((4, 4))
+    for s in range(n):
+        _dh_chain(q[s], a, d, alpha, T)
+        for i in range(4):
+            for j in range(4):
+                M[i, j] = pre[i, 0] * T[0, j] + pre[i, 1] * T[1, j] + pre[i, 2] * T[2, j] + pre[i, 3] * T[3, j]
+        for i in range(4):
+            for j in range(4):
+                out[s, i, j] = (M[i, 0] * post[0, j] + M[i, 1] * post[1, j] + M[i, 2] * post[2, j]
+                                + M[i, 3] * post[3, j])
     return out
 
 

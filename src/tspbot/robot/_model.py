@@ -21,6 +21,7 @@ __all__ = ["DEFAULT_TCP_M", "ROBOT_NAMES", "FollowResult", "RobotModel", "load"]
 
 ROBOT_NAMES = ("ur5e", "iiwa7")
 _TWO_PI = 2.0 * np.pi
+_IDENTITY = np.eye(4)
 DEFAULT_TCP_M = 0.20  # flange -> pen tip along the flange axis (3-finger gripper holding a pen)
 _ALIASES = {"ur5e": "ur5e", "ur5": "ur5e", "iiwa7": "iiwa7", "iiwa": "iiwa7", "lbr_iiwa_7_r800": "iiwa7"}
 
@@ -134,14 +135,19 @@ class RobotModel:
 
     def fk_flange(self, q: Any) -> np.ndarray:
         """Flange poses ``(..., 4, 4)`` in the URDF base frame for joint angles ``q (..., dof)`` (rad)."""
-        q = self._check_q(q)
-        flat = np.ascontiguousarray(q.reshape(-1, self.dof))
-        T = _kin.dh_fk_batch(flat, self.dh_a, self.dh_d, self.dh_alpha)
-        return (self.base_T_dh @ T).reshape(q.shape[:-1] + (4, 4))
+        return self._fk_framed(q, _IDENTITY)
 
     def fk(self, q: Any) -> np.ndarray:
         """Pen-tip poses ``(..., 4, 4)`` in the URDF base frame for joint angles ``q (..., dof)`` (rad)."""
-        return self.fk_flange(q) @ self.tcp
+        return self._fk_framed(q, self.tcp)
+
+    def _fk_framed(self, q: Any, post: np.ndarray) -> np.ndarray:
+        q = self._check_q(q)
+        flat = np.ascontiguousarray(q.reshape(-1, self.dof))
+        T = _kin.dh_fk_framed(flat, self.dh_a, self.dh_d, self.dh_alpha,
+                              np.ascontiguousarray(self.base_T_dh, dtype=float),
+                              np.ascontiguousarray(post, dtype=float))
+        return T.reshape(q.shape[:-1] + (4, 4))
 
     def fk_links(self, q: Any) -> np.ndarray:
         """URDF link frames ``(..., dof + 1, 4, 4)`` (``link_names``: base link, then one per joint).
@@ -352,7 +358,7 @@ class RobotModel:
         free_yaw: bool = True,
         max_step: float = 0.25,
     ) -> FollowResult:
-        """Continuous path-wise IK along pen-tip poses; see :func:`tspbot.robot.follow`."""
+        """Continuous path-wise IK along pen-tip poses; see :func:`tspbot.robot._follow.follow`."""
         return follow(self, poses, q0, free_yaw=free_yaw, max_step=max_step)
 
 

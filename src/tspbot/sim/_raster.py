@@ -25,9 +25,11 @@ def lines_to_coverage(
     ax = fig.add_axes((0, 0, 1, 1))
     ax.set_axis_off()
     ax.patch.set_alpha(0.0)
-    ax.set_xlim(0, w)
-    ax.set_ylim(h, 0)
-    lines = [np.asarray(p, dtype=np.float64) * px_per_mm for p in polylines if len(p)]
+    # data units are mm (the axes span w x h pixels of px_per_mm): the polylines go in as they are,
+    # not as scaled copies (a mural's layer has millions of vertices)
+    ax.set_xlim(0, w / px_per_mm)
+    ax.set_ylim(h / px_per_mm, 0)
+    lines = [np.asarray(p, dtype=np.float64) for p in polylines if len(p)]
     # Agg draws nothing for zero-length lines: dots (a point, or all points equal) become discs
     is_dot = [len(p) == 1 or not np.ptp(p, axis=0).any() for p in lines]
     dots = np.array([p[0] for p, d in zip(lines, is_dot) if d]).reshape(-1, 2)
@@ -53,7 +55,9 @@ def lines_to_coverage(
         hh, ww = min(h, rgba.shape[0]), min(w, rgba.shape[1])
         out[:hh, :ww] = rgba[:hh, :ww]
         rgba = out
-    return rgba[..., 3].astype(np.float32) / 255.0
+    cov = rgba[..., 3].astype(np.float32)
+    cov *= np.float32(1.0 / 255.0)  # in place: a mural's layer is tens of megapixels
+    return cov
 
 
 def multiply_layers(
@@ -69,6 +73,15 @@ def multiply_layers(
     out = np.empty(coverages[0].shape + (3,), dtype=np.float32)
     out[:] = np.asarray(background, dtype=np.float32)
     for a, c in zip(coverages, colors):
-        absorb = 1.0 - np.asarray(c, dtype=np.float32)
-        out *= 1.0 - a[..., None] * absorb
+        multiply_layer(out, a, c)
     return out
+
+
+def multiply_layer(out: np.ndarray, coverage: np.ndarray, color: tuple[float, float, float]) -> None:
+    """Lay one ink over ``out`` (H, W, 3) float32 in place: ``out *= 1 - a (1 - c)``, row band by row
+    band so that no full-size temporary is made (a layer at a time keeps a mural's render small)."""
+    absorb = 1.0 - np.asarray(color, dtype=np.float32)
+    band = max(1, (1 << 20) // max(1, coverage.shape[1]))
+    for r in range(0, coverage.shape[0], band):
+        a = coverage[r : r + band, :, None]
+        out[r : r + band] *= 1.0 - a * absorb

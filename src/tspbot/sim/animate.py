@@ -10,7 +10,13 @@ shortcuts, camera presets (overview, canvas, each arm) and mouse/touch orbit, pa
 three.js (MIT, ``tspbot/data/viewer``) is inlined into the page rather than loaded beside it: a page
 from file:// may not load module scripts, and the web app serves a run's files in a sandbox (an opaque
 origin) where module imports are cross-origin requests; one self-contained file works in both and can be
-mailed or archived alone. The data are built by :func:`tspbot.sim.viewer.viewer_data`.
+mailed or archived alone.
+
+The page is made in steps: :func:`tspbot.sim.viewer.viewer_data` gathers the data, :func:`page_html`
+wraps them with the scripts (three.js and OrbitControls made inlinable once, by ``_three`` and
+``_orbit``; any script checked by ``_inline_safe``), :func:`animation_html` does both;
+:func:`page_data` reads the data back out of a page (a benchmark rewraps an old page's data with the
+current script).
 """
 
 from __future__ import annotations
@@ -29,7 +35,7 @@ from tspbot.errors import InputError
 from tspbot.sim._html import VIEWER_TEMPLATE
 from tspbot.sim.viewer import viewer_data
 
-__all__ = ["animation_html", "write_animation"]
+__all__ = ["animation_html", "page_data", "page_html", "write_animation"]
 
 _EXPORT = re.compile(r"export\s*\{([^}]*)\}\s*;?\s*$")
 _IMPORT_THREE = re.compile(r"^import\s*\{([^}]*)\}\s*from\s*['\"]three['\"];", re.MULTILINE)
@@ -43,10 +49,16 @@ def _asset(name: str) -> str:
         raise InputError(f"viewer asset {name} is missing: reinstall tspbot ({exc})") from None
 
 
+def _inline_safe(name: str, text: str) -> str:
+    """``text`` if it can sit inside a ``<script>`` element unchanged (no end tag, no comment start)."""
+    if re.search(r"</script|<!--", text, re.IGNORECASE):
+        raise InputError(f"viewer asset {name} cannot be inlined (it contains a script end tag)")
+    return text
+
+
 @cache
-def _scripts() -> tuple[str, str, str]:
-    """three.js as a function body returning its namespace, OrbitControls as one returning the class,
-    and the viewer; none contains ``</script`` (checked)."""
+def _three() -> str:
+    """three.js as a function body returning its namespace (the module's export list made a return)."""
     three = _asset("three.module.min.js")
     m = _EXPORT.search(three)
     if m is None:
@@ -58,7 +70,12 @@ def _scripts() -> tuple[str, str, str]:
             pairs.append(f"{parts[2]}:{parts[0]}")
         elif len(parts) == 1:
             pairs.append(f"{parts[0]}:{parts[0]}")
-    three = three[: m.start()] + "return {" + ",".join(pairs) + "};"
+    return _inline_safe("three", three[: m.start()] + "return {" + ",".join(pairs) + "};")
+
+
+@cache
+def _orbit() -> str:
+    """OrbitControls as a function body of ``THREE`` returning the class (its import made a lookup)."""
     orbit = _asset("OrbitControls.js")
     mi = _IMPORT_THREE.search(orbit)
     if mi is None or "export { OrbitControls };" not in orbit:
@@ -66,14 +83,45 @@ def _scripts() -> tuple[str, str, str]:
             "viewer asset OrbitControls.js is not the expected module: reinstall tspbot"
         )
     orbit = orbit[: mi.start()] + "const {" + mi.group(1) + "} = THREE;" + orbit[mi.end() :]
-    orbit = orbit.replace("export { OrbitControls };", "return OrbitControls;")
-    viewer = _asset("viewer.js")
-    for name, text in (("three", three), ("OrbitControls", orbit), ("viewer", viewer)):
-        if re.search(r"</script|<!--", text, re.IGNORECASE):
-            raise InputError(
-                f"viewer asset {name} cannot be inlined (it contains a script end tag)"
-            )
-    return three, orbit, viewer
+    return _inline_safe("OrbitControls", orbit.replace("export { OrbitControls };", "return OrbitControls;"))
+
+
+def page_html(data: dict[str, Any], *, viewer_js: str | None = None) -> str:
+    """The viewer page around ``data`` (of :func:`tspbot.sim.viewer.viewer_data`), scripts inlined.
+
+    Parameters
+    ----------
+    data : dict
+        The viewer's data; its ``title`` is the page's title and heading.
+    viewer_js : str, optional
+        The viewer script (default: the packaged ``viewer.js``); benchmarks compare versions with it.
+
+    Returns
+    -------
+    str
+        HTML text; everything is inline.
+    """
+    viewer = _inline_safe("viewer", _asset("viewer.js") if viewer_js is None else viewer_js)
+    # no "<" inside the data at all: "</script>" or "<!--" in a pen name would end or bend the element
+    payload = json.dumps(data, separators=(",", ":")).replace("<", "\\u003c")
+    parts = {
+        "TITLE": escape(str(data.get("title", "")), quote=True),
+        "DATA": payload,
+        "THREE": _three(),
+        "ORBIT": _orbit(),
+        "VIEWER": viewer,
+    }
+    return re.sub(
+        r"__(TITLE|DATA|THREE|ORBIT|VIEWER)__", lambda m: parts[m.group(1)], VIEWER_TEMPLATE
+    )
+
+
+def page_data(html: str) -> dict[str, Any]:
+    """The viewer data inside a page written by :func:`page_html` (to rebuild or inspect it)."""
+    m = re.search(r'<script type="application/json" id="tsp-data">(.*?)</script>', html, re.DOTALL)
+    if m is None:
+        raise InputError("this is not a TSP-Bot viewer page (no tsp-data element)")
+    return json.loads(m.group(1))
 
 
 def animation_html(
@@ -108,20 +156,7 @@ def animation_html(
     str
         HTML text; everything is inline.
     """
-    data = viewer_data(plan, cell, drawing, placement=placement, title=title, **options)
-    three, orbit, viewer = _scripts()
-    # no "<" inside the data at all: "</script>" or "<!--" in a pen name would end or bend the element
-    payload = json.dumps(data, separators=(",", ":")).replace("<", "\\u003c")
-    parts = {
-        "TITLE": escape(title, quote=True),
-        "DATA": payload,
-        "THREE": three,
-        "ORBIT": orbit,
-        "VIEWER": viewer,
-    }
-    return re.sub(
-        r"__(TITLE|DATA|THREE|ORBIT|VIEWER)__", lambda m: parts[m.group(1)], VIEWER_TEMPLATE
-    )
+    return page_html(viewer_data(plan, cell, drawing, placement=placement, title=title, **options))
 
 
 def write_animation(

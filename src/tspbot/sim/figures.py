@@ -271,6 +271,27 @@ def _binned_max(t: np.ndarray, y: np.ndarray, n_bins: int) -> tuple[np.ndarray, 
     return 0.5 * (edges[:-1] + edges[1:]), out
 
 
+def _limit_ratios(t: np.ndarray, qd: np.ndarray, vmax: np.ndarray, amax: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample times (one per distinct time) and, at each, the largest joint speed and acceleration
+    (``np.gradient`` of the speeds) as a percentage of its limit; block by block, so that a mural's
+    millions of samples need no full-size (T, dof) temporaries."""
+    keep = np.flatnonzero(np.concatenate([[True], np.diff(t) > 1e-9]))
+    tk = t[keep]
+    n = len(keep)
+    rv, ra = np.empty(n), np.zeros(n)
+    block = 1 << 16
+    for b0 in range(0, n, block):
+        b1 = min(n, b0 + block)
+        lo, hi = max(0, b0 - 1), min(n, b1 + 1)  # a neighbour each side: the same central differences
+        q = qd[keep[lo:hi]]
+        rv[b0:b1] = (np.abs(q[b0 - lo : b0 - lo + b1 - b0]) / vmax).max(axis=1) * 100
+        if n > 2:
+            g = np.gradient(q, tk[lo:hi], axis=0) if hi - lo > 1 else np.zeros_like(q)
+            ra[b0:b1] = (np.abs(g[b0 - lo : b0 - lo + b1 - b0]) / amax).max(axis=1) * 100
+    return tk, rv, ra
+
+
 def joints_figure(
     plan: Any, robots: Mapping[str, Any], *, n_bins: int = 1500, title: str | None = None
 ) -> Any:
@@ -287,20 +308,15 @@ def joints_figure(
     axes = fig.subplots(len(arms), 2, squeeze=False, sharex=True)
     for i, tr in enumerate(arms):
         rob = robots[tr.arm]
-        t = np.asarray(tr.t, float)
-        qd = np.asarray(tr.qd, float)
         vmax, amax = np.asarray(rob.vmax, float), np.asarray(rob.amax, float)
-        keep = np.concatenate([[True], np.diff(t) > 1e-9])
-        tk, qk = t[keep], qd[keep]
-        qdd = np.gradient(qk, tk, axis=0) if len(tk) > 2 else np.zeros_like(qk)
-        for j, (vals, lim, share, what, sym) in enumerate(
+        tk, ratio_v, ratio_a = _limit_ratios(np.asarray(tr.t, float), np.asarray(tr.qd, float), vmax, amax)
+        for j, (ratio, share, what, sym) in enumerate(
             (
-                (np.abs(qk), vmax, float(tr.speed_scale), "speed", "|q̇|"),
-                (np.abs(qdd), amax, float(tr.accel_scale), "acceleration", "|q̈|"),
+                (ratio_v, float(tr.speed_scale), "speed", "|q̇|"),
+                (ratio_a, float(tr.accel_scale), "acceleration", "|q̈|"),
             )
         ):
             ax = axes[i, j]
-            ratio = (vals / lim).max(axis=1) * 100
             tb, rb = _binned_max(tk, ratio, n_bins)
             ax.plot(tb / div, rb, color="#1f5fa8", lw=0.8, label=f"max over joints of {sym}/limit")
             ax.axhline(
@@ -404,6 +420,20 @@ def tone_figure(report: Mapping[str, Any], *, title: str | None = None) -> Any |
     return fig
 
 
+def _display_image(image: np.ndarray, max_px: float) -> np.ndarray:
+    """``image`` block-averaged (the area mean that antialiasing takes) down to about ``max_px``
+    pixels wide: matplotlib resamples an image through float RGBA copies of its full size, which
+    for a mural's tens of megapixels is gigabytes."""
+    from tspbot.sim.replay import block_mean
+
+    k = int(image.shape[1] // max(max_px, 1.0))
+    if k < 2:
+        return image
+    pad = [(0, -image.shape[0] % k), (0, -image.shape[1] % k)] + [(0, 0)] * (image.ndim - 2)
+    small = block_mean(np.pad(image, pad, mode="edge"), k)  # edge-padded: the extent stays exact
+    return np.clip(np.rint(small * 255.0), 0, 255).astype(np.uint8)
+
+
 def sim_figure(sim: Any, drawing: Any, *, placement: Any = None, title: str | None = None) -> Any:
     """The simulated drawing (``sim.image``, rendered in the drawing's frame) on the canvas in mm.
 
@@ -422,7 +452,7 @@ def sim_figure(sim: Any, drawing: Any, *, placement: Any = None, title: str | No
     w_in = 9.0
     fig = _figure(w_in, float(np.clip(w_in * h / max(w, 1e-9) * 0.82 + 0.9, 2.5, 12.0)))
     ax = fig.add_subplot()
-    ax.imshow(sim.image, extent=extent, interpolation="antialiased")
+    ax.imshow(_display_image(sim.image, 2 * w_in * 200), extent=extent, interpolation="antialiased")
     dev = (sim.stats or {}).get("deviation") or {}
     handles = [
         Line2D([], [], color=la.pen.color, lw=2, label=f"{la.pen.name} ({la.pen.width_mm:g} mm)")

@@ -16,8 +16,8 @@ import numpy as np
 from tspbot import fsutil
 from tspbot.drawing import Drawing, Pen
 from tspbot.errors import ParameterError
-from tspbot.export._bezier import stroke_polyline
-from tspbot.sim._raster import lines_to_coverage, multiply_layers
+from tspbot.geometry import stroke_polyline
+from tspbot.sim._raster import lines_to_coverage, multiply_layer
 
 __all__ = ["image_size", "render_drawing", "render_traces", "write_png"]
 
@@ -81,13 +81,14 @@ def render_traces(
         if isinstance(background, str)
         else tuple(map(float, background))
     )
-    if not items:
-        out = np.empty(shape + (3,), dtype=np.float32)
-        out[:] = bg
-    else:
-        cov = [lines_to_coverage(lines, pen.width_mm * ppm, shape, ppm) for pen, lines in items]
-        out = multiply_layers(cov, [pen.rgb for pen, _ in items], bg)
-    return np.clip(np.rint(out * 255.0), 0, 255).astype(np.uint8)
+    out = np.empty(shape + (3,), dtype=np.float32)
+    out[:] = bg
+    for pen, lines in items:  # one layer's coverage at a time: a mural's layers are large
+        multiply_layer(out, lines_to_coverage(lines, pen.width_mm * ppm, shape, ppm), pen.rgb)
+    out *= 255.0
+    np.rint(out, out=out)
+    np.clip(out, 0, 255, out=out)
+    return out.astype(np.uint8)
 
 
 def render_drawing(

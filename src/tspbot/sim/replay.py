@@ -17,7 +17,7 @@ import numpy as np
 from tspbot.drawing import Drawing, Pen
 from tspbot.errors import ParameterError
 from tspbot.export import _plan
-from tspbot.export._bezier import stroke_polyline
+from tspbot.geometry import stroke_polyline
 from tspbot.sim._fidelity import fidelity
 from tspbot.sim._geometry import nearest_distance, stack_dense
 from tspbot.sim.render import render_traces, resolution
@@ -35,6 +35,8 @@ __all__ = [
 ]
 
 _UNKNOWN = "?"
+#: Samples per forward-kinematics block of :func:`tip_in_canvas` (about 20 MB of poses).
+_FK_BLOCK = 1 << 17
 
 
 @dataclass
@@ -67,15 +69,25 @@ class SimResult:
     stats: dict[str, Any]
 
 
-def tip_in_canvas(traj: Any, cell: Any, *, model: Any = None) -> np.ndarray:
-    """Pen-tip positions of a trajectory in the canvas frame, shape (T, 3), mm (z: height over surface)."""
+def tip_in_canvas(traj: Any, cell: Any, *, model: Any = None, rows: np.ndarray | None = None) -> np.ndarray:
+    """Pen-tip positions of a trajectory in the canvas frame, shape (T, 3), mm (z: height over surface);
+    with ``rows``, of those samples only (shape (len(rows), 3)).
+
+    FK runs block by block: a mural's millions of samples would need gigabytes of 4 x 4 poses.
+    """
     t, q, _ = _plan.trajectory_arrays(traj)
     model = model if model is not None else _plan.arm_model(traj, cell)
-    tip = np.asarray(model.fk(q), dtype=np.float64).reshape(len(t), 4, 4)
-    world = _plan.base_poses(traj, cell, len(t)) @ tip
+    poses, pose_idx = _plan.base_pose_table(traj, cell, len(t))
     c = _plan.canvas_pose(cell)
     r, o = c[:3, :3], c[:3, 3]
-    return (world[:, :3, 3] - o) @ r * 1e3
+    rows = np.arange(len(t)) if rows is None else np.asarray(rows, np.int64)
+    out = np.empty((len(rows), 3))
+    for b0 in range(0, len(rows), _FK_BLOCK):
+        k = rows[b0 : b0 + _FK_BLOCK]
+        tip = np.asarray(model.fk(q[k]), dtype=np.float64).reshape(len(k), 4, 4)
+        world = (poses[0] if pose_idx is None else poses[pose_idx[k]]) @ tip
+        out[b0 : b0 + len(k)] = (world[:, :3, 3] - o) @ r * 1e3
+    return out
 
 
 class _Unplaced:
@@ -165,20 +177,17 @@ def replay(
         touching = np.abs(p[:, 2]) <= contact_tol_mm
         down = pen == 1
         ink = down & touching
-        pens = _plan.sample_pens(traj, t)
-        keys = np.array(
-            [_pen_key(x, drawing) for x in pens] if pens is not None else [_UNKNOWN] * len(t),
-            dtype=object,
-        )
+        idx, names = _plan.sample_pen_index(traj, len(t))
+        keys = [_pen_key(x, drawing) for x in names] + [_UNKNOWN]  # idx -1: the last, no pen
         # a run breaks where ink stops or the pen changes
         brk = np.ones(len(t) + 1, dtype=bool)
         if len(t) > 1:
-            brk[1:-1] = ~(ink[1:] & ink[:-1]) | (keys[1:] != keys[:-1])
+            brk[1:-1] = ~(ink[1:] & ink[:-1]) | (idx[1:] != idx[:-1])
         starts = np.flatnonzero(brk[:-1] & ink)
         cuts = np.flatnonzero(brk)  # brk[len(t)] is set, so every run has an end
         ends = cuts[np.searchsorted(cuts, starts, side="right")]
         for s, e in zip(starts, ends):
-            out.traces.setdefault(keys[s], []).append(p[s:e, :2].copy())
+            out.traces.setdefault(keys[idx[s]], []).append(p[s:e, :2].copy())
         zd = np.abs(p[down, 2])
         out.arms[arm] = {
             "samples": len(t),
@@ -215,43 +224,44 @@ def compare(
         raise ParameterError(f"step_mm must be positive, got {step_mm!r}")
     frame = drawing_frame(placement)
     sc = float(frame.scale)
-    planned = {
-        layer.pen.name: stack_dense(
-            [frame.to_canvas(stroke_polyline(s, step_mm / 4 / sc)) for s in layer.strokes], step_mm
-        )
-        for layer in drawing.layers
-    }
-    all_planned = np.vstack([v for v in planned.values() if len(v)] or [np.empty((0, 2))])
-    replayed = {k: stack_dense(v, 4 * step_mm) for k, v in result.traces.items()}
-    unknown = replayed.get(_UNKNOWN, np.empty((0, 2)))
+    layers = {layer.pen.name: layer for layer in drawing.layers}
+
+    def planned(name: str) -> np.ndarray:
+        """One pen's planned curves sampled every ``step_mm`` (made when needed: a mural's are big)."""
+        if name not in layers:
+            return np.empty((0, 2))
+        return stack_dense([frame.to_canvas(stroke_polyline(s, step_mm / 4 / sc))
+                            for s in layers[name].strokes], step_mm)
+
+    unknown = stack_dense(result.traces.get(_UNKNOWN, []), 4 * step_mm)
     per_pen: dict[str, dict[str, float]] = {}
-    devs, miss, n_cov, n_all = [], [], 0, 0
-    for name in sorted(set(planned) | set(replayed)):
+    devs, max_missing, n_cov, n_all = [], 0.0, 0, 0
+    for name in sorted(set(layers) | set(result.traces)):
         # ink of an unknown pen is measured against every pen's curves, and counts for every pen
-        ref = all_planned if name == _UNKNOWN else planned.get(name, np.empty((0, 2)))
-        got = replayed.get(name, np.empty((0, 2)))
+        ref = (np.vstack([planned(n) for n in layers] or [np.empty((0, 2))]) if name == _UNKNOWN
+               else planned(name))
+        got = unknown if name == _UNKNOWN else stack_dense(result.traces.get(name, []), 4 * step_mm)
         d = nearest_distance(got, ref)
         devs.append(d)
         entry = {
             "max_deviation_mm": float(d.max()) if len(d) else 0.0,
             "mean_deviation_mm": float(d.mean()) if len(d) else 0.0,
         }
-        if name in planned:
-            m = nearest_distance(planned[name], np.vstack([got, unknown]))
+        if name in layers:
+            m = nearest_distance(ref, np.vstack([got, unknown]))
             covered = int(np.sum(m <= tolerance_mm))
             entry["max_missing_mm"] = float(m.max()) if len(m) else 0.0
             entry["coverage"] = covered / len(m) if len(m) else 1.0
-            miss.append(m)
+            max_missing = max(max_missing, entry["max_missing_mm"])
             n_cov += covered
             n_all += len(m)
         per_pen[name] = entry
     alld = np.concatenate(devs) if devs else np.empty(0)
-    allm = np.concatenate(miss) if miss else np.empty(0)
     return {
         "max_deviation_mm": float(alld.max()) if len(alld) else 0.0,
         "p99_deviation_mm": float(np.percentile(alld, 99)) if len(alld) else 0.0,
         "mean_deviation_mm": float(alld.mean()) if len(alld) else 0.0,
-        "max_missing_mm": float(allm.max()) if len(allm) else 0.0,
+        "max_missing_mm": max_missing,
         "coverage": float(n_cov / n_all) if n_all else 1.0,
         "step_mm": float(step_mm),
         "per_pen": per_pen,
@@ -280,13 +290,20 @@ def _default_blur_mm(drawing: Drawing) -> float:
     return max(1.0, float(np.sqrt(drawing.width_mm * drawing.height_mm / n)))
 
 
-def _block_mean(image: np.ndarray, k: int) -> np.ndarray:
+def block_mean(image: np.ndarray, k: int) -> np.ndarray:
     """Mean over k x k pixel blocks (edge rows/columns that do not fill a block are dropped), float."""
-    a = np.asarray(image, dtype=np.float64) / (255.0 if image.dtype == np.uint8 else 1.0)
+    scale = 1.0 / 255.0 if image.dtype == np.uint8 else 1.0
     if k == 1:
-        return a
-    h, w = (a.shape[0] // k) * k, (a.shape[1] // k) * k
-    return a[:h, :w].reshape(h // k, k, w // k, k, -1).mean(axis=(1, 3))
+        return np.asarray(image, dtype=np.float64) * scale
+    h, w = (image.shape[0] // k) * k, (image.shape[1] // k) * k
+    out = np.empty((h // k, w // k) + image.shape[2:], dtype=np.float64)
+    rows = max(1, (1 << 22) // max(1, w * k))  # block rows at a time: no float copy of a mural's image
+    for r0 in range(0, h // k, rows):
+        r1 = min(h // k, r0 + rows)
+        band = np.asarray(image[r0 * k : r1 * k, :w], dtype=np.float32)
+        means = band.reshape(r1 - r0, k, w // k, k, -1).mean(axis=(1, 3), dtype=np.float64)
+        out[r0:r1] = means.reshape(out[r0:r1].shape)
+    return out * scale
 
 
 def simulate(
@@ -362,7 +379,7 @@ def simulate(
             raise ParameterError(f"blur_mm must be a positive number of mm, got {blur_mm!r}")
         # compared blurred, so 2 px per blur sigma suffice: block-average down to that first
         k = max(1, min(int(blur * ppm / 2.0), min(image.shape[:2]) // 64))
-        small = _block_mean(image, k)
+        small = block_mean(image, k)
         stats["fidelity"] = fidelity(reference_rgb, small, sigma_px=blur * ppm / k)
         stats["fidelity"]["blur_mm"] = blur
     return SimResult(res, image, stats)

@@ -9,6 +9,8 @@
   and when it holds which pen;
 - the fixed boxes of the cell (table, wall, floor, dock holders and the pens standing in them) and the
   mobile base's body that rides with its arm;
+- solids that are only shown (:func:`cell_solids`): a table's legs down to the floor, the mobile base
+  as a chassis on four wheels; each lies inside a collision box or below the table, none is checked;
 - the canvas plane and the placed canvas rectangle (mm on the plane), the pens (colour, width), and
   the ink: the pen-tip path wherever the pen touches the canvas, decimated to a budget of points, each
   with the time it is drawn.
@@ -29,7 +31,8 @@ from tspbot.drawing import Drawing
 from tspbot.errors import ParameterError
 from tspbot.export import _plan
 
-__all__ = ["ARM_COLOURS", "KINDS", "Q_STEP", "decimate", "rebreak", "viewer_data"]
+__all__ = ["ARM_COLOURS", "KINDS", "Q_STEP", "TABLE_HEIGHT_M", "cell_solids", "decimate",
+           "floor_level", "rebreak", "viewer_data"]
 
 #: Colours of the arms (links), in cell order.
 ARM_COLOURS = ("#4a78b5", "#c2692a", "#5a9a4a", "#8a5ab0")
@@ -44,6 +47,8 @@ KINDS = {
 #: Joint angle quantum of the int16 keyframes (rad): +-6.55 rad fit.
 Q_STEP = 2e-4
 _KIND_CODE = {k: i for i, (_, kinds) in enumerate(KINDS.items()) for k in kinds}
+#: Height of a table top above the floor where the cell has no floor box (m): a common work table.
+TABLE_HEIGHT_M = 0.75
 
 
 def _pack(a: np.ndarray, dtype: str) -> dict[str, Any]:
@@ -186,6 +191,105 @@ def _holding(traj: Any, gripper: str, pen_index: dict[str, int]) -> list[list[fl
             held = None
             out.append([float(ev.t), end, -2, 0, -1])
     return [[round(a, 4), round(b, 4), int(p), int(c), int(d)] for a, b, p, c, d in out]
+
+
+def _pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = R, t
+    return m
+
+
+def _is_slab(b: Any) -> bool:
+    """A horizontal plate (a table top): thin, its z axis up."""
+    sx, sy, sz = 2 * np.asarray(b.half, float)
+    return bool(b.pose[2, 2] > 0.999 and sz <= 0.12 and sz < 0.25 * min(sx, sy))
+
+
+def floor_level(boxes: list[Any]) -> float:
+    """The floor's height (m): the top of a box named floor, else :data:`TABLE_HEIGHT_M` below the
+    highest table top, else the lowest box bottom (0 without boxes)."""
+    floors = [b for b in boxes if b.kind == "obstacle" and "floor" in b.name.lower()]
+    if floors:
+        return max(float(b.pose[2, 3] + b.half[2]) for b in floors)
+    tables = [b for b in boxes if b.kind == "obstacle" and _is_slab(b)]
+    if tables:
+        return max(float(b.pose[2, 3] + b.half[2]) for b in tables) - TABLE_HEIGHT_M
+    bottoms = [float(b.pose[2, 3] - abs(b.pose[:3, :3] @ b.half)[2]) for b in boxes
+               if b.kind != "mobile_base"]
+    return min(bottoms, default=0.0)
+
+
+def cell_solids(boxes: list[Any]) -> list[dict[str, Any]]:
+    """Solids the viewer shows that the collision model does not hold, from its boxes.
+
+    - A table (a horizontal plate standing above the floor, :func:`floor_level`) gets four legs,
+      60 mm square, 80 mm in from its corners, from its underside to the floor.
+    - A mobile base's body becomes a chassis on four wheels, all inside its collision box: the
+      wheels (radius 45 % of the body's half height, at most 90 mm; width at most 70 mm) stand on
+      the box's bottom at its corners, rolling along its longer horizontal side; the chassis fills
+      the box above the wheels' axles, narrower by the wheels' width, so half of each wheel shows.
+
+    Returns
+    -------
+    list of dict
+        ``{"name", "kind" ("leg", "chassis", "wheel"), "shape" ("box" or "cylinder", axis along
+        the local z), "pose" (16 floats, row-major; in the arm's base frame for those with
+        ``"arm"``), "size" [sx, sy, sz] m (boxes) or "radius", "length" m (cylinders),
+        "color"}``.
+    """
+    out: list[dict[str, Any]] = []
+    floor = floor_level(boxes)
+    for b in boxes:
+        if b.kind == "obstacle" and _is_slab(b):
+            bottom = float(b.pose[2, 3] - b.half[2])
+            height = bottom - floor
+            if height < 0.05:
+                continue
+            side = 0.06
+            inset = min(0.08, 0.25 * float(min(b.half[:2])))
+            k = 0
+            for sx in (-1, 1):
+                for sy in (-1, 1):
+                    k += 1
+                    local = np.array([sx * (b.half[0] - inset - side / 2),
+                                      sy * (b.half[1] - inset - side / 2), 0.0])
+                    c = b.pose[:3, 3] + b.pose[:3, :3] @ local
+                    c[2] = floor + height / 2
+                    out.append({"name": f"{b.name} leg {k}", "kind": "leg", "shape": "box",
+                                "pose": _rows(_pose(b.pose[:3, :3], c)),
+                                "size": [side, side, round(height, 5)], "color": "#8d7b62"})
+        elif b.kind == "mobile_base":
+            hx, hy, hz = (float(v) for v in b.half)
+            r = min(0.09, 0.45 * hz, 0.2 * min(hx, hy))
+            w = min(0.07, 0.3 * min(hx, hy))
+            along_x = hx >= hy  # wheels roll along the longer side; the axle across it
+            R_box, c_box = b.pose[:3, :3], b.pose[:3, 3]
+            # a cylinder's axis is its local z: turn z onto the axle (the box's y or x axis)
+            if along_x:  # local z onto -y: a turn about x
+                axle = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], float)
+            else:  # local z onto x: a turn about y
+                axle = np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]], float)
+            names = ("front left", "front right", "rear left", "rear right")
+            k = 0
+            for s_long in (1, -1):
+                for s_side in (1, -1):
+                    if along_x:
+                        local = [s_long * (hx - r - 0.02), s_side * (hy - w / 2), -hz + r]
+                    else:
+                        local = [s_side * (hx - w / 2), s_long * (hy - r - 0.02), -hz + r]
+                    pose = _pose(R_box @ axle, c_box + R_box @ np.asarray(local))
+                    out.append({"name": f"{b.name} wheel {names[k]}", "kind": "wheel",
+                                "shape": "cylinder", "pose": _rows(pose),
+                                "radius": round(r, 5), "length": round(w, 5), "color": "#202226",
+                                "arm": b.arm})
+                    k += 1
+            # the chassis: inside the box, above the axles, clear of the wheels at its sides
+            cx, cy = (hx, hy - w) if along_x else (hx - w, hy)
+            out.append({"name": f"{b.name} chassis", "kind": "chassis", "shape": "box",
+                        "pose": _rows(_pose(R_box, c_box + R_box @ np.array([0.0, 0.0, r / 2]))),
+                        "size": [round(2 * cx, 5), round(2 * cy, 5), round(2 * hz - r, 5)],
+                        "color": "#3b3f45", "arm": b.arm})
+    return out
 
 
 def _scene_points(
@@ -431,7 +535,7 @@ def viewer_data(
         del a["_reach"]
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     floor_z = min(
-        [float(lo[2])]
+        [float(lo[2]), floor_level(cmodel.boxes)]
         + [float(b.pose[2, 3] - b.half[2]) for b in cmodel.boxes if b.kind == "obstacle"]
     )
     return {
@@ -443,6 +547,7 @@ def viewer_data(
         "pens": pens,
         "arms": arms_out,
         "boxes": boxes,
+        "solids": cell_solids(cmodel.boxes),
         "canvas": {
             "pose": _rows(canvas),
             "x0": float(x0),

@@ -15,8 +15,8 @@ an iterated local search with local double-bridge kicks until the time budget is
 points on two disjoint tour ranges in parallel, deterministically), and finally removes every
 crossing by 2-opt. Early kicks may lengthen the tour by a little against the local point spacing
 (threshold accepting, falling to zero; the threshold's schedule depends on the size of the set, on
-whether it is grid-like and on the kicks per point the budget allows), which lets the search leave
-the basin of its first local optimum; the shortest tour seen is kept.
+whether it is grid-like or clustered and on the kicks per point the budget allows), which lets the
+search leave the basin of its first local optimum; the shortest tour seen is kept.
 """
 
 from __future__ import annotations

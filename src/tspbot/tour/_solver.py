@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from tspbot.errors import ParameterError
-from tspbot.tour import _construct, _crossings
+from tspbot.tour import _construct, _crossings, _merge
 from tspbot.tour import _local_search as ls
 
 __all__ = ["TourResult", "path_length", "solve_native", "tour_length_float", "warm_up"]
@@ -34,56 +34,43 @@ _TRIES = 1  # random kicks sampled per kick; the least lengthening one is applie
 _OR3_MIN = 5_000  # points from which the or-3opt move is used
 _THREADS = 2  # disjoint tour ranges kicked in parallel (fixed, for determinism)
 _PARALLEL_MIN = 5_000  # points from which the ranges run in parallel
-# edges exchanged per sequential move during the kicks, by threshold schedule (see below). Depth 6
-# against 3 (breadths 3, 2, 1), 10 s, medians of seeds 1-3 (same-run pairs): mona-lisa100K +0.176 %
-# against +0.235 % (depth 5 +0.168 %, 8 +0.190 %), d18512 +0.207 % against +0.246 % (5: +0.219 %, 8:
-# +0.206 %), ml10k +0.182 % against +0.204 %, ml1k at 2 s +0.022 % against +0.236 %, although the
-# deeper search makes 25-45 % fewer kicks. Plateau sets keep depth 3: pla85900 at 6 kpn, depth 5
-# gave +0.885 % against +0.706 % with their threshold of 4.0 (better only with a lower one, and at
-# 30 s depth 6 with 2.0 gave +0.464 % against +0.514 %, within those sets' noise).
-_LK_DEPTH = {"small": 6, "large": 6, "plateau": 3}
-# breadths of the third, fourth and every later exchange (the second has _SECOND_LEVEL). (5, 3, 2)
-# against (3, 2, 1), same-run pairs (seeds 1-3 unless said): mona-lisa100K at 10 s +0.159 / 0.156 /
-# 0.155 % against +0.164 / 0.172 / 0.163 %, at 30 s +0.097 / 0.102 % against +0.110 / 0.108 %
-# (seeds 1-2); d18512 at 30 s +0.144 / 0.127 / 0.127 % against +0.170 / 0.135 / 0.151 % ((2, 2, 1):
-# +0.145 / 0.132 / 0.125 %); ml10k at 10 s +0.207 / 0.183 / 0.121 % against +0.192 / 0.255 / 0.208 %.
-# A kick costs about 1.5 times as much, so the search makes fewer of them in the same time.
+# The measurements behind the constants below are in docs/tour-tuning.md.
+# edges exchanged per sequential move during the kicks, by threshold schedule: deeper moves win on
+# stipple sets although they make fewer kicks; grid-like (plateau) sets did better at depth 3
+_LK_DEPTH = {"small": 6, "large": 6, "plateau": 3, "clustered": 6}
+# breadths of the third, fourth and every later exchange (the second has _SECOND_LEVEL): wider
+# searches cost ~1.5x per kick and still gave shorter tours at the same time
 _BREADTH3 = 5
 _BREADTH4 = 3
 _BREADTH5 = 2
 # threshold accepting: a kick is kept when it lengthens the tour by less than tau times the mean
 # length of the four edges it removed (the local spacing), tau falling linearly to 0 at _ACCEPT_END
-# of the kick phase (the end is pure descent). tau starts at a schedule's floor and grows to its top
-# with the kicks per node the budget allows, between `from` and `full`; the schedule depends on the
-# instance. Gaps below are TSPLIB gaps at a fixed number of kicks per node (kpn), means of seeds,
-# against a floor of 0 (the rule before: no threshold below 8 kpn):
-# - small, below 20k points, floor 0.5, top 1.0 from 8 to 25 kpn: at 10 kpn (seeds 1-3) d18512
-#   +0.412 % against +0.461 %, ml10k +0.441 % against +0.576 %; at 4 kpn d18512 +0.564 % against
-#   +0.625 %; ml10k at 3 kpn +0.792 % against +0.840 %. A floor of 1.0 was as good on average but
-#   left one seed of d18512 at +0.84 % (4 kpn): too much noise for a short search. The top, 1.0:
-#   at 30 s d18512 +0.164 %, ml10k +0.158 % (medians of seeds 1-3) against +0.186 % and +0.191 %
-#   with the older mean-edge rule.
-# - large stipple sets, from 20k points, floor 0.15, top 0.2 from 8 to 16 kpn: mona-lisa100K at
-#   4 kpn (seeds 3-6) +0.233 % against +0.259 % (tau 0.05 / 0.08 / 0.12 / 0.2 / 0.35: +0.241 /
-#   0.240 / 0.234 / 0.239 / 0.259 %), at 10 kpn (seeds 1-2) +0.169 % against +0.192 % (constant
-#   0.15: +0.168 %), at 1.5 kpn +0.350 % against +0.354 %. The top, 0.2: at 25 kpn constant 0.15
-#   gave +0.1185 % against +0.1189 % (0.12: +0.124 %), at 60 s +0.120 / +0.114 % against +0.113 /
-#   +0.112 % (seeds 1 / 2, same-run pairs), so from 16 kpn the schedule is the one before.
-# - plateau, grid-like sets whose nearest distances tie (pla*), constant 4.0: pla85900 at 6 kpn
-#   (seeds 1-2) +0.706 % against +1.032 %, held-out pla33810 at 20 kpn +0.400 % against +0.484 %
-#   (but at 10 s, medians of seeds 1-3, +0.506 % against +0.408 %: plateau sets are the noisiest
-#   here); at 30 s the top of 4.0 gave +0.462 % against +0.689 %
-#   with the mean-edge rule (seed 0), pla33810 +0.312 % against +0.487 %: such sets have wide
-#   plateaus of equally long tours for the search to cross.
-# The schedules were tuned with depth 3; at depth 6, a small-set top of 1.5 against 1.0 gave ml10k
-# +0.127 / 0.122 / 0.131 / 0.146 % against +0.122 / 0.156 / 0.150 / 0.148 % and d18512 +0.140 /
-# 0.153 % against +0.140 / 0.143 % (30 s, seeds 1-4 and 1-2): not clearly better, so 1.0 stays.
+# of the kick phase (the end is pure descent). tau grows from a schedule's floor to its top with the
+# kicks per node the budget allows: a short search cannot afford to wander, a long one can. Grid-like
+# sets get a high constant tau: their wide plateaus of equally long tours must be crossed.
 _ACCEPT = 1.0  # scales every schedule's floor and top (0: pure descent)
 _SCHEDULES = {  # kind: (floor, top, kicks per node from which tau grows from floor to top, full)
     "small": (0.5, 1.0, 8.0, 25.0),
     "large": (0.15, 0.2, 8.0, 16.0),
     "plateau": (4.0, 4.0, 8.0, 25.0),
+    # clustered sets from _LARGE_MIN points: four times the large-set tau (below, "small" is alike)
+    "clustered": (0.6, 0.8, 8.0, 16.0),
 }
+# long-edge share (the candidates' clustered-set test) from which a set gets the clustered schedule:
+# Gaussian blobs of 0.005-0.05 spread measure 0.18-0.004, stipples, d18512 and mona-lisa100K at most
+# 0.001 (pla85900 0.02: grid-like sets are told apart first, as plateaus)
+_CLUSTERED_SCHEDULE = 0.002
+# independent kick runs merged by partition crossover (tour merging), by schedule; 1: one run.
+# Off: at 3 kicks per node two half runs merged were 0.00-0.16 % longer than one run on mid-spread
+# blobs and stipples (the merge gains 0.03-0.05 %, the halved runs lose more; docs/tour-tuning.md)
+_MERGE_RUNS = {"small": 1, "large": 1, "plateau": 1, "clustered": 1}
+# On tightly clustered sets (those given alpha lists), runs differ by how they route between the
+# clusters and the merge takes the better routing part by part: at 20k points two merged half runs
+# were 0.12-0.17 % shorter than one run at 3 kicks per node, but changed it by -0.25 to +0.49 % at
+# 10, so this stays off too (2: merge them from _MERGE_ALPHA_MIN points; docs/tour-tuning.md)
+_MERGE_RUNS_ALPHA = 1
+_MERGE_ALPHA_MIN = 20_000
+_MERGE_MIN = 5_000  # points from which the runs are merged (below, one run)
 _LARGE_MIN = 20_000  # points from which a set that is not a plateau gets the "large" schedule
 # candidate lists: "delaunay" (Delaunay + 5 nearest, the engine before issue 27), "alpha"
 # (alpha-nearness after a short subgradient ascent, _construct.alpha_candidate_lists) or "auto":
@@ -100,6 +87,7 @@ _MAXREV_FACTOR = 30.0  # during kicks, reversals longer than this times sqrt(N) 
 _RENUMBER = True  # solve on Hilbert-curve renumbered points (cache locality; off: A/B benchmarks)
 _compile_seconds: float | None = None
 _parallel_ready = False  # the two-thread kick kernel is loaded
+_merge_ready = False  # the partition crossover is loaded
 
 
 @dataclass
@@ -126,9 +114,14 @@ class TourResult:
         ``accept_top`` / ``accept_max`` (the threshold schedule chosen for the instance, its top
         and the largest tau used: a kick that lengthens the tour by less than tau times the mean
         of the edges it removed is kept),
+        ``accept_schedule`` is ``"small"``, ``"large"``, ``"plateau"`` (grid-like sets) or
+        ``"clustered"`` (from ``_LARGE_MIN`` points, a ``long_edge_share`` of at least
+        ``_CLUSTERED_SCHEDULE``);
         ``kicks_restored`` (whether the shortest tour of the kick phase had to be put back),
         ``candidate_kind`` (``"delaunay"`` or ``"alpha"``) and ``long_edge_share`` (the clustered-set
         test, see ``_construct.auto_candidate_lists``),
+        ``merge_runs``, ``merge_run_lengths``, ``merge_gain``, ``merge_parts``, ``merge_s`` (only
+        when kick runs are merged, as ``_MERGE_RUNS`` / ``_MERGE_RUNS_ALPHA`` ask: off by default),
         ``greedy_length``, ``local_search_length``, ``crossings_fixed``, ``compile_s``, ``backend``...
     """
 
@@ -238,7 +231,7 @@ def warm_up(parallel: bool = True) -> float:
     ``_PARALLEL_MIN`` points use (its compile is a fifth of the engine's); it is loaded on the
     first call that needs it, still outside the time budget.
     """
-    global _compile_seconds, _parallel_ready, _PARALLEL_MIN
+    global _compile_seconds, _parallel_ready, _merge_ready, _PARALLEL_MIN
     t = time.perf_counter()
     pts = np.random.default_rng(0).random((40, 2))
     if _compile_seconds is None:
@@ -246,6 +239,14 @@ def warm_up(parallel: bool = True) -> float:
         # the alpha-nearness kernels, which only clustered sets reach
         _construct.alpha_candidate_lists(pts, 8, ascent=2)
         _compile_seconds = time.perf_counter() - t
+        t = time.perf_counter()
+    if max(*_MERGE_RUNS.values(), _MERGE_RUNS_ALPHA) > 1 and not _merge_ready:
+        # the crossover of merged runs (off by default), loaded outside the budget too
+        t = time.perf_counter()
+        order = hilbert_order(pts)
+        _merge.partition_crossover(pts[:, 0].copy(), pts[:, 1].copy(), order, order[::-1])
+        _merge_ready = True
+        _compile_seconds += time.perf_counter() - t
         t = time.perf_counter()
     if parallel and not _parallel_ready:
         saved, _PARALLEL_MIN = _PARALLEL_MIN, 0
@@ -314,6 +315,38 @@ def hilbert_order(points: np.ndarray, bits: int = 16) -> np.ndarray:
     return np.argsort(d, kind="stable").astype(np.int64)
 
 
+@dataclass
+class _Work:
+    """The arrays the kernels share while one tour is improved (``tour``/``pos`` change in place)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    neigh: np.ndarray
+    k2: int  # breadth of the second exchange
+    tour: np.ndarray
+    pos: np.ndarray
+    q: np.ndarray
+    inq: np.ndarray
+    journal: np.ndarray
+    state: np.ndarray
+
+    def search(self, maxrev: int, nodes: np.ndarray | None = None) -> float:
+        """Local search from ``nodes`` (default: every node, in tour order); return the gain."""
+        for v in self.tour if nodes is None else nodes:
+            ls._push(self.q, self.inq, self.state, v)
+        return ls.local_search(
+            self.x, self.y, self.neigh, self.k2, maxrev, self.tour, self.pos, self.q, self.inq,
+            self.journal, self.state,
+        )  # fmt: skip
+
+    def clone(self) -> _Work:
+        """A copy with its own tour, queue, journal and state (coordinates and lists shared)."""
+        return _Work(
+            self.x, self.y, self.neigh, self.k2, self.tour.copy(), self.pos.copy(), self.q.copy(),
+            self.inq.copy(), self.journal.copy(), self.state.copy(),
+        )  # fmt: skip
+
+
 def _solve(
     points,
     *,
@@ -362,6 +395,50 @@ def _solve(
         res.seconds = time.perf_counter() - t0
         return res
     deadline = None if time_limit is None else t0 + time_limit
+    neigh = _candidate_lists(points, k, stats)
+    stats["candidates_s"] = time.perf_counter() - t0
+    work = _start_tour(points, x, y, neigh, stats)
+    t3 = time.perf_counter()
+    kind = _instance_kind(x, y, neigh, n, stats.get("long_edge_share"))
+    work.state[ls._DEPTH] = _LK_DEPTH[kind] if lk_depth is None else lk_depth
+    maxrev = (
+        max(5000, int(_MAXREV_FACTOR * math.sqrt(n)))
+        if maxrev_override is None
+        else maxrev_override
+    )
+    runs = _merge_runs(kind, n, stats.get("candidate_kind"))
+    counters = _kick_runs(
+        work,
+        runs=runs,
+        kind=kind,
+        rng=_seed_state(seed),
+        maxrev=maxrev,
+        start=t3,
+        deadline=deadline,
+        max_kicks=max_kicks,
+        progress=progress,
+        t0=t0,
+        stats=stats,
+    )
+    if maxrev < n and (counters[0] > 0):
+        # kicks skipped long reversals: one unrestricted pass over every node
+        work.search(n)
+    t4 = time.perf_counter()
+    stats["ils_s"] = t4 - t3
+    stats["kicks"] = int(counters[0])
+    stats["kicks_accepted"] = int(counters[1])
+    stats["kicks_improved"] = int(counters[2])
+    stats["kicks_undone"] = int(counters[3])
+    stats["ils_length"] = tour_length_float(x, y, work.tour)
+    stats["node_evaluations"] = int(work.state[ls._EVALS])
+    stats["reversed_elements"] = int(work.state[ls._REVERSED])
+    stats["lk_depth"] = int(work.state[ls._DEPTH])
+    stats["max_reversal_in_kicks"] = int(maxrev)
+    return _finish(points, x, y, work.tour, closed, neigh, t0, stats)
+
+
+def _candidate_lists(points: np.ndarray, k: int, stats: dict[str, Any]) -> np.ndarray:
+    """Candidate lists of the kind ``_CANDIDATES`` asks for; records which in ``stats``."""
     if _CANDIDATES == "auto":
         neigh, info = _construct.auto_candidate_lists(
             points, k, ascent=_ASCENT, clustered=_CLUSTERED, keep_nearest=_ALPHA_KEEP
@@ -374,67 +451,168 @@ def _solve(
         )
         stats["candidate_kind"] = "alpha"
     else:
-        neigh = _construct.candidate_lists(points, k)
+        # the same lists as _construct.candidate_lists, with the clustered-set test for the schedule
+        neigh, info = _construct.auto_candidate_lists(points, k, clustered=math.inf)
         stats["candidate_kind"] = "delaunay"
+        stats["long_edge_share"] = info.get("long_edge_share")
+    return neigh
+
+
+def _start_tour(points, x, y, neigh, stats: dict[str, Any]) -> _Work:
+    """Greedy-edge tour improved by a first local search (no kicks), with the kernels' arrays."""
+    n = points.shape[0]
     t1 = time.perf_counter()
-    stats["candidates_s"] = t1 - t0
     order = _construct.greedy_tour(points, neigh)
     t2 = time.perf_counter()
     stats["construction_s"] = t2 - t1
     stats["greedy_length"] = tour_length_float(x, y, order)
-
     tour = order.astype(np.int64).copy()
     pos = np.empty(n, np.int64)
     pos[tour] = np.arange(n)
-    q = np.empty(n, np.int64)
-    inq = np.zeros(n, np.uint8)
-    journal = np.empty((_JOURNAL_CAP, 2), np.int64)
     state = np.zeros(ls.STATE_SIZE, np.int64)
     state[ls._DEPTH] = _LS_DEPTH
     state[ls._K3] = _BREADTH3
     state[ls._K4] = _BREADTH4
     state[ls._K5] = _BREADTH5
-    # or-3opt helps large instances but trapped the kicks on ml1k (+0.3 % vs +0.007 % measured)
+    # or-3opt helps large instances but trapped the kicks on small ones (docs/tour-tuning.md)
     state[ls._NO_OR3] = 1 if n < _OR3_MIN else 0
-    for v in tour:  # queue every node, in tour order
-        ls._push(q, inq, state, v)
-    k2 = min(_SECOND_LEVEL, neigh.shape[1])
+    work = _Work(
+        x, y, neigh, min(_SECOND_LEVEL, neigh.shape[1]), tour, pos,
+        np.empty(n, np.int64), np.zeros(n, np.uint8), np.empty((_JOURNAL_CAP, 2), np.int64), state,
+    )  # fmt: skip
     # short reversals first (cheap on an array), then one unrestricted pass
-    ls.local_search(x, y, neigh, k2, min(n, 1000), tour, pos, q, inq, journal, state)
+    work.search(min(n, 1000))
     if n > 1000:
-        for v in tour:
-            ls._push(q, inq, state, v)
-        ls.local_search(x, y, neigh, k2, n, tour, pos, q, inq, journal, state)
-    t3 = time.perf_counter()
-    stats["local_search_s"] = t3 - t2
+        work.search(n)
+    stats["local_search_s"] = time.perf_counter() - t2
     stats["local_search_length"] = tour_length_float(x, y, tour)
+    return work
 
-    rng = _seed_state(seed)
+
+def _instance_kind(x, y, neigh, n: int, long_edge_share: float | None) -> str:
+    """The threshold schedule (and LK depth) of the instance: plateau, clustered, small or large.
+
+    ``long_edge_share``: the clustered-set test of the candidate lists (None: not measured)."""
     if _construct.tie_share(x, y, neigh) >= _PLATEAU_TIES:
-        kind = "plateau"
-    else:
-        kind = "small" if n < _LARGE_MIN else "large"
-    state[ls._DEPTH] = _LK_DEPTH[kind] if lk_depth is None else lk_depth
+        return "plateau"
+    if n < _LARGE_MIN:
+        return "small"
+    if long_edge_share is not None and long_edge_share >= _CLUSTERED_SCHEDULE:
+        return "clustered"
+    return "large"
+
+
+def _merge_runs(kind: str, n: int, candidate_kind: str | None) -> int:
+    """How many independent kick runs to merge (1: a single run, no merge)."""
+    if n < _MERGE_MIN:
+        return 1
+    runs = _MERGE_RUNS.get(kind, 1)
+    if candidate_kind == "alpha" and n >= _MERGE_ALPHA_MIN:
+        runs = max(runs, _MERGE_RUNS_ALPHA)
+    return runs
+
+
+def _kick_runs(
+    work: _Work,
+    *,
+    runs: int,
+    rng: np.ndarray,
+    start: float,
+    deadline: float | None,
+    max_kicks: int | None,
+    stats: dict[str, Any],
+    **phase: Any,
+) -> np.ndarray:
+    """``runs`` independent kick phases from the tour in ``work``, the budget split evenly, merged
+    by partition crossover into ``work`` (one run: just the phase). Returns the summed counters.
+
+    Independent runs end in different local optima; where one run found the shorter path through a
+    part of the plane, the crossover takes it, so the merged tour is never longer than the best run
+    and usually shorter than one run given the whole budget (docs/tour-tuning.md).
+    """
+    if runs <= 1:
+        return _kick_phase(
+            work, rng=rng, start=start, deadline=deadline, max_kicks=max_kicks, stats=stats, **phase
+        )
+    n = work.tour.shape[0]
+    seeds = np.random.default_rng(int(rng[0] % np.uint64(2**63))).integers(1, 2**63 - 1, runs)
+    works = [work] + [work.clone() for _ in range(runs - 1)]
+    counters = np.zeros(4, np.int64)
+    lengths = []
+    # the two crossovers and the repair took 0.3-0.9 s at 20k points (load 6-9): the last run
+    # leaves about that time
+    merge_s = 3e-5 * n
+    for i, w in enumerate(works):
+        run_rng = rng if i == 0 else np.array([seeds[i]], np.uint64)
+        t = time.perf_counter()
+        dl = None
+        if deadline is not None:
+            end = deadline - merge_s if i == runs - 1 else deadline
+            dl = t + max(0.0, end - t) / (runs - i)
+        mk = None if max_kicks is None else int(max_kicks) // runs + (i < int(max_kicks) % runs)
+        counters += _kick_phase(
+            w, rng=run_rng, start=t, deadline=dl, max_kicks=mk, stats=stats, counted=counters,
+            **phase,
+        )  # fmt: skip
+        lengths.append(tour_length_float(w.x, w.y, w.tour))
+    tm = time.perf_counter()
+    best = int(np.argmin(lengths))
+    child, length, parts_total = works[best].tour, lengths[best], 0
+    for i, w in enumerate(works):
+        if i == best:
+            continue
+        # the crossover's greedy choice depends on which tour is the base: try both, keep the shorter
+        for a, b in ((child, w.tour), (w.tour, child)):
+            c, _gain, parts = _merge.partition_crossover(work.x, work.y, a, b)
+            lc = tour_length_float(work.x, work.y, c)
+            if lc < length - 1e-12 * length:
+                child, length, parts_total = c, lc, parts_total + parts
+    gain_total = lengths[best] - length
+    work.tour[:] = child  # may be works[0].tour itself
+    work.pos[work.tour] = np.arange(n)
+    work.search(phase["maxrev"])
+    stats["merge_runs"] = runs
+    stats["merge_run_lengths"] = lengths
+    stats["merge_gain"] = gain_total
+    stats["merge_parts"] = parts_total
+    stats["merge_s"] = time.perf_counter() - tm
+    stats["kick_s"] = time.perf_counter() - start
+    return counters
+
+
+def _kick_phase(
+    work: _Work,
+    *,
+    kind: str,
+    rng: np.ndarray,
+    maxrev: int,
+    start: float,
+    deadline: float | None,
+    max_kicks: int | None,
+    progress,
+    t0: float,
+    stats: dict[str, Any],
+    counted: np.ndarray | None = None,
+) -> np.ndarray:
+    """Iterated local search on ``work`` until ``max_kicks`` kicks are made or ``deadline``; the
+    shortest tour of the phase is left in ``work``. Returns [kicks, accepted, improved, undone];
+    ``counted``: the counters of earlier phases, added in progress reports."""
+    n = work.tour.shape[0]
+    state = work.state
     rev0 = int(state[ls._REVERSED])
     c3 = time.process_time()
-    counters = np.zeros(4, np.int64)
     window = int(min(1000, n - 2))
-    maxrev = (
-        max(5000, int(_MAXREV_FACTOR * math.sqrt(n)))
-        if maxrev_override is None
-        else maxrev_override
-    )
-    chunk = 64
     batch = _Batch(
-        x, y, neigh, k2, maxrev, tour, pos, rng, window, q, inq, journal, state, counters
-    )
-    keeper = _Best(tour, stats["local_search_length"])
+        work.x, work.y, work.neigh, work.k2, maxrev, work.tour, work.pos, rng, window, work.q,
+        work.inq, work.journal, state, np.zeros(4, np.int64),
+    )  # fmt: skip
+    keeper = _Best(work.tour, tour_length_float(work.x, work.y, work.tour))
     floor, top, lo, hi = _SCHEDULES[kind]
     floor *= _ACCEPT
     top *= _ACCEPT
     stats["accept_schedule"] = kind
     stats["accept_top"] = top
-    stats["accept_max"] = 0.0  # largest tau used (relative to the kick's removed edges)
+    stats.setdefault("accept_max", 0.0)  # largest tau used (relative to the kick's removed edges)
 
     def threshold(frac: float, kicks_per_node: float) -> float:
         # early kicks may lengthen the tour a little, which lets the search leave the basin of the
@@ -456,48 +634,35 @@ def _solve(
             thr = threshold(1.0 - left / max(total, 1), total / n)
             # smaller batches while accepting, so the shortest tour is caught more often
             left -= kick_batch(thr, min(left, 8192 if thr == 0.0 else 2048))
-            _report(progress, batch.totals(), x, y, tour, t0)
+            _report(progress, batch.totals(), work.x, work.y, work.tour, t0, counted)
     elif deadline is not None:
         # reserve a little for untangling; batches sized to ~50 ms so the deadline is kept
         reserve = 0.05 + 2e-6 * n  # measured: the final pass and untangling take ~0.1 s at 100k
-        span = max(deadline - reserve - t3, 1e-9)
+        span = max(deadline - reserve - start, 1e-9)
+        chunk = 64
         while True:
             if time.perf_counter() + reserve >= deadline:
                 break
             tc = time.perf_counter()
             # kicks per node the whole budget allows, at the rate measured so far
             done_kicks = int(batch.totals()[0])
-            expect = done_kicks + (done_kicks / max(tc - t3, 1e-9)) * (t3 + span - tc)
-            done = kick_batch(threshold((tc - t3) / span, expect / n if done_kicks else 0.0), chunk)
+            expect = done_kicks + (done_kicks / max(tc - start, 1e-9)) * (start + span - tc)
+            frac = (tc - start) / span
+            done = kick_batch(threshold(frac, expect / n if done_kicks else 0.0), chunk)
             dt = time.perf_counter() - tc
             per = max(dt / max(done, 1), 1e-7)
             budget = min(0.05, max(deadline - reserve - time.perf_counter(), 0.0))
             chunk = int(max(1, min(1 << 20, budget / per)))
-            _report(progress, batch.totals(), x, y, tour, t0)
-    counters = batch.totals()
-    stats["kicks_restored"] = keeper.restore(pos)
-    stats["kick_s"] = time.perf_counter() - t3
-    stats["kick_cpu_s"] = time.process_time() - c3
+            _report(progress, batch.totals(), work.x, work.y, work.tour, t0, counted)
+    counters = batch.totals().copy()
+    # added up over the runs of _kick_runs
+    stats["kicks_restored"] = keeper.restore(work.pos) or stats.get("kicks_restored", False)
+    stats["kick_s"] = time.perf_counter() - start
+    stats["kick_cpu_s"] = stats.get("kick_cpu_s", 0.0) + time.process_time() - c3
     batch.merge_stats()
-    stats["kick_reversed"] = int(state[ls._REVERSED]) - rev0
+    stats["kick_reversed"] = stats.get("kick_reversed", 0) + int(state[ls._REVERSED]) - rev0
     stats["parallel_ranges"] = batch.threads
-    if maxrev < n and (counters[0] > 0):
-        # kicks skipped long reversals: one unrestricted pass over every node
-        for v in tour:
-            ls._push(q, inq, state, v)
-        ls.local_search(x, y, neigh, k2, n, tour, pos, q, inq, journal, state)
-    t4 = time.perf_counter()
-    stats["ils_s"] = t4 - t3
-    stats["kicks"] = int(counters[0])
-    stats["kicks_accepted"] = int(counters[1])
-    stats["kicks_improved"] = int(counters[2])
-    stats["kicks_undone"] = int(counters[3])
-    stats["ils_length"] = tour_length_float(x, y, tour)
-    stats["node_evaluations"] = int(state[ls._EVALS])
-    stats["reversed_elements"] = int(state[ls._REVERSED])
-    stats["lk_depth"] = int(state[ls._DEPTH])
-    stats["max_reversal_in_kicks"] = int(maxrev)
-    return _finish(points, x, y, tour, closed, neigh, t0, stats)
+    return counters
 
 
 class _Best:
@@ -616,11 +781,11 @@ class _Batch:
             self.state[ls._REVERSED] += self.states[:, ls._REVERSED].sum()
 
 
-def _report(progress, counters, x, y, tour, t0) -> None:
+def _report(progress, counters, x, y, tour, t0, counted=None) -> None:
     if progress is not None:
         progress(
             {
-                "kicks": int(counters[0]),
+                "kicks": int(counters[0]) + (0 if counted is None else int(counted[0])),
                 "length": tour_length_float(x, y, tour),
                 "elapsed_s": time.perf_counter() - t0,
             }

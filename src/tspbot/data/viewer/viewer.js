@@ -1,6 +1,11 @@
 // TSP-Bot 3D cell viewer: plays a motion plan in its cell with three.js (inlined by tspbot.sim.animate).
 // Expects THREE, OrbitControls and D (the data of tspbot.sim.viewer.viewer_data) in scope.
 // World frame: metres, z up. Joint keyframes on a uniform grid, interpolated linearly.
+// Made to play smoothly in a software WebGL (headless browsers, machines without a GPU), where every
+// pixel, triangle and draw call costs CPU time: a frame redraws only the screen rectangles that
+// changed, the ink picture filters its own mipmaps over the changed tiles, fixed solids are merged
+// into one mesh per material, the page text changes only when its content does, and the resolution
+// drops while playing where frames still come slowly (benchmarks/bench_viewer.py measures it).
 "use strict";
 
 const KIND_COLOURS = ["#2e7d32", "#90a4ae", "#f9a825", "#d7ccc8", "#6a1b9a"];
@@ -26,6 +31,9 @@ const $ = (id) => document.getElementById(id);
 
 // ---------------------------------------------------------------------------------------------- scene
 const view = $("view");
+// the view's CSS size, read on resize only: reading it in a frame after the status text changed
+// would make the browser lay the page out again there and then
+const viewSize = { w: view.clientWidth, h: view.clientHeight };
 // a software WebGL (SwiftShader, llvmpipe: headless browsers, machines without a GPU) pays for every
 // pixel on the CPU: it draws without multisampling
 const softwareGL = (() => {
@@ -39,7 +47,9 @@ const softwareGL = (() => {
     return false;
   }
 })();
-const renderer = new THREE.WebGLRenderer({ canvas: view, antialias: !softwareGL });
+// preserveDrawingBuffer: a frame redraws only the screen rectangles where something changed (see
+// "drawing only what changed"); the rest of the picture stays from the frame before
+const renderer = new THREE.WebGLRenderer({ canvas: view, antialias: !softwareGL, preserveDrawingBuffer: true });
 const fullRatio = Math.min(window.devicePixelRatio || 1, 2);
 renderer.setPixelRatio(fullRatio);
 // while playing, the resolution drops where frames come slower than ~30 fps (software WebGL, a weak GPU)
@@ -48,7 +58,8 @@ const dyn = { ratio: fullRatio, ema: 16, lastMs: null };
 function setRatio(r) {
   if (Math.abs(r - renderer.getPixelRatio()) < 1e-3) return;
   renderer.setPixelRatio(r);
-  renderer.setSize(view.clientWidth, view.clientHeight, false);
+  renderer.setSize(viewSize.w, viewSize.h, false);
+  damage.full = true;  // a new drawing buffer: nothing of the last frame is kept
 }
 const scene = new THREE.Scene();
 scene.background = new THREE.Color(BG);
@@ -58,6 +69,7 @@ scene.add(new THREE.HemisphereLight(0xffffff, 0x8a8a80, 2.0));
 const sun = new THREE.DirectionalLight(0xffffff, 1.6);
 sun.position.set(2, -3, 5);
 scene.add(sun);
+scene.add(sun.target);
 
 const lo = new THREE.Vector3(...D.scene.lo), hi = new THREE.Vector3(...D.scene.hi);
 const centre = lo.clone().add(hi).multiplyScalar(0.5);
@@ -109,19 +121,41 @@ function boxMesh(b) {
 const C = D.canvas, canvasM = mat(C.pose);
 // the ink: drawn as it is laid down into a picture of the paper (pen colours and widths to scale),
 // which the paper shows as its texture: one textured rectangle however many strokes
+// The picture's mipmap levels are 2D canvases of their own: new ink is filtered down level by level
+// over its own rectangle only, where the GPU's generateMipmap redoes the whole chain (100-200 ms a
+// time for a 1260 x 980 picture in SwiftShader, which stalled playing a few times a second).
 const ink = (() => {
   const maxPx = 2048, ppm = Math.min(4, maxPx / Math.max(C.w, C.h));
-  const cv = document.createElement("canvas");
-  cv.width = Math.max(2, Math.round(C.w * ppm));
-  cv.height = Math.max(2, Math.round(C.h * ppm));
-  const g = cv.getContext("2d");
+  const W = Math.max(2, Math.round(C.w * ppm)), H = Math.max(2, Math.round(C.h * ppm));
+  const levels = [];
+  for (let w = W, h = H; ; w = Math.max(1, w >> 1), h = Math.max(1, h >> 1)) {  // GL's level sizes
+    const cv = document.createElement("canvas");
+    cv.width = w;
+    cv.height = h;
+    const g = cv.getContext("2d", { willReadFrequently: true });
+    g.fillStyle = "#ffffff";
+    g.fillRect(0, 0, w, h);
+    g.imageSmoothingEnabled = true;
+    g.imageSmoothingQuality = "low";  // bilinear: a 2:1 draw averages each 2 x 2 block
+    levels.push({ cv, g });
+    if (Math.max(w, h) <= 16) break;  // texture storage of these levels only is complete
+  }
+  const cv = levels[0].cv, g = levels[0].g;
   g.lineCap = "round";
   g.lineJoin = "round";
-  const texture = new THREE.CanvasTexture(cv);
+  const texture = new THREE.Texture(cv);
+  texture.mipmaps = levels.map((l) => l.cv);
+  texture.generateMipmaps = false;
+  texture.minFilter = THREE.LinearMipmapLinearFilter;
   texture.colorSpace = THREE.SRGBColorSpace;
-  texture.anisotropy = 4;
+  texture.anisotropy = softwareGL ? 1 : 4;  // anisotropic taps cost per pixel on the CPU
   texture.flipY = false;  // row 0 of the picture is the canvas's y0 edge, as the plane's v = 0
-  return { cv, g, ppm, texture, arms: [], t: -1, dirty: true, lastUpload: -1e9, box: null };
+  texture.needsUpdate = true;
+  // what changed since the last upload, as 32 x 32 px tiles: two arms inking far apart upload (and
+  // redraw on screen) two small patches, not the rectangle spanning both
+  const tile = 32, tx = Math.ceil(W / tile), ty = Math.ceil(H / tile);
+  return { cv, g, levels, ppm, texture, arms: [], t: -1, dirty: true, lastUpload: -1e9,
+    tile, tx, ty, tiles: new Uint8Array(tx * ty).fill(1) };
 })();
 
 function onCanvas(xmm, ymm, lift) {
@@ -145,13 +179,70 @@ function onCanvas(xmm, ymm, lift) {
   scene.add(new THREE.Line(new THREE.BufferGeometry().setFromPoints(plane.map(([x, y]) => onCanvas(x, y, 0.0003))),
     new THREE.LineDashedMaterial({ color: 0x8899aa, dashSize: 0.02, gapSize: 0.015 })).computeLineDistances());
 }
-for (const b of D.boxes) if (b.kind !== "mobile_base") scene.add(boxMesh(b));
+const statics = [];  // fixed solids, merged below into one mesh per material
+for (const b of D.boxes) {
+  if (b.kind === "dock_pen") scene.add(boxMesh(b));  // shown or not as the arms take them
+  else if (b.kind !== "mobile_base") statics.push(boxMesh(b));
+}
+// shown, not checked (tspbot.sim.viewer.cell_solids): table legs; a mobile base's chassis and wheels
+const SOLIDS = D.solids || [];
+function solidMesh(s) {
+  let geo;
+  if (s.shape === "cylinder") {
+    geo = new THREE.CylinderGeometry(s.radius, s.radius, s.length, 20);
+    geo.rotateX(Math.PI / 2);  // the cylinder's axis along its local z
+  } else geo = new THREE.BoxGeometry(...s.size);
+  const mesh = new THREE.Mesh(geo, material(s.color));
+  mesh.matrixAutoUpdate = false;
+  mesh.matrix.copy(mat(s.pose));
+  mesh.name = s.name;
+  return mesh;
+}
+for (const s of SOLIDS) if (!s.arm) statics.push(solidMesh(s));
+// one draw per material for the fixed solids: a draw call costs SwiftShader about as much as
+// hundreds of triangles; each part's name stays in the merged mesh's userData.parts
+function mergeMeshes(meshes) {
+  const parts = meshes.map((m) => {  // m.matrix is the part's pose (set, not composed)
+    const g = m.geometry.clone();
+    g.applyMatrix4(m.matrix);
+    if (!g.index) g.setIndex([...Array(g.attributes.position.count).keys()]);
+    return g;
+  });
+  const nv = parts.reduce((n, g) => n + g.attributes.position.count, 0);
+  const ni = parts.reduce((n, g) => n + g.index.count, 0);
+  const pos = new Float32Array(3 * nv), nor = new Float32Array(3 * nv), idx = new Uint32Array(ni);
+  let v = 0, i = 0;
+  for (const g of parts) {
+    pos.set(g.attributes.position.array, 3 * v);
+    nor.set(g.attributes.normal.array, 3 * v);
+    for (const k of g.index.array) idx[i++] = k + v;
+    v += g.attributes.position.count;
+  }
+  const geo = new THREE.BufferGeometry();
+  geo.setAttribute("position", new THREE.BufferAttribute(pos, 3));
+  geo.setAttribute("normal", new THREE.BufferAttribute(nor, 3));
+  geo.setIndex(new THREE.BufferAttribute(idx, 1));
+  const mesh = new THREE.Mesh(geo, meshes[0].material);
+  mesh.name = meshes.length === 1 ? meshes[0].name : `fixed solids ${meshes[0].material.color.getHexString()}`;
+  mesh.userData.parts = meshes.map((m) => m.name);
+  return mesh;
+}
+{
+  const byMat = new Map();
+  for (const m of statics) {
+    if (!byMat.has(m.material)) byMat.set(m.material, []);
+    byMat.get(m.material).push(m);
+  }
+  for (const list of byMat.values()) scene.add(mergeMeshes(list));
+}
 
 // ------------------------------------------------------------------------------------------------ arms
 function capsuleMesh(c, colour) {
   const a = new THREE.Vector3(...c.p0), b = new THREE.Vector3(...c.p1);
   const len = a.distanceTo(b);
-  const geo = len > 1e-6 ? new THREE.CapsuleGeometry(c.r, len, 4, 14) : new THREE.SphereGeometry(c.r, 14, 10);
+  // fewer facets in a software WebGL, where every triangle costs CPU time (40 % of the arms' frame)
+  const geo = len > 1e-6 ? new THREE.CapsuleGeometry(c.r, len, softwareGL ? 3 : 4, softwareGL ? 10 : 14)
+    : new THREE.SphereGeometry(c.r, softwareGL ? 10 : 14, softwareGL ? 7 : 10);
   const mesh = new THREE.Mesh(geo, material(colour));
   mesh.position.copy(a).add(b).multiplyScalar(0.5);
   if (len > 1e-6) mesh.quaternion.setFromUnitVectors(new THREE.Vector3(0, 1, 0), b.clone().sub(a).normalize());
@@ -201,7 +292,12 @@ const arms = D.arms.map((A) => {
   const penCap = A.capsules.find((c) => c.state === "pen");
   if (penCap) tcp.position.set(0, 0, Math.max(penCap.p0[2], penCap.p1[2]) + penCap.r + 0.02);
   tcp.add(tipMark);
-  for (const b of D.boxes) if (b.kind === "mobile_base" && b.arm === A.name) root.add(boxMesh(b));
+  // the mobile base: its chassis on wheels where the data give them, else its collision box
+  const riding = SOLIDS.filter((s) => s.arm === A.name);
+  for (const s of riding) root.add(solidMesh(s));
+  if (!riding.some((s) => s.kind === "chassis")) {
+    for (const b of D.boxes) if (b.kind === "mobile_base" && b.arm === A.name) root.add(boxMesh(b));
+  }
   const q = decode(A.q), dof = A.joints.length;
   const st = A.stages;
   const arm = {
@@ -236,7 +332,7 @@ function inkUpTo(t, now) {
     g.fillRect(0, 0, ink.cv.width, ink.cv.height);
     for (const a of ink.arms) a.done = 0;
     ink.dirty = true;
-    ink.box = [0, 0, ink.cv.width, ink.cv.height];
+    ink.tiles.fill(1);
   } else if (ink.t < 0) {
     g.fillStyle = "#ffffff";
     g.fillRect(0, 0, ink.cv.width, ink.cv.height);
@@ -245,7 +341,7 @@ function inkUpTo(t, now) {
   for (const a of ink.arms) {
     const end = upperBound(a.t, t);
     if (end <= a.done) continue;
-    let pen = -1, bx0 = Infinity, by0 = Infinity, bx1 = -Infinity, by1 = -Infinity;
+    let pen = -1, m = 2;
     g.beginPath();
     for (let i = Math.max(a.done, 1); i < end; i++) {
       if (a.flags[i] & 128) continue;  // a new run starts at i
@@ -255,22 +351,17 @@ function inkUpTo(t, now) {
         pen = c;
         g.strokeStyle = penColour(c);
         g.lineWidth = Math.max(1, (D.pens[c] ? D.pens[c].width_mm : 0.3) * ink.ppm);
+        m = g.lineWidth / 2 + 2;  // the line's half width and its anti-aliased edge
         g.beginPath();
       }
       const xa = a.px[2 * i - 2], ya = a.px[2 * i - 1], xb = a.px[2 * i], yb = a.px[2 * i + 1];
       g.moveTo(xa, ya);
       g.lineTo(xb, yb);
-      bx0 = Math.min(bx0, xa, xb); by0 = Math.min(by0, ya, yb);
-      bx1 = Math.max(bx1, xa, xb); by1 = Math.max(by1, ya, yb);
+      markTiles(Math.min(xa, xb) - m, Math.min(ya, yb) - m, Math.max(xa, xb) + m, Math.max(ya, yb) + m);
     }
     if (pen >= 0) g.stroke();
+    if (end > a.done) ink.dirty = true;
     a.done = end;
-    if (bx1 >= bx0) {
-      const m = 2 + 3 * ink.ppm, b = ink.box;
-      const nb = [bx0 - m, by0 - m, bx1 + m, by1 + m];
-      ink.box = b ? [Math.min(b[0], nb[0]), Math.min(b[1], nb[1]), Math.max(b[2], nb[2]), Math.max(b[3], nb[3])] : nb;
-      ink.dirty = true;
-    }
   }
   // while playing, the picture goes to the GPU a few times a second; at once when paused
   if (ink.dirty && (!state.playing || now - ink.lastUpload > 200)) {
@@ -279,22 +370,190 @@ function inkUpTo(t, now) {
     ink.lastUpload = now;
   }
 }
-// only the part of the picture that changed goes to the GPU (then its mipmaps are made again)
+function markTiles(x0, y0, x1, y1) {
+  const s = ink.tile;
+  const i0 = Math.max(0, Math.floor(x0 / s)), i1 = Math.min(ink.tx - 1, Math.floor(x1 / s));
+  const j0 = Math.max(0, Math.floor(y0 / s)), j1 = Math.min(ink.ty - 1, Math.floor(y1 / s));
+  for (let j = j0; j <= j1; j++) for (let i = i0; i <= i1; i++) ink.tiles[j * ink.tx + i] = 1;
+}
+// only the tiles of the picture that changed go to the GPU, at every level, and are redrawn on screen
 function uploadInk() {
-  const glTex = renderer.properties.get(ink.texture).__webglTexture, b = ink.box;
-  ink.box = null;
-  if (!glTex || !b) { ink.texture.needsUpdate = true; return; }  // the first upload: three's own
-  const W = ink.cv.width, H = ink.cv.height;
-  const x0 = Math.max(0, Math.floor(b[0])), y0 = Math.max(0, Math.floor(b[1]));
-  const x1 = Math.min(W, Math.ceil(b[2])), y1 = Math.min(H, Math.ceil(b[3]));
-  if (x1 <= x0 || y1 <= y0) return;
+  const glTex = renderer.properties.get(ink.texture).__webglTexture;
+  const W = ink.cv.width, H = ink.cv.height, s = ink.tile, { tx, ty, tiles } = ink;
   const gl = renderer.getContext();
-  renderer.state.bindTexture(gl.TEXTURE_2D, glTex);
-  gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
-  gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
-  gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
-  gl.texSubImage2D(gl.TEXTURE_2D, 0, x0, y0, gl.RGBA, gl.UNSIGNED_BYTE, ink.g.getImageData(x0, y0, x1 - x0, y1 - y0));
-  gl.generateMipmap(gl.TEXTURE_2D);
+  if (glTex) {
+    renderer.state.bindTexture(gl.TEXTURE_2D, glTex);
+    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
+    gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
+  }
+  for (let j = 0; j < ty; j++) {  // each run of changed tiles along a row of tiles: one rectangle
+    for (let i = 0; i < tx; i++) {
+      if (!tiles[j * tx + i]) continue;
+      let e = i;
+      while (e + 1 < tx && tiles[j * tx + e + 1]) e++;
+      tiles.fill(0, j * tx + i, j * tx + e + 1);
+      uploadRect(i * s, j * s, Math.min(W, (e + 1) * s), Math.min(H, (j + 1) * s), glTex, gl);
+      i = e;
+    }
+  }
+  if (!glTex) ink.texture.needsUpdate = true;  // not on the GPU yet: three uploads every level
+}
+function uploadRect(x0, y0, x1, y1, glTex, gl) {
+  const L = ink.levels;
+  damagePaper(x0, y0, x1, y1);
+  for (let k = 0; k < L.length; k++) {
+    if (k > 0) {  // level k from level k - 1 over the rectangle, grown to whole 2 x 2 blocks
+      const nx0 = x0 >> 1, ny0 = y0 >> 1;
+      const nx1 = Math.min(L[k].cv.width, (x1 + 1) >> 1), ny1 = Math.min(L[k].cv.height, (y1 + 1) >> 1);
+      if (nx1 <= nx0 || ny1 <= ny0) break;
+      L[k].g.drawImage(L[k - 1].cv, 2 * nx0, 2 * ny0, 2 * (nx1 - nx0), 2 * (ny1 - ny0),
+        nx0, ny0, nx1 - nx0, ny1 - ny0);
+      x0 = nx0; y0 = ny0; x1 = nx1; y1 = ny1;
+    }
+    if (glTex) {
+      gl.texSubImage2D(gl.TEXTURE_2D, k, x0, y0, gl.RGBA, gl.UNSIGNED_BYTE,
+        L[k].g.getImageData(x0, y0, x1 - x0, y1 - y0));
+    }
+  }
+}
+
+// ------------------------------------------------------------------------- drawing only what changed
+// A software WebGL (SwiftShader) pays for every pixel on the CPU: a 1280 x 800 frame of this scene
+// costs it 40-80 ms, too slow for 30 fps. Playing, most of the picture does not change, so a frame
+// redraws only the screen rectangles of what changed: each arm where it was and where it is, a dock
+// pen taken or put back, the paper where new ink went to the GPU. The rest stays from the frame before
+// (preserveDrawingBuffer). A camera move, a resize, a resolution change or shadows redraw everything.
+const damage = { full: true, rects: [] };
+const _box = new THREE.Box3(), _p = new THREE.Vector3();
+function screenRect(box) {  // [x0, y0, x1, y1] CSS px, y down, of a world box; null: redraw all
+  if (box.isEmpty()) return [0, 0, 0, 0];
+  const W = viewSize.w, H = viewSize.h;
+  let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
+  for (let i = 0; i < 8; i++) {
+    _p.set(i & 1 ? box.max.x : box.min.x, i & 2 ? box.max.y : box.min.y, i & 4 ? box.max.z : box.min.z);
+    _p.applyMatrix4(camera.matrixWorldInverse);
+    if (_p.z > -camera.near) return null;  // a corner behind the camera: no sound rectangle
+    _p.applyMatrix4(camera.projectionMatrix);
+    const sx = (_p.x + 1) / 2 * W, sy = (1 - _p.y) / 2 * H;
+    x0 = Math.min(x0, sx); x1 = Math.max(x1, sx); y0 = Math.min(y0, sy); y1 = Math.max(y1, sy);
+  }
+  return [Math.floor(x0) - 2, Math.floor(y0) - 2, Math.ceil(x1) + 2, Math.ceil(y1) + 2];
+}
+function damageRect(r) {
+  if (r === null) damage.full = true;
+  else if (!damage.full) damage.rects.push(r);
+}
+function damageObject(obj) {
+  obj.updateWorldMatrix(true, false);
+  camera.updateMatrixWorld();
+  damageRect(screenRect(_box.setFromObject(obj)));
+}
+function damagePaper(x0, y0, x1, y1) {  // a rectangle of the ink picture (level 0 px)
+  const k = 1 / ink.ppm;
+  _box.makeEmpty();
+  for (const [x, y] of [[x0, y0], [x1, y0], [x0, y1], [x1, y1]]) {
+    for (const z of [0, 0.001]) _box.expandByPoint(onCanvas(C.x0 + x * k, C.y0 + y * k, z));
+  }
+  camera.updateMatrixWorld();
+  damageRect(screenRect(_box));
+}
+const area = (r) => Math.max(0, r[2] - r[0]) * Math.max(0, r[3] - r[1]);
+function mergedRects() {  // the damaged rectangles inside the view, overlapping ones merged
+  const W = viewSize.w, H = viewSize.h, out = [];
+  for (const r of damage.rects) {
+    const c = [Math.max(0, r[0]), Math.max(0, r[1]), Math.min(W, r[2]), Math.min(H, r[3])];
+    if (area(c) > 0) out.push(c);
+  }
+  // each rectangle is a pass over what the camera sees of it: merge the pair that grows the least
+  // while that is little, or while there are more than 6
+  for (;;) {
+    let bi = -1, bj = -1, best = Infinity, bu = null;
+    for (let i = 0; i < out.length; i++) {
+      for (let j = i + 1; j < out.length; j++) {
+        const a = out[i], b = out[j];
+        const u = [Math.min(a[0], b[0]), Math.min(a[1], b[1]), Math.max(a[2], b[2]), Math.max(a[3], b[3])];
+        const grow = area(u) - area(a) - area(b);
+        if (grow < best) { best = grow; bi = i; bj = j; bu = u; }
+      }
+    }
+    if (bi < 0 || !(best <= 0.3 * (area(out[bi]) + area(out[bj])) + 400 || out.length > 6)) break;
+    out[bi] = bu;
+    out.splice(bj, 1);
+  }
+  return out;
+}
+function draw() {
+  const W = viewSize.w, H = viewSize.h;
+  const rects = damage.full || shadows.on ? null : mergedRects();
+  let px = W * H;
+  if (rects && rects.reduce((s, r) => s + area(r), 0) < 0.7 * W * H) {
+    px = 0;
+    renderer.setScissorTest(true);
+    // the whole view in device pixels as three sets its viewport (rounded, where the canvas's
+    // size is floored): the mapping of a whole-view frame
+    const k = renderer.getPixelRatio(), BW = Math.round(W * k), BH = Math.round(H * k);
+    const aspect = camera.aspect;  // setViewOffset sets it to fullWidth / fullHeight: keep the view's
+    for (const r of rects) {
+      // the camera's view of this rectangle only: its frustum culls what lies outside it (the
+      // other arm); the rectangle in whole device pixels, so that viewport, scissor and
+      // view offset put every pixel where a whole-view frame has it, at any pixel ratio
+      const x0 = Math.max(0, Math.floor(r[0] * BW / W)), x1 = Math.min(BW, Math.ceil(r[2] * BW / W));
+      const y0 = Math.max(0, Math.floor(r[1] * BH / H)), y1 = Math.min(BH, Math.ceil(r[3] * BH / H));
+      if (x1 <= x0 || y1 <= y0) continue;
+      camera.setViewOffset(BW, BH, x0, y0, x1 - x0, y1 - y0);
+      camera.aspect = aspect;
+      camera.updateProjectionMatrix();
+      // three takes CSS px and multiplies them by the pixel ratio; GL's y runs up
+      renderer.setViewport(x0 / k, (BH - y1) / k, (x1 - x0) / k, (y1 - y0) / k);
+      renderer.setScissor(x0 / k, (BH - y1) / k, (x1 - x0) / k, (y1 - y0) / k);
+      renderer.render(scene, camera);
+      px += area(r);
+    }
+    camera.aspect = aspect;
+    camera.clearViewOffset();
+    renderer.setViewport(0, 0, W, H);
+    renderer.setScissorTest(false);
+  } else {
+    renderer.render(scene, camera);
+  }
+  stats.drawnShare = 0.9 * stats.drawnShare + 0.1 * px / Math.max(1, W * H);
+  stats.lastRects = px < W * H ? rects : null;
+  damage.full = false;
+  damage.rects.length = 0;
+}
+
+// ----------------------------------------------------------------------------------------- shadows
+// The sun casts the arms' shadows onto the table, the docks and the paper. A moving shadow falls
+// outside its arm's rectangle, so with shadows every frame is drawn whole: off by default in a
+// software WebGL (measured there: see benchmarks/bench_viewer.py), on with a GPU; key s toggles.
+const shadows = { on: false };
+function setShadows(on) {
+  shadows.on = on;
+  renderer.shadowMap.enabled = on;
+  renderer.shadowMap.type = THREE.PCFShadowMap;
+  sun.castShadow = on;
+  if (on) {
+    const c = lo.clone().add(hi).multiplyScalar(0.5), r = radius * 1.1;
+    sun.target.position.copy(c);
+    sun.position.copy(c).add(new THREE.Vector3(0.35, -0.5, 1).normalize().multiplyScalar(4 * r));
+    const cam = sun.shadow.camera;
+    cam.left = -r; cam.right = r; cam.top = r; cam.bottom = -r; cam.near = 0.1; cam.far = 8 * r;
+    cam.updateProjectionMatrix();
+    sun.shadow.mapSize.set(1024, 1024);
+    sun.shadow.bias = -0.0005;
+  }
+  scene.traverse((o) => {
+    if (!o.isMesh) return;
+    o.castShadow = on && o.name !== "paper";
+    o.receiveShadow = on;
+  });
+  for (const m of matCache.values()) m.needsUpdate = true;
+  for (const arm of arms) if (arm.penMesh) arm.penMesh.material.needsUpdate = true;
+  scene.getObjectByName("paper").material.needsUpdate = true;
+  if ($("shadows")) $("shadows").checked = on;
+  damage.full = true;
+  state.dirty = true;
 }
 
 // ------------------------------------------------------------------------------------------ the state
@@ -313,7 +572,7 @@ function holdingAt(arm, t) {  // [pen index (-2: none), fingers closed, dock the
   return [h[2], h[3], h[4]];
 }
 const _v = new THREE.Vector3();
-function pose(t) {
+function pose(t, now = performance.now()) {
   const f = Math.min(Math.max(t / dt, 0), nF - 1), i = Math.min(Math.floor(f), nF - 2), w = f - i;
   for (const arm of arms) {
     const { q, dof, qScale } = arm;
@@ -338,15 +597,27 @@ function pose(t) {
     if (arm.penMesh && pen !== -2) arm.penMesh.material.color.set(penColour(pen));
   }
   const taken = new Set(arms.map((a) => a.dock));
-  for (const d of dockPens) d.mesh.visible = d.pen >= 0 && !taken.has(d.dock);
-  inkUpTo(t, performance.now());
+  for (const d of dockPens) {
+    const v = d.pen >= 0 && !taken.has(d.dock);
+    if (v !== d.mesh.visible) { d.mesh.visible = v; damageObject(d.mesh); }
+  }
+  inkUpTo(t, now);
+  // the arms' screen boxes where they were and where they are now
+  scene.updateMatrixWorld();
+  camera.updateMatrixWorld();
+  for (const arm of arms) {
+    const r = screenRect(_box.setFromObject(arm.root));
+    if (arm.rect) damageRect(arm.rect);
+    damageRect(r);
+    arm.rect = r;
+  }
 }
 
 // -------------------------------------------------------------------------------------------- camera
 const controls = new OrbitControls(camera, view);
 controls.enableDamping = false;
 controls.screenSpacePanning = true;
-controls.addEventListener("change", () => { state.dirty = true; });
+controls.addEventListener("change", () => { state.dirty = true; damage.full = true; });
 const up = new THREE.Vector3(0, 0, 1);
 function canvasNormal() { return new THREE.Vector3().setFromMatrixColumn(canvasM, 2).normalize(); }
 function canvasCentre() { return onCanvas(C.x0 + C.w / 2, C.y0 + C.h / 2, 0); }
@@ -361,6 +632,7 @@ function frame(target, dir, r) {
   camera.updateProjectionMatrix();
   controls.update();
   state.dirty = true;
+  damage.full = true;
 }
 function overviewDir() {
   const n = canvasNormal(), h = n.clone().sub(up.clone().multiplyScalar(n.dot(up)));
@@ -406,6 +678,16 @@ presets.forEach((p, i) => {
   b.onclick = () => p.go();
   camBar.appendChild(b);
 });
+$("help").append(" · s shadows");
+{
+  const lab = document.createElement("label"), box = document.createElement("input");
+  box.type = "checkbox";
+  box.id = "shadows";
+  box.onchange = () => setShadows(box.checked);
+  lab.title = "the sun's shadows (key s); slow in a software WebGL";
+  lab.append(box, document.createTextNode(" shadows"));
+  camBar.after(lab);
+}
 // legend: arms, pens, stages
 {
   const lg = $("legend");
@@ -465,12 +747,22 @@ function drawStrips() {
     }
   }
 }
+// the page's text and timeline cursor change only where their content does: each change costs the
+// browser a style, layout and paint pass on the CPU besides the 3D view
+const cursorEl = $("cursor");
+let shownTime = "";
 function updateUI() {
-  timeEl.textContent = `${fmtTime(state.t)} / ${fmtTime(T)}`;
-  slider.value = String(state.t);
-  $("cursor").style.left = `${100 * state.t / Math.max(T, 1e-9)}%`;
-  for (const { status, arm } of strips) {
+  const tt = `${fmtTime(state.t)} / ${fmtTime(T)}`;
+  if (tt !== shownTime) { timeEl.textContent = tt; shownTime = tt; }
+  if (document.activeElement !== slider) slider.value = String(state.t);
+  const left = `${(100 * state.t / Math.max(T, 1e-9)).toFixed(2)}%`;
+  if (cursorEl.style.left !== left) cursorEl.style.left = left;
+  for (const strip of strips) {
+    const { status, arm } = strip;
     const s = stageAt(arm, state.t), pen = arm.holding;
+    const key = `${s.kind} ${pen}`;
+    if (key === strip.shown) continue;
+    strip.shown = key;
     const stage = s.kind >= 0 ? D.kinds[s.kind] : "done";
     const penTxt = pen >= 0 ? D.pens[pen].name : pen === -1 ? "a pen" : "none";
     status.innerHTML = "";
@@ -520,21 +812,25 @@ window.addEventListener("keydown", (e) => {
   else if (k === "Home") seek(0);
   else if (k === "End") seek(T);
   else if (k === "h" || k === "?") $("help").classList.toggle("show");
+  else if (k === "s") setShadows(!shadows.on);
   else if (/^[1-9]$/.test(k) && Number(k) <= presets.length) presets[Number(k) - 1].go();
 });
 
 function resize() {
   const w = view.clientWidth, h = view.clientHeight;
+  viewSize.w = w;
+  viewSize.h = h;
   renderer.setSize(w, h, false);
   camera.aspect = w / Math.max(h, 1);
   camera.updateProjectionMatrix();
   drawStrips();
   state.dirty = true;
+  damage.full = true;
 }
 window.addEventListener("resize", resize);
 
 // ------------------------------------------------------------------------------------------- the loop
-const stats = { frames: 0, renders: 0, startMs: performance.now(), readyMs: null };
+const stats = { frames: 0, renders: 0, startMs: performance.now(), readyMs: null, drawnShare: 1 };
 function adapt(ms) {
   if (!state.playing) {
     dyn.lastMs = null;
@@ -560,9 +856,9 @@ function tick(ms) {
     state.dirty = true;
   }
   if (state.dirty) {
-    pose(state.t);
+    pose(state.t, ms);
     updateUI();
-    renderer.render(scene, camera);
+    draw();
     state.dirty = false;
     stats.renders++;
   }
@@ -571,6 +867,7 @@ function tick(ms) {
 }
 
 resize();
+setShadows(!softwareGL);
 pose(0);
 presets[0].go();
 setPlaying(true);
@@ -579,18 +876,33 @@ stats.readyMs = performance.now() - stats.startMs;
 window.tspViewer = {
   state, stats, dyn, softwareGL, scene, renderer, camera3d: camera, presets: presets.map((p) => p.name),
   play: () => setPlaying(true), pause: () => setPlaying(false), seek: (t) => { seek(t); },
-  camera: (i) => presets[i].go(),
-  bench: (n) => {  // ms per frame of n frames across the plan: pose + status, render (finished)
-    const gl = renderer.getContext(), px = new Uint8Array(4);
-    let a = 0, b = 0;
+  camera: (i) => presets[i].go(), shadows: (on) => setShadows(on), redrawAll: () => { damage.full = true; },
+  // the names of the solids drawn (those merged into one mesh by their own names), with their mesh
+  solids: () => {
+    const out = [];
+    scene.traverse((o) => {
+      if (o.isMesh) for (const n of o.userData.parts || [o.name]) out.push({ name: n, mesh: o.name, visible: o.visible });
+    });
+    return out;
+  },
+  // ms per frame of n frames played from the current time at the current speed and 30 frames/s,
+  // as the loop draws them: pose, ink and status (JS), then drawing (finished by a pixel read)
+  bench: (n = 30, { full = false } = {}) => {
+    const gl = renderer.getContext(), px = new Uint8Array(4), was = state.playing;
+    state.playing = true;  // ink goes to the GPU as while playing (a few times a second)
+    let a = 0, b = 0, t = state.t, clock = performance.now();
     for (let i = 0; i < n; i++) {
+      t = (t + state.speed / 30) % Math.max(T, 1e-9);
+      clock += 1000 / 30;
       const t0 = performance.now();
-      pose(T * i / n); updateUI();
+      pose(t, clock); state.t = t; updateUI();
       const t1 = performance.now();
-      renderer.render(scene, camera);
+      if (full) damage.full = true;
+      draw();
       gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
       a += t1 - t0; b += performance.now() - t1;
     }
+    state.playing = was;
     state.dirty = true;
     return { pose_ms: a / n, render_ms: b / n };
   },

@@ -1,9 +1,12 @@
-"""Implementation of :mod:`tspbot.motion.job`: the timeline builder and the per-pen motion."""
+"""The per-pen motion of one arm (:class:`ArmPlanner`): strokes followed in joint space, approaches,
+lifts, travel and tool changes appended to its :class:`~tspbot.motion._timeline.Timeline`, with the
+inverse-kinematics helpers it uses (seeds clear of obstacles, joint wrapping). Used by
+:func:`tspbot.motion.plan_tasks`.
+"""
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -11,109 +14,12 @@ from tspbot.errors import IKError
 from tspbot.geometry import ordered_distance
 
 from . import toolchange as tc
+from ._timeline import Options, Timeline
 from .timing import TimedPath, ptp, time_path
-from .trajectory import Event, GripperEvent, Segment, SyncPoint
+from .trajectory import GripperEvent
 
-
-@dataclass(frozen=True)
-class Options:
-    speed_scale: float
-    accel_scale: float
-    grid_factor: int
-    lift_m: float
-    travel_m: float
-    hop_m: float
-    step_m: float
-    gripper_s: float
-    pause_s: float
-    base_speed_m_s: float
-    base_settle_s: float
-    dt: float
-    heights: dict[str, float]
-    path_tol_m: float = 5e-5
-
-
-class Timeline:
-    """Appends timed pieces to one arm's samples on the plan clock."""
-
-    def __init__(self, q0: np.ndarray, region: int = 0) -> None:
-        self.t = [np.zeros(1)]
-        self.q = [np.asarray(q0, float)[None, :].copy()]
-        self.qd = [np.zeros((1, len(q0)))]
-        self.n = 1
-        self.t_end = 0.0
-        self.q_end = np.asarray(q0, float).copy()
-        self.region = region
-        self.dock = -1  # the cell dock a tool change works at (recorded on its segments)
-        self.segments: list[Segment] = []
-        self.gripper: list[GripperEvent] = []
-        self.events: list[Event] = []
-        self.layer_s: dict[str, float] = {}
-        self.other_s = 0.0
-        self.syncs: list[SyncPoint] = []
-
-    def sync(self, other: str, wait_for: int, reason: str) -> int:
-        """Add an interlock at the current end (the arm is at rest here); returns its index (from 1)."""
-        index = len(self.syncs) + 1
-        self.syncs.append(SyncPoint(self.t_end, self.n - 1, index, other, int(wait_for), reason))
-        return index
-
-    def _account(self, layer: str | None, dur: float) -> None:
-        if layer is None:
-            self.other_s += dur
-        else:
-            self.layer_s[layer] = self.layer_s.get(layer, 0.0) + dur
-
-    def add(self, tp: TimedPath, kind: str, *, pen: int = 0, stroke: int = -1, layer: str | None = None) -> None:
-        """Append a timed piece that starts where the timeline ends."""
-        if np.max(np.abs(tp.q[0] - self.q_end)) > 1e-6:
-            raise IKError(f"internal: {kind} piece starts {np.max(np.abs(tp.q[0] - self.q_end)):.2e} rad "
-                          f"away from where the arm is")
-        if tp.duration <= 0.0:
-            return
-        i0 = self.n - 1
-        t0 = self.t_end
-        self.t.append(tp.t[1:] + t0)
-        self.q.append(tp.q[1:])
-        self.qd.append(tp.qd[1:])
-        self.n += len(tp.t) - 1
-        self.t_end = t0 + tp.duration
-        self.q_end = tp.q[-1].copy()
-        self.segments.append(Segment(kind, t0, self.t_end, pen, stroke, i0, self.n - 1, layer, self.region,
-                                     self.dock if kind == "toolchange" else -1))
-        self._account(layer, tp.duration)
-
-    def hold(self, duration: float, kind: str, *, layer: str | None = None, account: bool = True) -> None:
-        """Stay still for ``duration`` s (one more sample at the end).
-
-        ``account=False`` for waiting while another arm works: that time is already the other arm's.
-        """
-        if duration <= 0.0:
-            return
-        i0 = self.n - 1
-        t0 = self.t_end
-        self.t.append(np.array([t0 + duration]))
-        self.q.append(self.q_end[None, :].copy())
-        self.qd.append(np.zeros((1, len(self.q_end))))
-        self.n += 1
-        self.t_end = t0 + duration
-        self.segments.append(Segment(kind, t0, self.t_end, 0, -1, i0, self.n - 1, layer, self.region,
-                                     self.dock if kind == "toolchange" else -1))
-        if account:
-            self._account(layer, duration)
-
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        t = np.concatenate(self.t)
-        q = np.concatenate(self.q)
-        qd = np.concatenate(self.qd)
-        pen = np.zeros(len(t), np.int8)
-        base = np.zeros(len(t), np.int32)
-        for s in self.segments:
-            base[s.i0 : s.i1 + 1] = s.region
-        for s in self.segments:
-            if s.pen:
-                pen[s.i0 : s.i1 + 1] = 1
-        return t, q, qd, pen, base
+__all__ = ["ArmPlanner", "Clearance", "clear_seeds", "follow", "follow_any", "ik_near", "split_at_corners",
+           "translate_poses", "unwrap_to", "wrap_centre"]
 
 
 def translate_poses(poses: np.ndarray, offset: np.ndarray) -> np.ndarray:

@@ -1,4 +1,6 @@
-"""Implementation of :mod:`tspbot.motion.timing`: spline path, grid, limit verification, profiles."""
+"""The timed profiles behind :mod:`tspbot.motion.timing`: a joint path's spline, grid, TOPP solve and
+limit verification (:class:`SplinePathTiming`), the trapezoidal joint-space line of ``ptp``
+(:class:`LinearProfile`), and the input checks they share."""
 
 from __future__ import annotations
 

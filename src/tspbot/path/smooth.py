@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 
 from tspbot.errors import ParameterError
-from tspbot.path import _bezier, _geom
-from tspbot.path._smooth import smooth_polyline
+from tspbot.path import _bezier_kernels, _geom
+from tspbot.path._spline_fit import smooth_polyline
 from tspbot.path.simplify import check_points
 
 __all__ = ["EDGE_MIN_SIZE_R", "SmoothResult", "bezier_curvature", "dedupe", "max_curvature",
@@ -150,7 +150,7 @@ def max_curvature(beziers: np.ndarray, *, samples: int = 256) -> np.ndarray:
     if samples < 1:
         raise ParameterError("samples must be >= 1")
     b = np.ascontiguousarray(beziers, dtype=np.float64).reshape(-1, 4, 2)
-    return _bezier.chain_max_curvature(b, int(samples))
+    return _bezier_kernels.chain_max_curvature(b, int(samples))
 
 
 def dedupe(points: np.ndarray, *, closed: bool = False, tol: float = 1e-9) -> np.ndarray:
@@ -196,7 +196,7 @@ def deviation_figures(beziers: np.ndarray, polyline: np.ndarray, closed: bool, l
         ``vertices_beyond`` and ``vertices_beyond_share`` (distance of the polyline's vertices from the
         curve), ``max_mm`` (the larger maximum: a two-sided Hausdorff figure) and ``limit_mm``.
     """
-    from tspbot.path.sample import sample_chain
+    from tspbot.geometry import sample_chain
 
     poly_pts = np.ascontiguousarray(polyline, dtype=np.float64)
     out = {"limit_mm": float(limit)}

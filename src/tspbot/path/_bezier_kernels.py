@@ -1,7 +1,7 @@
-"""Compiled cubic Bézier kernels: curvature, handle search, arc-length sampling.
+"""Compiled cubic Bézier kernels: curvature and handle search.
 
 All coordinates are canvas millimetres; curvature is in 1/mm. A plain numpy reference of the curvature
-lives in :mod:`tspbot.path.bezier` (``bezier_curvature``) and is what the tests compare against.
+lives in :mod:`tspbot.path.smooth` (``bezier_curvature``) and is what the tests compare against.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["chain_max_curvature", "sample_chain_kernel", "search_handles", "seg_eval"]
+__all__ = ["chain_max_curvature", "search_handles", "seg_eval"]
 
 
 @njit(cache=True, nogil=True)
@@ -170,73 +170,4 @@ def chain_max_curvature(bz, nsamp):
         for j in range(nsamp + 1):
             k2 = max(k2, _curv2(ax, ay, bx, by, cx, cy, p2, p1, p0, j / nsamp))
         out[i] = np.sqrt(k2)
-    return out
-
-
-@njit(cache=True, nogil=True)
-def _point(bz, i, t):
-    s = 1.0 - t
-    b0 = s * s * s
-    b1 = 3.0 * s * s * t
-    b2 = 3.0 * s * t * t
-    b3 = t * t * t
-    x = b0 * bz[i, 0, 0] + b1 * bz[i, 1, 0] + b2 * bz[i, 2, 0] + b3 * bz[i, 3, 0]
-    y = b0 * bz[i, 0, 1] + b1 * bz[i, 1, 1] + b2 * bz[i, 2, 1] + b3 * bz[i, 3, 1]
-    return x, y
-
-
-@njit(cache=True, nogil=True)
-def sample_chain_kernel(bz, step):
-    """Arc-length samples of a Bézier chain, spacing <= step along each segment, both ends included."""
-    m = bz.shape[0]
-    # Per segment: a fine chord-length table whose resolution follows the control-polygon length.
-    counts = np.empty(m, dtype=np.int64)
-    fines = np.empty(m, dtype=np.int64)
-    lens = np.empty(m)
-    for i in range(m):
-        poly = 0.0
-        for k in range(3):
-            poly += np.hypot(bz[i, k + 1, 0] - bz[i, k, 0], bz[i, k + 1, 1] - bz[i, k, 1])
-        f = int(np.ceil(8.0 * poly / step)) + 8
-        f = min(f, 20000)
-        fines[i] = f
-        px, py = _point(bz, i, 0.0)
-        ln = 0.0
-        for j in range(1, f + 1):
-            x, y = _point(bz, i, j / f)
-            ln += np.hypot(x - px, y - py)
-            px, py = x, y
-        lens[i] = ln
-        # 1 % margin: the table underestimates arc length slightly, chords never exceed arcs.
-        counts[i] = max(1, int(np.ceil(ln * 1.01 / step)))
-    total = 1
-    for i in range(m):
-        total += counts[i]
-    out = np.empty((total, 2))
-    pos = 0
-    for i in range(m):
-        f = fines[i]
-        n = counts[i]
-        cum = np.empty(f + 1)
-        cum[0] = 0.0
-        px, py = _point(bz, i, 0.0)
-        for j in range(1, f + 1):
-            x, y = _point(bz, i, j / f)
-            cum[j] = cum[j - 1] + np.hypot(x - px, y - py)
-            px, py = x, y
-        ln = cum[f]
-        j = 0
-        for k in range(n):
-            target = ln * k / n
-            while j < f - 1 and cum[j + 1] < target:
-                j += 1
-            seg = cum[j + 1] - cum[j]
-            frac = (target - cum[j]) / seg if seg > 0.0 else 0.0
-            t = (j + frac) / f
-            x, y = _point(bz, i, t)
-            out[pos, 0] = x
-            out[pos, 1] = y
-            pos += 1
-    out[pos, 0] = bz[m - 1, 3, 0]
-    out[pos, 1] = bz[m - 1, 3, 1]
     return out
