@@ -129,12 +129,6 @@ def sample_pen_index(traj: ArmTrajectory, n: int) -> tuple[np.ndarray, list[str]
     return idx, names
 
 
-def sample_pens(traj: ArmTrajectory, t: np.ndarray) -> list[str | None]:
-    """Per sample of ``traj``, the pen (layer name) its segments work for; None where none does."""
-    idx, names = sample_pen_index(traj, len(t))
-    return [names[k] if k >= 0 else None for k in idx]
-
-
 def gripper_events(traj: ArmTrajectory) -> list[dict[str, Any]]:
     """Timed commands of a trajectory: its gripper events and its other events (pauses, base moves).
 
