@@ -81,8 +81,13 @@ def one_size(n: int, work: Path, image: Path, cell: str, plan: bool, seed: int) 
     art["bytes"] = _bytes(art_dir)
     row["art"] = art
     if plan:
-        p = _run(exe + ["plan", str(art_dir), "--cell", cell, "-o", str(plan_dir), "-q"],
-                 work / f"plan_{n}.log")
+        try:
+            p = _run(exe + ["plan", str(art_dir), "--cell", cell, "-o", str(plan_dir), "-q"],
+                     work / f"plan_{n}.log")
+        except RuntimeError as exc:  # a plan the gate refuses: say so, measure the other sizes
+            row["plan_error"] = str(exc).splitlines()[-1]
+            print(f"   plan refused: {row['plan_error']}", flush=True)
+            return row
         prep = json.loads((plan_dir / "report.json").read_text())
         tot = (prep.get("plan") or prep)["totals"]
         p.update({k: tot.get(k) for k in ("place_s", "motion_s", "validate_s", "simulate_s")})
