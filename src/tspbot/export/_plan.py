@@ -111,22 +111,26 @@ def segment_span(seg: Segment) -> tuple[int, int]:
     return int(seg.i0), int(seg.i1) + 1
 
 
-def sample_pen_index(traj: ArmTrajectory, n: int) -> tuple[np.ndarray, list[str]]:
-    """Per sample of ``traj`` (``n`` of them), the pen its segments work for, as an index into the
-    returned names (int32, -1 where none does): a mural's millions of samples as one small array.
-    Where segments overlap (their shared boundary sample), the later one's pen wins."""
+def pen_index(n: int, spans: Any) -> tuple[np.ndarray, list[str]]:
+    """Per sample (``n`` of them), an index into the returned pen names (int32, -1 where no span
+    covers it), from ``spans``: ``(i0, i1, pen)`` sample ranges ``[i0, i1)`` in order, a later one
+    winning where two overlap. Names are numbered as they first appear."""
     idx = np.full(n, -1, np.int32)
     names: list[str] = []
     lut: dict[str, int] = {}
-    for seg in traj.segments:
-        if seg.layer is None:
-            continue
-        i0, i1 = segment_span(seg)
-        k = lut.setdefault(seg.layer, len(names))
+    for i0, i1, pen in spans:
+        k = lut.setdefault(pen, len(names))
         if k == len(names):
-            names.append(seg.layer)
+            names.append(pen)
         idx[max(i0, 0) : min(i1, n)] = k
     return idx, names
+
+
+def sample_pen_index(traj: ArmTrajectory, n: int) -> tuple[np.ndarray, list[str]]:
+    """Per sample of ``traj`` (``n`` of them), the pen its segments work for, as an index into the
+    returned names (:func:`pen_index`): a mural's millions of samples as one small array."""
+    return pen_index(n, (segment_span(seg) + (seg.layer,) for seg in traj.segments
+                         if seg.layer is not None))
 
 
 def gripper_events(traj: ArmTrajectory) -> list[dict[str, Any]]:

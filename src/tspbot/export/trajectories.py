@@ -40,6 +40,7 @@ import numpy as np
 
 from tspbot import fsutil, names
 from tspbot.errors import InputError, ParameterError
+from tspbot.export._plan import pen_index
 from tspbot.export._traj import Track, check_stream, plan_arms, prepare, stream_dt, track
 
 __all__ = [
@@ -95,17 +96,9 @@ def arm_stream(traj: Any, dt: Any = None, *, check: bool = True) -> Track:
 def _pen_codes(tr: Track) -> tuple[np.ndarray, list[str]]:
     """Per sample of the (resampled) track, an index into the returned pen names ('' at 0, where no
     segment works for a pen); a later segment wins where two overlap."""
-    code = np.zeros(len(tr.t), dtype=np.int32)
-    pens = [""]
-    index = {"": 0}
-    for seg in tr.segments:
-        if seg.get("pen") is not None:
-            i0, i1 = max(int(seg["i0"]), 0), min(int(seg["i1"]), len(tr.t))
-            c = index.setdefault(str(seg["pen"]), len(pens))
-            if c == len(pens):
-                pens.append(str(seg["pen"]))
-            code[i0:max(i1, i0)] = c
-    return code, pens
+    idx, pens = pen_index(len(tr.t), ((int(seg["i0"]), int(seg["i1"]), str(seg["pen"]))
+                                      for seg in tr.segments if seg.get("pen") is not None))
+    return idx + 1, ["", *pens]
 
 
 def _pen_names(traj: Any, tr: Track) -> list[str]:

@@ -16,37 +16,40 @@ __all__ = ["densify", "densify_reference", "ordered_distance", "polyline_distanc
 
 @numba.njit(cache=True, nogil=True)
 def _densify_kernel(p: np.ndarray, step: float) -> np.ndarray:  # pragma: no cover - compiled
-    n = p.shape[0]
+    n, dim = p.shape
     counts = np.empty(max(n - 1, 0), np.int64)
     total = 1
     for i in range(n - 1):
-        d = np.sqrt((p[i + 1, 0] - p[i, 0]) ** 2 + (p[i + 1, 1] - p[i, 1]) ** 2)
-        c = max(1, int(np.ceil(d / step)))
+        acc = 0.0
+        for k in range(dim):
+            acc += (p[i + 1, k] - p[i, k]) ** 2
+        c = max(1, int(np.ceil(np.sqrt(acc) / step)))
         counts[i] = c
         total += c
-    out = np.empty((total, 2))
+    out = np.empty((total, dim))
     out[0] = p[0]
-    k = 1
+    j_out = 1
     for i in range(n - 1):
         c = counts[i]
         for j in range(1, c):
             f = j / c
-            out[k, 0] = p[i, 0] + f * (p[i + 1, 0] - p[i, 0])
-            out[k, 1] = p[i, 1] + f * (p[i + 1, 1] - p[i, 1])
-            k += 1
-        out[k] = p[i + 1]  # the vertex itself, not p[i] + 1.0 * (p[i + 1] - p[i]) (off by rounding)
-        k += 1
+            for k in range(dim):
+                out[j_out, k] = p[i, k] + f * (p[i + 1, k] - p[i, k])
+            j_out += 1
+        out[j_out] = p[i + 1]  # the vertex itself, not p[i] + 1.0 * (p[i + 1] - p[i]) (off by rounding)
+        j_out += 1
     return out
 
 
 def densify(polyline: np.ndarray, step: float) -> np.ndarray:
-    """The same 2-D polyline with points inserted on its segments so that consecutive points are at most
-    ``step`` apart, shape (K, 2).
+    """The same polyline (N, D), D = 2 by default for flat input, with points inserted on its segments
+    so that consecutive points are at most ``step`` apart, shape (K, D).
 
     Each segment of length ``d`` becomes ``max(1, ceil(d / step))`` equal pieces; every original vertex is
     kept exactly. A polyline of fewer than two points is returned as a copy.
     """
-    p = np.ascontiguousarray(polyline, dtype=np.float64).reshape(-1, 2)
+    p = np.ascontiguousarray(polyline, dtype=np.float64)
+    p = p.reshape(-1, p.shape[-1] if p.ndim == 2 else 2)
     if len(p) < 2:
         return p.copy()
     return _densify_kernel(p, float(step))
@@ -128,16 +131,8 @@ def _split_long(curve: np.ndarray) -> np.ndarray:
     moving = length[length > 0]
     if not len(moving):
         return curve
-    h = 2.0 * float(np.median(moving))
-    n = np.maximum(1, np.ceil(length / h)).astype(np.int64)
-    if n.max() == 1:
-        return curve
-    seg = np.repeat(np.arange(len(ab)), n)
-    f = (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
-    out = np.empty((len(seg) + 1, curve.shape[1]))
-    out[:-1] = curve[seg] + f[:, None] * ab[seg]  # f = 0 keeps each vertex exactly
-    out[-1] = curve[-1]
-    return out
+    step = 2.0 * float(np.median(moving))
+    return curve if length.max() <= step else densify(curve, step)
 
 
 def _segment_distance(points: np.ndarray, curve: np.ndarray, vertex: np.ndarray) -> np.ndarray:

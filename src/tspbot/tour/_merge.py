@@ -24,6 +24,8 @@ from tspbot.errors import ParameterError
 __all__ = ["partition_crossover"]
 
 
+# the union-find of _construct, kept here: numba's cache of a kernel is not invalidated when a
+# kernel it calls in another module changes, so compiled kernels here call only this module's own
 @njit(cache=True)
 def _find(parent, a):
     while parent[a] != a:
