@@ -44,6 +44,16 @@ def _line(T0: np.ndarray, T1: np.ndarray, step_m: float) -> np.ndarray:
     return out
 
 
+_MAX_VIAS = 6  # raised via points one pen-up move may get before other detours are tried
+_JOINT_STEP = 0.005  # rad between the samples at which a joint line's pen height is checked
+
+
+def _joint_line(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Samples of the straight joint-space line from ``q0`` to ``q1``, at most ``_JOINT_STEP`` apart."""
+    n = max(2, int(np.ceil(np.max(np.abs(q1 - q0)) / _JOINT_STEP)) + 1)
+    return q0 + np.linspace(0.0, 1.0, n)[:, None] * (q1 - q0)
+
+
 def follow(robot, poses: np.ndarray, q0: np.ndarray, *, free_yaw: bool, what: str) -> np.ndarray:
     """Joint path for ``poses`` starting from ``q0``; its first sample is exactly ``q0``."""
     try:
@@ -370,6 +380,8 @@ class ArmPlanner:
                 self.tl.add(mid, kind, layer=layer)
                 self.move_path(qb[::-1].copy(), kind, layer=layer)
                 return
+        if self.via_raised(q1, region, kind, layer=layer):
+            return
         # a branch change: through a hub high above the middle of the canvas, on either end's branch
         # Hubs high above the canvas centre, then (for a canvas larger than the reach, e.g. a mobile
         # base's region) above the middle of the move, lower where the arm cannot reach as high.
@@ -401,14 +413,58 @@ class ArmPlanner:
         raise IKError(f"arm {self.name}: no joint move between {np.round(a[:3, 3], 3).tolist()} and "
                       f"{np.round(b[:3, 3], 3).tolist()} m keeps the pen off the canvas")
 
-    def min_height(self, q: np.ndarray, region: int) -> float:
-        """Lowest pen-tip height (m) above the canvas along joint samples ``q`` (where over the canvas)."""
+    def via_raised(self, q1: np.ndarray, region: int, kind: str, *, layer: str | None) -> bool:
+        """Joint moves to ``q1`` through via points raised where the straight joint line dips.
+
+        Near the edge of the reach a joint-space line between two lifted poses can sag through the
+        canvas, and neither end can be lifted further. The lowest sample of the line is raised along
+        the canvas normal (IK followed up from that sample, so the via point stays on the same branch)
+        and the line is split there; this repeats until every leg keeps half the lift height. Each
+        leg is a rest-to-rest move, so the legs' samples are the lines that were checked.
+        """
+        need, target = 0.5 * self.o.lift_m, self.o.lift_m
+        n_up = self.normals[region]
+        way = [self.tl.q_end, np.asarray(q1, float)]
+        while True:
+            lines = [_joint_line(a, b) for a, b in itertools.pairwise(way)]
+            lows = [self.min_height(line, region) for line in lines]
+            leg = int(np.argmin(lows))
+            if lows[leg] >= need:
+                break
+            if len(way) - 2 == _MAX_VIAS:
+                return False
+            line = lines[leg]
+            z = self.heights(line, region)
+            k = int(np.argmin(z))
+            if k in (0, len(line) - 1):
+                return False  # an end itself is too low: nothing to raise between them
+            dip = self.fk(line[k])
+            try:
+                q_up = follow(self.robot, _line(dip, translate_poses(dip, (target - z[k]) * n_up), self.o.step_m),
+                              line[k], free_yaw=True, what="")
+            except IKError:
+                return False
+            way.insert(leg + 1, q_up[-1])
+        legs = [ptp(a, b, self.robot, self.o.speed_scale, accel_scale=self.o.accel_scale, dt=self.o.dt)
+                for a, b in itertools.pairwise(way)]
+        if not all(self.min_height(leg.q, region) >= need and self.ok(leg.q) for leg in legs):
+            return False
+        for leg in legs:
+            self.tl.add(leg, kind, layer=layer)
+        return True
+
+    def heights(self, q: np.ndarray, region: int) -> np.ndarray:
+        """Pen-tip heights (m) above the canvas plane at joint samples ``q``; +inf away from the sheet."""
         C = self.canvas[region]
         rel = self.fk(q)[:, :3, 3] - C[:3, 3]
         x, y, z = rel @ C[:3, 0], rel @ C[:3, 1], rel @ C[:3, 2]
         m = 0.01  # 10 mm around the sheet
         over = (x > -m) & (x < self.size_m[0] + m) & (y > -m) & (y < self.size_m[1] + m)
-        return float(np.min(z[over])) if over.any() else np.inf
+        return np.where(over, z, np.inf)
+
+    def min_height(self, q: np.ndarray, region: int) -> float:
+        """Lowest pen-tip height (m) above the canvas along joint samples ``q`` (where over the canvas)."""
+        return float(np.min(self.heights(q, region)))
 
     def draw_strokes(self, strokes: list[np.ndarray], pen: str, region: int, *, from_far: bool) -> None:
         """Draw ``strokes`` (pen-tip poses (N, 4, 4), base frame) in order; the arm ends lifted."""
