@@ -58,7 +58,7 @@ class Gantry:
             R = _rz(v[3]) @ _ry(v[4]) @ _rx(v[5])
             out[i, :3, :3] = R
             out[i, :3, 3] = v[:3] + R @ np.array([0, 0, self.tcp])
-        return out.reshape(q.shape[:-1] + (4, 4))
+        return out.reshape((*q.shape[:-1], 4, 4))
 
     def ik(self, pose, seed=None):
         T = np.asarray(pose, float)

@@ -47,8 +47,10 @@ def test_canvas_filling_drawing_plans_on_every_cell(cell, size, tmp_path):
     # a rounded corner's share) and stays on it
     curve = sample_chain(stroke.beziers, 0.05)
     lo, hi = curve.min(axis=0), curve.max(axis=0)
-    assert np.all(lo <= 1.5) and np.all(hi >= np.array(size) - 1.5)
-    assert np.all(lo >= -1e-9) and np.all(hi <= np.array(size) + 1e-9)
+    assert np.all(lo <= 1.5)
+    assert np.all(hi >= np.array(size) - 1.5)
+    assert np.all(lo >= -1e-9)
+    assert np.all(hi <= np.array(size) + 1e-9)
     report = json.loads(files["report"].read_text())["plan"]
     assert report["validation"]["ok"] is True
     assert report["simulation"]["deviation"]["coverage"] >= MIN_COVERAGE

@@ -39,15 +39,20 @@ def test_segments_tile_the_trajectory(dual):
     _, plan = dual
     for arm in plan.arms.values():
         segs = arm.segments
-        assert segs[0].t0 == 0.0 and segs[0].i0 == 0
-        assert segs[-1].t1 == pytest.approx(arm.duration) and segs[-1].i1 == len(arm.t) - 1
+        assert segs[0].t0 == 0.0
+        assert segs[0].i0 == 0
+        assert segs[-1].t1 == pytest.approx(arm.duration)
+        assert segs[-1].i1 == len(arm.t) - 1
         for a, b in itertools.pairwise(segs):
-            assert a.t1 == pytest.approx(b.t0) and a.i1 == b.i0
-            assert arm.t[a.i0] == pytest.approx(a.t0) and arm.t[a.i1] == pytest.approx(a.t1)
+            assert a.t1 == pytest.approx(b.t0)
+            assert a.i1 == b.i0
+            assert arm.t[a.i0] == pytest.approx(a.t0)
+            assert arm.t[a.i1] == pytest.approx(a.t1)
         pen_down = np.zeros(len(arm.t), bool)
         for s in segs:
             if s.kind == "draw":
-                assert s.pen == 1 and s.stroke >= 0
+                assert s.pen == 1
+                assert s.stroke >= 0
                 pen_down[s.i0 : s.i1 + 1] = True
             else:
                 assert s.pen == 0
@@ -64,7 +69,7 @@ def test_arms_take_turns(dual):
             if s.kind not in ("park", "wait") or np.any(moving[s.i0 : s.i1]):
                 busy.append((s.t0, s.t1, arm.arm))
     busy.sort()
-    for (a0, a1, x), (b0, b1, y) in itertools.pairwise(busy):
+    for (_a0, a1, x), (b0, _b1, y) in itertools.pairwise(busy):
         if x != y:
             assert b0 >= a1 - 1e-9, "two arms work on the shared canvas at the same time"
     # the hand-overs are interlocks: every wait ends at a sync point that waits for the other arm
@@ -73,7 +78,8 @@ def test_arms_take_turns(dual):
         at = {round(p.t, 9): p for p in arm.syncs}
         for w in waits:
             p = at[round(w.t1, 9)]
-            assert p.wait_for >= 1 and p.other != arm.arm
+            assert p.wait_for >= 1
+            assert p.other != arm.arm
         assert [p.index for p in arm.syncs] == list(range(1, len(arm.syncs) + 1))
 
 
@@ -90,10 +96,11 @@ def test_tool_changes_and_gripper(dual):
         ts = [e.t for e in arm.gripper]
         assert ts == sorted(ts)
         # the gripper closes before the pen touches the canvas and opens after its last stroke
-        for pen, cmds in by_pen.items():
+        for pen in by_pen:
             closed = next(e.t for e in arm.gripper if e.pen == pen and e.command == "closed")
             draws = [s for s in arm.segments if s.kind == "draw" and s.layer == pen]
-            assert draws and closed < draws[0].t0
+            assert draws
+            assert closed < draws[0].t0
             last_open = [e.t for e in arm.gripper if e.pen == pen and e.command == "open"][-1]
             assert last_open > draws[-1].t1
 
@@ -103,7 +110,8 @@ def test_plan_validates(dual):
     rep = validate(plan, {t.arm: t.robot for t in tasks})
     assert rep.ok
     for info in rep.arms.values():
-        assert info["max_velocity_ratio"] <= 1.05 and info["max_accel_ratio"] <= 1.05
+        assert info["max_velocity_ratio"] <= 1.05
+        assert info["max_accel_ratio"] <= 1.05
         assert info["max_deviation_mm"] <= 0.1
 
 
@@ -125,7 +133,8 @@ def test_keep_layer_order():
 def test_mobile_pauses_and_base_moves(mobile):
     task, plan = mobile
     arm = plan.arms["arm"]
-    assert plan.stats["pauses"] == 2 and plan.stats["tool_changes"] == 0
+    assert plan.stats["pauses"] == 2
+    assert plan.stats["tool_changes"] == 0
     assert [e.message for e in arm.events if e.kind == "pause"] == ["change pen to black", "change pen to red"]
     moves = [e for e in arm.events if e.kind == "base_move"]
     assert len(moves) == plan.stats["base_moves"] >= 1
@@ -154,7 +163,9 @@ def test_resample_and_table(dual):
     assert table.shape == (len(r.t), arm.dof + 2)
     assert set(np.unique(table[:, -1])) <= {0.0, 1.0}
     # pen-down time is preserved to within one step, and the samples keep the limits
-    down = lambda a: sum(s.duration for s in a.segments if s.pen)
+    def down(a):
+        return sum(s.duration for s in a.segments if s.pen)
+
     assert down(r) == pytest.approx(down(arm), abs=0.1)
     q_true = np.interp(r.t, arm.t, arm.q[:, 0])
     assert np.abs(r.q[:, 0] - q_true).max() < 1e-3
@@ -167,7 +178,7 @@ def test_resample_and_table(dual):
 @given(st.lists(st.tuples(st.floats(1, 100), st.sampled_from(["a", "b", "ab"])), min_size=1, max_size=7))
 def test_assign_pens_properties(spec):
     pens = [f"p{i}" for i in range(len(spec))]
-    costs = {p: {arm: c for arm in who} for p, (c, who) in zip(pens, spec)}
+    costs = {p: {arm: c for arm in who} for p, (c, who) in zip(pens, spec, strict=True)}
     order = assign_pens(costs, pens, ["a", "b"])
     assert sorted(p for _, p in order) == sorted(pens)
     for arm, p in order:
@@ -198,7 +209,9 @@ def test_real_dual_ur5e_cell():
     from tspbot.motion import plan_motion
 
     a = np.linspace(0, 4 * np.pi, 150)
-    spiral = lambda cx, cy, r: np.column_stack([cx + r * a / a[-1] * np.cos(a), cy + r * a / a[-1] * np.sin(a)])
+    def spiral(cx, cy, r):
+        return np.column_stack([cx + r * a / a[-1] * np.cos(a), cy + r * a / a[-1] * np.sin(a)])
+
     d = Drawing(200, 150, [Layer(Pen("cyan", "#00ffff"), [Stroke(spiral(50, 50, 25))]),
                            Layer(Pen("magenta", "#ff00ff"), [Stroke(spiral(140, 90, 30))])])
     cell = cell_mod.load_cell("dual-ur5e")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from tspbot.geometry import ordered_distance, polyline_distance
@@ -30,10 +32,10 @@ def test_polyline_distance_exact_next_to_a_dense_cluster():
     # A long segment passing a tight cluster of vertices: the point's k nearest vertices all belong to
     # the cluster, yet the nearest part of the curve is the long segment (the validator's false alarm).
     cluster = np.c_[np.linspace(0.4, 0.6, 30), np.full(30, 0.05)]
-    curve = np.vstack([[[0.0, 0.0], [1.0, 0.0]], cluster[::-1] + [0.0, 0.0]])
+    curve = np.vstack([[[0.0, 0.0], [1.0, 0.0]], cluster[::-1]])
     pts = np.array([[0.5, 0.001], [0.5, 0.03]])
     brute = np.array([np.min([np.linalg.norm(p - (a + np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0, 1)
-                                                   * (b - a))) for a, b in zip(curve[:-1], curve[1:])])
+                                                   * (b - a))) for a, b in itertools.pairwise(curve)])
                       for p in pts])
     big = np.repeat(pts, 10_000, axis=0)  # past the small-input shortcut, through the tree path
     assert np.allclose(polyline_distance(big, curve, k=4), np.repeat(brute, 10_000))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import sys
 from pathlib import Path
 
@@ -15,7 +16,7 @@ from tspbot.motion.penwear import fresh_pen_starts, pen_lives
 from tspbot.pipeline import plan_drawing
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "collision"))
-from collision_fixtures import small_drawing  # noqa: E402
+from collision_fixtures import small_drawing
 
 CELLS = Path(__file__).resolve().parents[2] / "src" / "tspbot" / "data" / "cells"
 
@@ -64,7 +65,7 @@ def _tip_ink_per_pen(arm_traj, robot, pen):
     down = (arm_traj.pen[1:] > 0) & (arm_traj.pen[:-1] > 0)
     seg_t = arm_traj.t[1:]
     bounds = [*picks, np.inf]
-    return [float(step[down & (seg_t > a) & (seg_t <= b)].sum()) for a, b in zip(bounds, bounds[1:])]
+    return [float(step[down & (seg_t > a) & (seg_t <= b)].sum()) for a, b in itertools.pairwise(bounds)]
 
 
 @pytest.fixture(scope="module")
@@ -114,13 +115,13 @@ def test_a_spare_dock_replaces_the_pause(tmp_path):
     base = res.placement.arms[0].base if res.placement.arms[0].name == "left" else res.placement.arms[1].base
     world = [(base @ robot.fk(tr.q[np.searchsorted(tr.t, t)]))[:3, 3] for t in picks]
     docks = [np.asarray(dk.pose)[:3, 3] for dk in cell.docks if dk.arm == "left" and dk.pen == 0]
-    for w, dk in zip(world, docks):
+    for w, dk in zip(world, docks, strict=True):
         assert np.linalg.norm(w[:2] - dk[:2]) < 1e-3
 
 
 def test_bad_pen_length_is_refused():
     d = small_drawing()
-    with pytest.raises(ParameterError, match="pen length|--pen-length"):
+    with pytest.raises(ParameterError, match=r"pen length|--pen-length"):
         plan_drawing(d, "dual-ur5e", pen_length_m=-1.0, simulate=False)
     d.metadata["pen_max_length_m"] = {"cyan": 0.0}
     with pytest.raises(ParameterError, match="cyan"):

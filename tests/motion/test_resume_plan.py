@@ -43,7 +43,9 @@ def test_resumed_plan_draws_the_rest_of_the_uninterrupted_plan():
     d = _drawing()
     cell = load_cell("dual-ur5e")
     pos = position_at_length(d, 0.35 * total_length(d))
-    assert pos.layer == 0 and pos.offset_mm > 0  # the cut is inside the spiral
+    # the cut is inside the spiral
+    assert pos.layer == 0
+    assert pos.offset_mm > 0
     rest, canvas = _resumed(d, "35%")
     assert canvas is None  # a stroke or share keeps the canvas the user asks for
     assert total_length(rest) == pytest.approx(total_length(drawing_from(d, pos)), rel=1e-9)
@@ -55,14 +57,16 @@ def test_resumed_plan_draws_the_rest_of_the_uninterrupted_plan():
     parts = np.vstack(_ink(head) + _ink(resumed))
     assert cKDTree(whole).query(parts)[0].max() < 1.5  # planned paths are sampled ~1 mm apart
     assert cKDTree(parts).query(whole)[0].max() < 1.5
-    ink = lambda ps: sum(float(np.hypot(*np.diff(p, axis=0).T).sum()) for p in ps)
+    def ink(ps):
+        return sum(float(np.hypot(*np.diff(p, axis=0).T).sum()) for p in ps)
+
     assert ink(_ink(head)) + ink(_ink(resumed)) == pytest.approx(ink(_ink(full)), rel=0.01)
     assert resumed.motion.total_min < full.motion.total_min
 
 
 def test_resume_forms_a_plan_refuses():
     d = _drawing()
-    with pytest.raises(ParameterError, match="stroke .* or a share"):
+    with pytest.raises(ParameterError, match=r"stroke .* or a share"):
         _resumed(d, "12:30")
     with pytest.raises(ParameterError, match="nothing is left"):
         _resumed(d, "100%")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from types import SimpleNamespace
 
 import numpy as np
@@ -26,7 +27,7 @@ def wavy(n, seed, dof=3, amp=0.6):
 
 
 def dense_ratios(tp, robot, speed_scale, per_interval=6):
-    tt = np.unique(np.concatenate([np.linspace(a, b, per_interval + 1) for a, b in zip(tp.t[:-1], tp.t[1:])]))
+    tt = np.unique(np.concatenate([np.linspace(a, b, per_interval + 1) for a, b in itertools.pairwise(tp.t)]))
     _, qd, qdd = tp.evaluate(tt)
     return (np.abs(qd) / (speed_scale * robot.vmax)).max(), (np.abs(qdd) / robot.amax).max()
 
@@ -41,9 +42,11 @@ def test_kernel_matches_reference(seed, n, gf):
     A = np.broadcast_to(ROBOT.amax, dq.shape).copy()
     x1, _u1, ok1 = solve_topp(dq, ddq, ds, V, A, 0.0, 0.0)
     x2, _u2, ok2 = solve_topp_reference(dq, ddq, ds, V, A, 0.0, 0.0)
-    assert ok1 and ok2
+    assert ok1
+    assert ok2
     np.testing.assert_allclose(x1, x2, rtol=1e-6, atol=1e-9 * max(1.0, x2.max()))
-    assert x1[0] == 0.0 and x1[-1] == 0.0
+    assert x1[0] == 0.0
+    assert x1[-1] == 0.0
 
 
 @settings(max_examples=12, deadline=None)
@@ -53,11 +56,13 @@ def test_limits_hold_between_samples(seed, n, speed, gf):
     q = wavy(n, seed)
     tp = time_path(ROBOT, q, speed_scale=speed, grid_factor=gf)
     rv, ra = dense_ratios(tp, ROBOT, speed)
-    assert rv <= 1.05 and ra <= 1.05
+    assert rv <= 1.05
+    assert ra <= 1.05
     assert np.all(np.diff(tp.t) >= 0)
     np.testing.assert_array_equal(tp.q[0], q[0])
     np.testing.assert_array_equal(tp.q[-1], q[-1])
-    assert np.abs(tp.qd[0]).max() == 0.0 and np.abs(tp.qd[-1]).max() == 0.0
+    assert np.abs(tp.qd[0]).max() == 0.0
+    assert np.abs(tp.qd[-1]).max() == 0.0
 
 
 def test_sharp_path_limits_and_refinement():
@@ -67,7 +72,8 @@ def test_sharp_path_limits_and_refinement():
     q[::2, 1] = 0.05
     tp = time_path(ROBOT, q, speed_scale=1.0, grid_factor=1)
     rv, ra = dense_ratios(tp, ROBOT, 1.0, per_interval=20)
-    assert rv <= 1.05 and ra <= 1.05
+    assert rv <= 1.05
+    assert ra <= 1.05
     assert tp.stats["max_ratio_a"] <= 1.05
 
 
@@ -124,10 +130,12 @@ def test_degenerate_and_deterministic():
     np.testing.assert_array_equal(a.t, b.t)
     np.testing.assert_array_equal(a.q, b.q)
     still = time_path(ROBOT, np.repeat(q[:1], 5, axis=0))
-    assert still.duration == 0.0 and len(still.t) == 1
+    assert still.duration == 0.0
+    assert len(still.t) == 1
     assert ptp(q[0], q[0], ROBOT).duration == 0.0
     s = a.sample(0.05)
-    assert s.t[-1] == pytest.approx(a.duration) and np.allclose(np.diff(s.t), s.t[1] - s.t[0])
+    assert s.t[-1] == pytest.approx(a.duration)
+    assert np.allclose(np.diff(s.t), s.t[1] - s.t[0])
 
 
 @pytest.mark.parametrize("kw", [{"speed_scale": 0.0}, {"speed_scale": 1.5}, {"accel_scale": -1.0},
@@ -155,7 +163,8 @@ def test_interval_check_kernel_matches_reference(seed, n):
     a = sp._interval_ratios(dq, ddq, ds, sp.x, sp.u)
     b = sp.interval_ratios_reference(dq, ddq, ds, sp.x, sp.u)
     # velocity: the kernel solves for the interior extreme, the reference samples 65 points per interval
-    assert np.all(b[0] <= a[0] * (1 + 1e-9) + 1e-12) and np.all(a[0] <= b[0] * (1 + 1e-3) + 1e-12)
+    assert np.all(b[0] <= a[0] * (1 + 1e-9) + 1e-12)
+    assert np.all(a[0] <= b[0] * (1 + 1e-3) + 1e-12)
     np.testing.assert_allclose(a[1], b[1], rtol=1e-9, atol=1e-12)
     # and the exact in-between maximum is what dense sampling sees
     tp = time_path(ROBOT, q, speed_scale=0.2, grid_factor=2)

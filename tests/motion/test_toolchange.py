@@ -76,4 +76,5 @@ def test_waypoints_reachable_dual_ur5e_docks():
             T = robot.fk(q)
             assert np.linalg.norm(T[:3, 3] - pose[:3, 3]) < 1e-6, (dock.pen, stage)
             assert np.abs(T[:3, :3] - pose[:3, :3]).max() < 1e-6, (dock.pen, stage)
-            assert np.all(q >= robot.lower) and np.all(q <= robot.upper)
+            assert np.all(q >= robot.lower)
+            assert np.all(q <= robot.upper)

@@ -36,7 +36,8 @@ def draw_sample(arm, k=0):
 def test_clean_plan_passes(base):
     plan, robots = base
     rep = validate(plan, robots)
-    assert rep.ok and not rep.violations
+    assert rep.ok
+    assert not rep.violations
     assert set(rep.arms) == {"left", "right"}
 
 
@@ -72,10 +73,11 @@ def test_velocity_and_acceleration_violation(base):
     shift = (seg_t[-1] - seg_t[0]) * 0.5
     t[s.i0 : s.i1 + 1] = new
     t[s.i1 + 1 :] -= shift
-    with pytest.raises(ValidationError, match="velocity .* beyond the limit"):
+    with pytest.raises(ValidationError, match=r"velocity .* beyond the limit"):
         validate(with_arm(plan, "right", t=t), robots)
     rep = validate(with_arm(plan, "right", t=t), robots, raise_on_error=False)
-    assert not rep.ok and any("acceleration" in v for v in rep.violations)
+    assert not rep.ok
+    assert any("acceleration" in v for v in rep.violations)
     assert rep.arms["right"]["max_velocity_ratio"] > 1.5
 
 

@@ -23,6 +23,7 @@ overlap safe for any timing within it.
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, replace
 from typing import Any
@@ -79,7 +80,7 @@ def rest_blocks(traj: ArmTrajectory) -> list[tuple[float, float, int, int]]:
         return [(0.0, traj.duration, 0, len(traj.t) - 1)]
     out = []
     first = segs[0]
-    for a, b in zip(segs, segs[1:]):
+    for a, b in itertools.pairwise(segs):
         if a.kind in _NO_WAIT_AFTER or b.kind in _NO_WAIT_BEFORE:
             continue
         out.append((first.t0, a.t1, first.i0, a.i1))
@@ -337,7 +338,7 @@ def _assemble(
     n = 0  # samples so far
     arrive: list[float] = []
     waits = 0
-    for j, (a, b, k0, k1) in enumerate(bl):
+    for j, (a, _b, k0, k1) in enumerate(bl):
         off = start[j] - a
         if j == 0:
             t_parts.append(tr.t[k0 : k1 + 1] + off)

@@ -196,13 +196,13 @@ def assign_pens(
                 blocks = [a] * k + [b] * (len(pens) - k)
                 if all(blocks[i] in costs[p] for i, p in enumerate(pens)):
                     load = {a: 0.0, b: 0.0}
-                    for arm, p in zip(blocks, pens):
+                    for arm, p in zip(blocks, pens, strict=True):
                         load[arm] += costs[p][arm]
                     score = max(load.values())
                     if best is None or score < best[0] - 1e-9:
                         best = (score, blocks)
     if best is not None:
-        chosen = dict(zip(pens, best[1]))
+        chosen = dict(zip(pens, best[1], strict=True))
     else:
         load = {a: 0.0 for a in arms}
         chosen = {}

@@ -10,6 +10,7 @@ only where a run's share would otherwise overflow the pen.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 
 import numpy as np
@@ -68,4 +69,4 @@ def fresh_pen_starts(lengths_m: Sequence[float], runs: Sequence[int], max_length
 def pen_lives(n: int, starts: Sequence[int]) -> list[range]:
     """The stroke index ranges each pen draws, from :func:`fresh_pen_starts`."""
     bounds = [0, *starts, n]
-    return [range(a, b) for a, b in zip(bounds, bounds[1:]) if b > a]
+    return [range(a, b) for a, b in itertools.pairwise(bounds) if b > a]
