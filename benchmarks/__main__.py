@@ -22,7 +22,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 STAGES = ["colour", "stipple", "tour", "path", "robot", "cell", "motion", "collision", "export", "fidelity",
-          "params", "gui", "viewer", "scale", "table1"]
+          "params", "gui", "viewer", "scale", "paperjob", "table1"]
 
 
 def _load(stage: str):

@@ -85,7 +85,7 @@ def _materialise(model, robots, names, samples, t):
     from tspbot.collision.check import ArmTimeline, _switch_off, motion_bound
 
     out = []
-    for a, s in zip(names, samples):
+    for a, s in zip(names, samples, strict=True):
         b = model.arms[a]
         pts = capsule_points(robots[a], b, s.q, s.bases, s.base_idx)
         infl = motion_bound(b, pts, s.q, s.cushion)

@@ -29,12 +29,12 @@ import numba
 import numpy as np
 from _timing import timed
 
-RESULTS = Path(__file__).resolve().parent / "results"
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from tspbot.collision._kernels import _capsule_d, pairs_min, pairs_min_noprune, sets_min
 from tspbot.fsutil import write_json
+
+RESULTS = Path(__file__).resolve().parent / "results"
 
 LENGTHS = np.array([0.16, 0.14, 0.42, 0.12, 0.39, 0.10, 0.10, 0.09, 0.15])
 RADII = np.array([0.075, 0.065, 0.055, 0.05, 0.045, 0.045, 0.045, 0.04, 0.02])
@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     # compile or load the numba cache outside the timing
     pairs_min(A[:600], RADII, ia[:600], B[:600], RADII, ib[:600], pairs)
     pairs_min_noprune(A[:600], RADII, ia[:600], B[:600], RADII, ib[:600], pairs)
-    (d, k), wall, cpu = timed(lambda: pairs_min(A, RADII, ia, B, RADII, ib, pairs), args.repeats)
+    (d, _), wall, cpu = timed(lambda: pairs_min(A, RADII, ia, B, RADII, ib, pairs), args.repeats)
     (d0, _), wall0, cpu0 = timed(lambda: pairs_min_noprune(A, RADII, ia, B, RADII, ib, pairs),
                                  args.repeats)
     if not np.array_equal(d, d0):

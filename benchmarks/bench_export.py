@@ -39,11 +39,11 @@ from typing import Any
 
 import numpy as np
 
-RESULTS = Path(__file__).resolve().parent / "results"
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from tspbot.drawing import Drawing, Layer, Pen, Stroke
+
+RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def make_drawing(n_points: int = 100_000, *, seed: int = 0, per_stroke: int = 2500) -> Drawing:
@@ -90,7 +90,7 @@ def pil_render(drawing: Drawing, px_per_mm: float, polylines: list[list[np.ndarr
 
     h, w = round(drawing.height_mm * px_per_mm), round(drawing.width_mm * px_per_mm)
     out = np.ones((h, w, 3), np.float32)
-    for layer, lines in zip(drawing.layers, polylines):
+    for layer, lines in zip(drawing.layers, polylines, strict=True):
         im = Image.new("L", (w, h), 0)
         dr = ImageDraw.Draw(im)
         width = max(1, round(layer.pen.width_mm * px_per_mm))
@@ -144,7 +144,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     poly_d = Drawing(
         d.width_mm,
         d.height_mm,
-        [Layer(layer.pen, [Stroke(p) for p in ls]) for layer, ls in zip(d.layers, polylines)],
+        [Layer(layer.pen, [Stroke(p) for p in ls]) for layer, ls in zip(d.layers, polylines, strict=True)],
     )
     rows["svg write, polylines L (ours)"] = timed(lambda: write_svg(poly_d, tmp / "b.svg"), repeats)
     try:
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     # the sim's deviation check on a replay that drew the plan exactly (the cost of compare alone)
     from tspbot.sim.replay import ReplayResult, compare
 
-    fake = ReplayResult({layer.pen.name: ls for layer, ls in zip(d.layers, polylines)})
+    fake = ReplayResult({layer.pen.name: ls for layer, ls in zip(d.layers, polylines, strict=True)})
     dev: dict[str, Any] = {}
     rows["sim compare, 0.05 mm samples (ours)"] = timed(
         lambda: dev.update(compare(fake, d)), max(1, repeats - 2)
@@ -185,7 +185,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "svg": rows.get("svg write, polylines (vpype, baseline)"),
     }
     print(
-        f"export benchmark: {n_pts:,} points, {sum(len(l.strokes) for l in d.layers)} strokes, "
+        f"export benchmark: {n_pts:,} points, {sum(len(layer.strokes) for layer in d.layers)} strokes, "
         f"{n_flat:,} flattened vertices at 150 dpi, median of {repeats}"
     )
     print(f"{'case':44s} {'wall s':>8s} {'CPU s':>8s} {'wall ratio':>11s} {'CPU ratio':>10s}")
@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     out = {
         "compare_max_deviation_mm": dev.get("max_deviation_mm"),
         "points": n_pts,
-        "strokes": sum(len(l.strokes) for l in d.layers),
+        "strokes": sum(len(layer.strokes) for layer in d.layers),
         "repeats": repeats,
         "quick": bool(args.quick),
         "rows": rows,

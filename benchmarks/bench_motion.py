@@ -26,10 +26,11 @@ from typing import Any
 import numpy as np
 from _timing import timed
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from tspbot.motion import time_path
+
+ROOT = Path(__file__).resolve().parents[1]
 
 PAPER_STARRY_MIN = 124.0
 
@@ -164,7 +165,7 @@ def starry_drawing(n_points: int, tour_s: float, seed: int = 0):
     scale = min((315.0 - 2 * pad) / W, (250.0 - 2 * pad) / H)
     rng = np.random.default_rng(seed)
     layers, stats = [], {"points": 0, "tour_mm": 0.0, "kept": 0}
-    for pen, ch, k in zip(sep.pens, sep.channels, counts):
+    for pen, ch, k in zip(sep.pens, sep.channels, counts, strict=True):
         if k < 2:
             continue
         pts = _stipple_weighted(ch, int(k), rng) * scale + pad
@@ -187,7 +188,7 @@ def bench_estimate(n_points: int, tour_s: float) -> dict[str, Any]:
     try:
         drawing, st = starry_drawing(n_points, tour_s)
         out.update({"source": "pipeline (cmyk, weighted points, tours, optimize_path)", **st})
-    except Exception as e:  # noqa: BLE001 - any missing/broken pipeline piece: synthetic fallback
+    except Exception as e:  # any missing/broken pipeline piece: synthetic fallback
         from tspbot.drawing import Drawing, Layer, Pen, Stroke
 
         length = n_points * 1.0

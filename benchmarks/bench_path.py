@@ -31,10 +31,11 @@ from typing import Any
 import numpy as np
 from _timing import timed
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "path"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "path"))
 
 from _tourgen import stipple_points, stipple_tour
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _load_baseline(directory: str) -> None:
@@ -151,7 +152,7 @@ def _tour(n: int, width: float, height: float, seed: int, source: str = "auto") 
         pts = stipple_points(n, width, height, seed=seed)
         res = solve_tour(pts, time_limit=5.0, seed=seed, closed=False)
         return np.ascontiguousarray(pts[res.order]), "tspbot.tour.solve_tour (5 s)"
-    except Exception:  # noqa: BLE001  # not written yet, or failing: the self-contained generator
+    except Exception:  # not written yet, or failing: the self-contained generator
         return stipple_tour(n, width, height, seed=seed), synthetic
 
 
@@ -213,7 +214,9 @@ def main(argv: list[str] | None = None) -> dict:
                      "quality": _quality(tour, r["kept"], r["beziers"], d_eps, kappa, dmax),
                      "stats": r["stats"]}
 
-    ratio = lambda a, b: a / b if b > 0 else float("nan")
+    def ratio(a: float, b: float) -> float:
+        return a / b if b > 0 else float("nan")
+
     print(f"tour: {len(tour)} points on {width:.0f} x {height:.0f} mm, mean step {steps.mean():.2f} mm "
           f"({source}); medians of {args.repeats}")
     names = list(runs)

@@ -61,7 +61,7 @@ def _outputs(path: Path) -> dict[str, int]:
 
 
 def _exponent(sizes: list[int], values: list[float]) -> float | None:
-    pts = [(math.log(n), math.log(v)) for n, v in zip(sizes, values) if v and v > 0]
+    pts = [(math.log(n), math.log(v)) for n, v in zip(sizes, values, strict=True) if v and v > 0]
     if len(pts) < 2:
         return None
     x, y = np.array(pts).T
@@ -73,16 +73,16 @@ def one_size(n: int, work: Path, image: Path, cell: str, plan: bool, seed: int) 
     art_dir, plan_dir = work / f"art_{n}", work / f"plan_{n}"
     exe = [sys.executable, "-c", "import sys; from tspbot.cli import main; sys.exit(main())"]
     row: dict[str, Any] = {"points": n, "canvas_mm": [width, HEIGHT_MM]}
-    art = _run(exe + ["art", str(image), "-o", str(art_dir), "--points", str(n), "--canvas",
-                      f"{width:g}x{HEIGHT_MM:g}mm", "--seed", str(seed), "--work-mp",
-                      f"{min(50.0, max(1.5, n / 100_000)):g}", "-q"], work / f"art_{n}.log")
+    art = _run([*exe, "art", str(image), "-o", str(art_dir), "--points", str(n), "--canvas",
+                f"{width:g}x{HEIGHT_MM:g}mm", "--seed", str(seed), "--work-mp",
+                f"{min(50.0, max(1.5, n / 100_000)):g}", "-q"], work / f"art_{n}.log")
     rep = json.loads((art_dir / "report.json").read_text())["totals"]
     art.update({k: rep.get(k) for k in ("colour_s", "stipple_s", "tsp_s", "write_s")})
     art["bytes"] = _bytes(art_dir)
     row["art"] = art
     if plan:
         try:
-            p = _run(exe + ["plan", str(art_dir), "--cell", cell, "-o", str(plan_dir), "-q"],
+            p = _run([*exe, "plan", str(art_dir), "--cell", cell, "-o", str(plan_dir), "-q"],
                      work / f"plan_{n}.log")
         except RuntimeError as exc:  # a plan the gate refuses: say so, measure the other sizes
             row["plan_error"] = str(exc).splitlines()[-1]
@@ -108,11 +108,11 @@ def _print(rows: list[dict[str, Any]]) -> dict[str, dict[str, float | None]]:
         have = [r for r in rows if part in r]
         if not have:
             continue
-        print(f"\n{part}: " + " | ".join(f"{k:>11s}" for k in ("points",) + keys))
+        print(f"\n{part}: " + " | ".join(f"{k:>11s}" for k in ("points", *keys)))
         for r in have:
             vals = [r[part].get(k) for k in keys]
             cells = [f"{v / 1e6:9.1f}MB" if k == "bytes" else f"{v:11.1f}" if v is not None else f"{'-':>11s}"
-                     for k, v in zip(keys, vals)]
+                     for k, v in zip(keys, vals, strict=True)]
             print(f"{'':6s}{r['points']:>11,} | " + " | ".join(cells))
         exps[part] = {k: _exponent([r["points"] for r in have], [r[part].get(k) or 0 for r in have])
                       for k in keys}

@@ -122,7 +122,7 @@ def print_table(rows: list[dict[str, Any]]) -> None:
            "plan CPU s"]
     print(" | ".join(hdr))
     for r in rows:
-        p = PAPER.get(r.get("paper_row") or "", None)
+        p = PAPER.get(r.get("paper_row") or "")
         pstr = f"{p['points']:,} / {p['stipple_s']} / {p['tsp_s']} / {p['drawing_min']}" if p else "–"
         print(" | ".join([
             r["name"], f"{r['canvas_mm'][0]:.0f} x {r['canvas_mm'][1]:.0f}", f"{r['points']:,}",

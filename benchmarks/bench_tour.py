@@ -40,10 +40,10 @@ from tspbot.tour import _construct, _solver, count_crossings, solve_tour, tsplib
 from tspbot.tour import _local_search as ls
 from tspbot.tour._solver import warm_up
 
-REPO = Path(__file__).resolve().parents[1]
-if str(Path(__file__).resolve().parent) not in sys.path:
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _clustered  # generated clustered instances, beside this file
+
+REPO = Path(__file__).resolve().parents[1]
 
 BEST = {  # best known / optimal TSPLIB lengths (../shared/BENCHMARKS.md, data/tsp/README.md)
     "ml1k": 432_553,

@@ -29,7 +29,8 @@ def test_zero_byte_image(tmp_path):
     img = tmp_path / "empty.png"
     img.write_bytes(b"")
     out = _err(["art", str(img), "-o", str(tmp_path / "o"), "-q"], tmp_path)
-    assert "error:" in out and "empty" in out.lower()
+    assert "error:" in out
+    assert "empty" in out.lower()
     assert not (tmp_path / "o" / "art.svg").exists()
 
 
@@ -37,7 +38,8 @@ def test_text_named_png(tmp_path):
     img = tmp_path / "fake.png"
     img.write_text("hello, I am not an image\n")
     out = _err(["art", str(img), "-o", str(tmp_path / "o"), "-q"], tmp_path)
-    assert "error:" in out and "image" in out.lower()
+    assert "error:" in out
+    assert "image" in out.lower()
 
 
 def test_missing_image(tmp_path):
@@ -66,5 +68,6 @@ def test_bad_options(tmp_path, args, word):
 
 def test_unknown_cell():
     r = CliRunner().invoke(main, ["cell", "show", "no-such-cell"])
-    assert r.exit_code != 0 and "Traceback" not in r.output
+    assert r.exit_code != 0
+    assert "Traceback" not in r.output
     assert "no-such-cell" in r.output

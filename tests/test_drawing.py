@@ -24,8 +24,9 @@ def test_save_load_is_lossless(tmp_path):
     d = _drawing()
     d.save(tmp_path)
     back = Drawing.load(tmp_path)
-    assert back.size_mm == d.size_mm and back.metadata == d.metadata
-    assert [l.pen for l in back.layers] == [l.pen for l in d.layers]
+    assert back.size_mm == d.size_mm
+    assert back.metadata == d.metadata
+    assert [layer.pen for layer in back.layers] == [layer.pen for layer in d.layers]
     for la, lb in zip(d.layers, back.layers, strict=True):
         assert len(la.strokes) == len(lb.strokes)
         for sa, sb in zip(la.strokes, lb.strokes, strict=True):
@@ -35,7 +36,8 @@ def test_save_load_is_lossless(tmp_path):
             if sa.beziers is not None:
                 assert np.array_equal(sa.beziers, sb.beziers)
     meta = json.loads((tmp_path / "drawing.json").read_text())
-    assert meta["canvas_mm"] == [120.0, 80.5] and meta["units"] == "mm"
+    assert meta["canvas_mm"] == [120.0, 80.5]
+    assert meta["units"] == "mm"
     assert not list(tmp_path.glob("*.part"))
 
 

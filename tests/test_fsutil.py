@@ -8,12 +8,20 @@ import pytest
 from tspbot import fsutil
 
 
+class _Boom(Exception):
+    """Raised inside a write, so that only this failure can satisfy ``pytest.raises``."""
+
+
+def _write_then_fail(target, exc: BaseException) -> None:
+    with fsutil.atomic_open(target, "w") as fh:
+        fh.write("half")
+        raise exc
+
+
 def test_atomic_open_failure_leaves_nothing(tmp_path):
     target = tmp_path / "out.txt"
-    with pytest.raises(RuntimeError):
-        with fsutil.atomic_open(target, "w") as fh:
-            fh.write("half")
-            raise RuntimeError("boom")
+    with pytest.raises(_Boom):
+        _write_then_fail(target, _Boom())
     assert not target.exists()
     assert os.listdir(tmp_path) == []
 
@@ -22,9 +30,7 @@ def test_atomic_open_keeps_old_file_until_success(tmp_path):
     target = tmp_path / "out.txt"
     fsutil.write_text(target, "old")
     with pytest.raises(KeyboardInterrupt):
-        with fsutil.atomic_open(target, "w") as fh:
-            fh.write("new")
-            raise KeyboardInterrupt
+        _write_then_fail(target, KeyboardInterrupt())
     assert target.read_text() == "old"
     fsutil.write_text(target, "new")
     assert target.read_text() == "new"
@@ -33,17 +39,24 @@ def test_atomic_open_keeps_old_file_until_success(tmp_path):
 def test_outputs_get_usual_permissions(tmp_path):
     p = fsutil.write_text(tmp_path / "a.txt", "x")
     mode = stat.S_IMODE(p.stat().st_mode)
-    assert mode & stat.S_IRGRP and mode & stat.S_IROTH  # not mkstemp's 0600
+    # not mkstemp's 0600
+    assert mode & stat.S_IRGRP
+    assert mode & stat.S_IROTH
 
 
 def test_atomic_dir(tmp_path):
     target = tmp_path / "plan"
-    with pytest.raises(ValueError):
+
+    def fill_then_fail() -> None:
         with fsutil.atomic_dir(target) as d:
             assert d.name == "plan"  # same name as the final directory
             (d / "x.csv").write_text("1")
-            raise ValueError
-    assert not target.exists() and os.listdir(tmp_path) == []
+            raise _Boom
+
+    with pytest.raises(_Boom):
+        fill_then_fail()
+    assert not target.exists()
+    assert os.listdir(tmp_path) == []
     with fsutil.atomic_dir(target) as d:
         (d / "x.csv").write_text("1")
     assert (target / "x.csv").read_text() == "1"

@@ -28,7 +28,8 @@ def test_densify_keeps_every_vertex_and_the_step():
 def test_densify_short_inputs_are_copies():
     one = np.array([[1.0, 2.0]])
     out = geometry.densify(one, 0.5)
-    assert out.shape == (1, 2) and out is not one
+    assert out.shape == (1, 2)
+    assert out is not one
     assert geometry.densify(np.zeros((0, 2)), 0.5).shape == (0, 2)
 
 

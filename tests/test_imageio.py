@@ -22,8 +22,10 @@ def _rgb8(h=6, w=9):
 
 
 def _check(a, shape):
-    assert a.shape == shape and a.dtype == np.float64
-    assert a.min() >= 0.0 and a.max() <= 1.0
+    assert a.shape == shape
+    assert a.dtype == np.float64
+    assert a.min() >= 0.0
+    assert a.max() <= 1.0
 
 
 def _png16(path, arr: np.ndarray, filters=(0, 1, 2, 3, 4)):
@@ -158,7 +160,8 @@ def test_cmyk_jpeg_multiplies_inks(tmp_path):
     cmyk[:8, :, 0] = 255          # top: full cyan
     cmyk[8:, :, 3] = 128          # bottom: half black
     Image.fromarray(cmyk, "CMYK").save(tmp_path / "c.jpg", quality=100)
-    assert Image.open(tmp_path / "c.jpg").mode == "CMYK"
+    with Image.open(tmp_path / "c.jpg") as im:
+        assert im.mode == "CMYK"
     out = load_image(tmp_path / "c.jpg")
     _check(out, (16, 16, 3))
     np.testing.assert_allclose(out[2:6, 2:14].mean(axis=(0, 1)), [0, 1, 1], atol=0.03)
@@ -171,7 +174,8 @@ def test_embedded_icc_profile_is_honoured(tmp_path):
     a = _rgb8()
     icc = ImageCms.ImageCmsProfile(ImageCms.createProfile("sRGB")).tobytes()
     Image.fromarray(a).save(tmp_path / "icc.png", icc_profile=icc)
-    assert Image.open(tmp_path / "icc.png").info.get("icc_profile")
+    with Image.open(tmp_path / "icc.png") as im:
+        assert im.info.get("icc_profile")
     # sRGB -> sRGB through the colour engine: the pixels survive to within rounding
     np.testing.assert_allclose(load_image(tmp_path / "icc.png"), a / 255.0, atol=2.5 / 255)
 
@@ -184,7 +188,9 @@ def test_exif_orientation_applied(tmp_path):
     Image.fromarray(a).save(tmp_path / "r.jpg", exif=exif.tobytes(), quality=100)
     out = load_image(tmp_path / "r.jpg")
     assert out.shape == (8, 4, 3)
-    assert out[0, -1].mean() > 0.8 and out[0, 0].mean() < 0.2  # the corner went top-right
+    # the corner went top-right
+    assert out[0, -1].mean() > 0.8
+    assert out[0, 0].mean() < 0.2
 
 
 @pytest.mark.parametrize("dtype,scale", [(np.uint8, 255), (np.uint16, 65535)])
@@ -226,7 +232,7 @@ def test_truncated_file(tmp_path, fmt, lenient_global, monkeypatch):
     data = buf.getvalue()
     p = tmp_path / f"t.{fmt.lower()}"
     p.write_bytes(data[: len(data) // 2])
-    with pytest.raises(InputError, match="truncated|damaged"):
+    with pytest.raises(InputError, match=r"truncated|damaged"):
         load_image(p)
     assert ImageFile.LOAD_TRUNCATED_IMAGES is lenient_global
 
@@ -235,7 +241,7 @@ def test_truncated_16bit_colour_png(tmp_path):
     _png16(tmp_path / "c.png", RNG.integers(0, 65536, (32, 32, 3)).astype(np.uint16))
     data = (tmp_path / "c.png").read_bytes()
     (tmp_path / "t.png").write_bytes(data[: len(data) // 2])
-    with pytest.raises(InputError, match="truncated|damaged"):
+    with pytest.raises(InputError, match=r"truncated|damaged"):
         load_image(tmp_path / "t.png")
 
 
@@ -286,7 +292,8 @@ def test_downscale_to():
     a = RNG.random((60, 90, 3))
     assert downscale_to(a, 60 * 90) is a
     b = downscale_to(a, 1500)
-    assert b.shape[0] * b.shape[1] <= 1500 and b.shape[0] * b.shape[1] > 1200
+    assert b.shape[0] * b.shape[1] <= 1500
+    assert b.shape[0] * b.shape[1] > 1200
     assert abs(b.shape[1] / b.shape[0] - 1.5) < 0.1
     # flat colour stays that colour
     flat = np.full((50, 50, 3), 0.3)

@@ -158,7 +158,7 @@ def test_no_module_imports_another_modules_private_names():
     assert private == []
 
 
-@pytest.mark.parametrize(("code", "cyclic"), [
+@pytest.mark.parametrize("code, cyclic", [
     ({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}, [["a", "b", "c"]]),
     ({"a": {"b"}, "b": set()}, []),
 ])

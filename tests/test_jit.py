@@ -36,7 +36,8 @@ def test_child_flags_its_stage_and_exits():
         t = time.monotonic()
         pw.wait("path", timeout=240)
         assert pw.events["path"].is_set(), "the child never flagged its stage"
-        assert not pw.pending("path") and not pw.failed("path")
+        assert not pw.pending("path")
+        assert not pw.failed("path")
         pw.process.join(timeout=30)
         assert pw.process.exitcode == 0
         assert time.monotonic() - t < 240
@@ -48,7 +49,8 @@ def test_a_failing_stage_is_reported_as_failed():
     pw = _jit.Prewarm(("plan",), "no-such-cell")  # loading the cell raises in the child
     try:
         pw.wait("plan", timeout=240)
-        assert pw.events["plan"].is_set() and pw.failed("plan")
+        assert pw.events["plan"].is_set()
+        assert pw.failed("plan")
         assert not pw.pending("plan")
     finally:
         pw.close()

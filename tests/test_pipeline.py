@@ -44,7 +44,8 @@ def test_report_fields(art_dir):
         for key in ("pen", "color", "points", "stipple_s", "tsp_s", "tour_length_mm",
                     "points_after_simplify"):
             assert key in layer, key
-        assert layer["color"].startswith("#") and len(layer["color"]) == 7
+        assert layer["color"].startswith("#")
+        assert len(layer["color"]) == 7
     tot = rep["totals"]
     assert tot["points"] == sum(layer["points"] for layer in rep["layers"])
     assert abs(tot["points"] - N) <= 0.1 * N
@@ -91,7 +92,8 @@ def test_preview_resolution_is_chosen_for_the_canvas():
     assert preview_dpi((315.0, 250.0)) == 150.0
     dpi = preview_dpi((3600.0, 1000.0))
     px = (3600 / 25.4 * dpi) * (1000 / 25.4 * dpi)
-    assert dpi < 150 and px == pytest.approx(PREVIEW_MAX_PIXELS, rel=1e-9)
+    assert dpi < 150
+    assert px == pytest.approx(PREVIEW_MAX_PIXELS, rel=1e-9)
 
 
 def test_work_pixels_have_a_range():

@@ -55,8 +55,10 @@ def test_plain_lines_when_not_a_terminal():
     _feed(bar)
     bar.close()
     lines = out.getvalue().splitlines()
-    assert len(lines) == 3 and all(line.startswith("[") for line in lines)
-    assert all("left)" in line for line in lines) and "\r" not in out.getvalue()
+    assert len(lines) == 3
+    assert all(line.startswith("[") for line in lines)
+    assert all("left)" in line for line in lines)
+    assert "\r" not in out.getvalue()
 
 
 def test_bar_redrawn_in_place_on_a_terminal():
@@ -66,7 +68,9 @@ def test_bar_redrawn_in_place_on_a_terminal():
     time.sleep(0.7)  # the bar is redrawn twice a second between stages
     bar.close()
     text = out.getvalue()
-    assert text.count("\r[") >= 4 and " left" in text and "%" in text
+    assert text.count("\r[") >= 4
+    assert " left" in text
+    assert "%" in text
     assert text.endswith("\r\x1b[2K")  # closed: the bar is wiped, the stage lines stay
     assert "tour      cyan: 3.1 m in 2.0 s\n" in text
 
@@ -79,7 +83,8 @@ def test_cli_progress_is_silent_when_quiet(capsys):
     with _progress(False, art_points=1000, estimate=True) as say:
         say("colour    cmyk: 1 pen(s) in 0.1 s")
     err = capsys.readouterr().err
-    assert "colour    cmyk" in err and "left" in err
+    assert "colour    cmyk" in err
+    assert "left" in err
 
 
 def test_plan_estimate_sizes_the_work_and_follows_the_planner():
@@ -104,7 +109,8 @@ def test_plan_estimate_sizes_the_work_and_follows_the_planner():
                                        for k in ("validate", "simulate", "write"))) < 0.5
     for msg in ("validate  ok: limits", "simulate  max deviation 0.036 mm", "wrote     /tmp/x"):
         est.line(msg)
-    assert est.remaining_s() == 0.0 and est.stage == "wrote"
+    assert est.remaining_s() == 0.0
+    assert est.stage == "wrote"
 
 
 def test_plan_progress_lines_say_the_time_left():
@@ -115,4 +121,5 @@ def test_plan_progress_lines_say_the_time_left():
     bar("motion    2 arm(s), 4.6 min of drawing, planned in 7.17 s")
     bar.close()
     lines = out.getvalue().splitlines()
-    assert len(lines) == 2 and all("left)" in line for line in lines)
+    assert len(lines) == 2
+    assert all("left)" in line for line in lines)

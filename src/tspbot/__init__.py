@@ -22,15 +22,15 @@ from tspbot.errors import (
 )
 
 __all__ = [
-    "__version__",
     "Drawing",
+    "IKError",
+    "InputError",
     "Layer",
+    "ParameterError",
     "Pen",
+    "ReachabilityError",
     "Stroke",
     "TspBotError",
-    "InputError",
-    "ParameterError",
-    "ReachabilityError",
-    "IKError",
     "ValidationError",
+    "__version__",
 ]

@@ -26,7 +26,7 @@ from tspbot import fsutil
 from tspbot.errors import InputError, ParameterError
 from tspbot.names import check_name
 
-__all__ = ["Pen", "Stroke", "Layer", "Drawing", "FORMAT_VERSION", "MAX_CANVAS_MM", "MAX_PEN_WIDTH_MM"]
+__all__ = ["FORMAT_VERSION", "MAX_CANVAS_MM", "MAX_PEN_WIDTH_MM", "Drawing", "Layer", "Pen", "Stroke"]
 
 FORMAT_VERSION = 1
 _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
@@ -253,7 +253,7 @@ class Drawing:
                              "(run `tspbot art` first)")
         try:
             meta = json.loads(jpath.read_text(encoding="utf-8"))
-            arrays = dict(np.load(npath)) if npath.is_file() else {}
+            arrays = fsutil.read_npz(npath) if npath.is_file() else {}
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise InputError(f"cannot read drawing {jpath} (and {npath.name}): {exc}; "
                              "rerun `tspbot art` to write it again") from None

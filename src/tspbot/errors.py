@@ -9,13 +9,13 @@ from __future__ import annotations
 import errno
 
 __all__ = [
-    "TspBotError",
+    "IKError",
     "InputError",
+    "OutputError",
     "ParameterError",
     "ReachabilityError",
-    "IKError",
+    "TspBotError",
     "ValidationError",
-    "OutputError",
     "os_error_message",
 ]
 

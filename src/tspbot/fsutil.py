@@ -16,8 +16,18 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
-__all__ = ["atomic_open", "write_bytes", "write_text", "write_json", "atomic_dir", "MANIFEST",
-           "claim_output", "output_dir", "clean_stale_parts"]
+__all__ = [
+    "MANIFEST",
+    "atomic_dir",
+    "atomic_open",
+    "claim_output",
+    "clean_stale_parts",
+    "output_dir",
+    "read_npz",
+    "write_bytes",
+    "write_json",
+    "write_text",
+]
 
 
 def _read_umask() -> int:
@@ -65,6 +75,23 @@ def write_text(path: str | os.PathLike[str], text: str) -> Path:
     with atomic_open(path, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(text)
     return Path(path)
+
+
+def read_npz(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Every array of the ``.npz`` archive at ``path``, read without pickles.
+
+    The file is opened here and closed whatever happens: ``np.load`` leaves its own handle open when
+    the archive is damaged. Raises ``OSError``, ``ValueError`` (also for data that is not an
+    ``.npz`` archive), ``EOFError`` or ``zipfile.BadZipFile``, for the caller to word.
+    """
+    import numpy as np
+
+    with open(path, "rb") as fh:
+        z = np.load(fh, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise ValueError(f"{os.fspath(path)} is not an .npz archive")
+        with z:
+            return {k: z[k] for k in z.files}
 
 
 def _json_default(obj: Any) -> Any:

@@ -9,6 +9,7 @@ greyscale PNG/TIFF, 16-bit RGB(A) TIFF via ``tifffile``, and 16-bit RGB(A) PNG).
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import stat
@@ -379,10 +380,9 @@ def _decode_file(data: bytes, name: str, max_pixels: int, allow_huge: bool) -> n
             if t16 is not None:
                 return t16
         im.load()  # force the full decode: a truncated file fails here, not later
-        try:
+        # a broken EXIF block: keep the pixels as stored
+        with contextlib.suppress(OSError, ValueError, TypeError, SyntaxError, KeyError):
             im = ImageOps.exif_transpose(im)
-        except (OSError, ValueError, TypeError, SyntaxError, KeyError):
-            pass  # a broken EXIF block: keep the pixels as stored
         return _pil_to_rgb(im, name)
     except InputError:
         raise

@@ -16,7 +16,7 @@ from typing import Any
 
 from tspbot.errors import ParameterError
 
-__all__ = ["MAX_NAME_LENGTH", "check_name", "slug", "unique_slugs", "comment_text", "script_string"]
+__all__ = ["MAX_NAME_LENGTH", "check_name", "comment_text", "script_string", "slug", "unique_slugs"]
 
 #: Longest accepted name, in characters.
 MAX_NAME_LENGTH = 64

@@ -7,6 +7,7 @@ the drawing with its report (the paper's Table I fields and more). ``write_art``
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import os
@@ -24,8 +25,18 @@ from tspbot import __version__, fsutil
 from tspbot.drawing import MAX_CANVAS_MM, Drawing, Layer, Stroke
 from tspbot.errors import InputError, ParameterError, ValidationError
 
-__all__ = ["ArtOptions", "ArtResult", "StageEvent", "art", "write_art", "fit_image_to_canvas",
-           "StageCache", "PlanResult", "plan_drawing", "plan"]
+__all__ = [
+    "ArtOptions",
+    "ArtResult",
+    "PlanResult",
+    "StageCache",
+    "StageEvent",
+    "art",
+    "fit_image_to_canvas",
+    "plan",
+    "plan_drawing",
+    "write_art",
+]
 
 Progress = Callable[[str], None]
 
@@ -182,7 +193,7 @@ class ArtOptions:
             w, h = self.canvas_mm
             if not (w > 0 and h > 0 and np.isfinite(w) and np.isfinite(h)):
                 raise ParameterError(f"canvas must be positive in both directions, got {w} x {h} mm")
-            if not (MIN_CANVAS_MM <= min(w, h) and max(w, h) <= MAX_CANVAS_MM):
+            if not (min(w, h) >= MIN_CANVAS_MM and max(w, h) <= MAX_CANVAS_MM):
                 raise ParameterError(f"canvas {w:g} x {h:g} mm is outside {MIN_CANVAS_MM:g} mm to "
                                      f"{MAX_CANVAS_MM / 1000:g} m per side; give a real canvas size")
         # Beyond a twentieth of the canvas the simplified path no longer follows the stipples at all.
@@ -328,8 +339,7 @@ class StageCache:
         if not path.is_file():
             return None
         try:
-            with np.load(path, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
+            arrays = fsutil.read_npz(path)
             ok = check is None or bool(check(arrays))
         except (OSError, ValueError, EOFError, KeyError, TypeError, IndexError, zipfile.BadZipFile):
             ok = False
@@ -398,7 +408,7 @@ def _check_budget(counts: Any, sep: Any, canvas: tuple[float, float], opts: ArtO
     if opts.allow_huge:
         return
     area = float(canvas[0] * canvas[1])
-    for pen, n in zip(sep.pens, counts):
+    for pen, n in zip(sep.pens, counts, strict=True):
         n_max = int(area * (MAX_MEAN_COVERAGE / (0.7124 * pen.width_mm)) ** 2)
         if n > n_max:
             raise ParameterError(
@@ -441,14 +451,14 @@ def _colour_stage(work: np.ndarray, opts: ArtOptions
             max_points=opts.max_auto_points, white=opts.white, model=model)
         counts = plan_t.counts
         stipple_channels = plan_t.channels
-        for pen, c in zip(sep.pens, counts):
+        for pen, c in zip(sep.pens, counts, strict=True):
             if c == 0 and pen.name not in {d.get("pen") for d in sep.dropped}:
                 sep.dropped.append({"pen": pen.name, "reason": "its tones need fewer than "
                                     f"{tone_mod.MIN_PEN_POINTS} points", "ink_share": 0.0})
         r_min = sep.stats["drawable"]["darkest_reflectance"]
         tone_report.update(
             white=opts.white, coverage_model=model.as_dict(),
-            pen_coverage_knee={p.name: round(c, 4) for p, c in zip(sep.pens, caps)},
+            pen_coverage_knee={p.name: round(c, 4) for p, c in zip(sep.pens, caps, strict=True)},
             pen_coverage_max={k: round(v, 4) for k, v in sep.stats["drawable"]["caps"].items()},
             darkest_reflectance=round(r_min, 4),
             darkest_darkness=round(1.0 - float(tone_mod._ink.linear_to_srgb(np.array(r_min))), 4),
@@ -531,7 +541,7 @@ def _tour_jobs(cache: StageCache, opts: ArtOptions, counts: list[int],
             budget: float | None = tsp_total * len(pts_px) / n_total
             kicks = None
         else:
-            budget, kicks = None, int(round(opts.tsp_kicks_per_point * len(pts_px)))
+            budget, kicks = None, round(opts.tsp_kicks_per_point * len(pts_px))
         tkey = StageCache.key(skeys[k], budget, kicks, opts.closed, child_seeds[k])
         hit = cache.get("tour", tkey, check=_tour_ok(len(pts_mm))) if len(pts_px) else None
         prep[k] = {"px": pts_px, "mm": pts_mm, "key": tkey, "hit": hit, "job": -1}
@@ -698,7 +708,7 @@ def art(
     if jobs:
         _await_tour_kernels()  # workers load the compiled kernels from the cache, not compile them
     with TourBatch(jobs, workers=_tour_workers(opts, jobs), scheduler=opts.scheduler) as batch:
-        for k, (pen, count) in enumerate(zip(sep.pens, counts)):
+        for k, (pen, count) in enumerate(zip(sep.pens, counts, strict=True)):
             rep: dict[str, Any] = {"pen": pen.name, "color": pen.color, "width_mm": pen.width_mm,
                                    "points_requested": int(count)}
             if count <= 0:
@@ -734,11 +744,11 @@ def art(
                 f"in {path_s:.2f} s")
             emit("path", pen)
             rep.update(
-                points=int(len(pts_px)),
+                points=len(pts_px),
                 stipple_s=round(stipple_s, 4),
                 tsp_s=round(tsp_s, 4),
                 tour_length_mm=round(tour_len, 3),
-                points_after_simplify=int(len(path.points)),
+                points_after_simplify=len(path.points),
                 path_s=round(path_s, 4),
                 path=pstats,
                 drawn_length_mm=round(drawn_len, 3),
@@ -798,10 +808,9 @@ def release_memory() -> None:
         import ctypes
         import ctypes.util
 
-        try:
+        # another C library (musl) has no malloc_trim: nothing to trim
+        with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim(0)
-        except (OSError, AttributeError):  # another C library (musl): nothing to trim
-            pass
 
 
 def peak_rss_mb() -> float:
@@ -937,6 +946,9 @@ class PlanResult:
     validation: Any
     sim: Any
     report: dict[str, Any]
+    #: The cell's reachability map that placement used (fixed cells; None for mobile ones), kept
+    #: for ``reach.png`` so that the same grid of IK is not solved twice.
+    reach: Any = None
 
 
 def _canvas_reference(drawing: Drawing) -> np.ndarray | None:
@@ -954,10 +966,10 @@ def _canvas_reference(drawing: Drawing) -> np.ndarray | None:
     scale = float(meta.get("mm_per_px", drawing.width_mm / w_px))
     ox, oy = meta.get("offset_mm", [0.0, 0.0])
     ppm = 1.0 / scale  # keep the image's own resolution on the canvas
-    cw, ch = int(round(drawing.width_mm * ppm)), int(round(drawing.height_mm * ppm))
+    cw, ch = round(drawing.width_mm * ppm), round(drawing.height_mm * ppm)
     canvas = np.ones((max(1, ch), max(1, cw), 3))
     img = resize(img, (int(h_px), int(w_px)), order=1, anti_aliasing=True)
-    r0, c0 = int(round(oy * ppm)), int(round(ox * ppm))
+    r0, c0 = round(oy * ppm), round(ox * ppm)
     r1, c1 = min(ch, r0 + img.shape[0]), min(cw, c0 + img.shape[1])
     canvas[r0:r1, c0:c1] = img[: r1 - r0, : c1 - c0]
     return canvas
@@ -1062,14 +1074,19 @@ def plan_drawing(
         size = canvas
     else:
         size = (_real(canvas[0], "canvas width"), _real(canvas[1], "canvas height"))
-        if not (np.isfinite(size).all() and MIN_CANVAS_MM <= min(size) and max(size) <= MAX_CANVAS_MM):
+        if not (np.isfinite(size).all() and min(size) >= MIN_CANVAS_MM and max(size) <= MAX_CANVAS_MM):
             raise ParameterError(f"canvas {size[0]:g} x {size[1]:g} mm is outside {MIN_CANVAS_MM:g} mm "
                                  f"to {MAX_CANVAS_MM / 1000:g} m per side; give a real canvas size")
     from tspbot.export.plotter import pen_lengths
 
     if pen_length_m is not None:
         _real(pen_length_m, "--pen-length")
-    placement = place(drawing, c, canvas=size, mode=mode, step_mm=step_mm,
+    reach = None
+    if not c.is_mobile:  # what place() would compute itself, kept for reach.png
+        from tspbot.cell import reachability_map
+
+        reach = reachability_map(c)
+    placement = place(drawing, c, canvas=size, mode=mode, step_mm=step_mm, reach=reach,
                       pen_lengths_m=pen_lengths(drawing, pen_length_m))
     t_place = time.perf_counter() - t0
     release_memory()
@@ -1146,7 +1163,7 @@ def plan_drawing(
             "simulate_s": round(t_sim, 4),
         },
     }
-    return PlanResult(drawing, c, placement, motion, val, sim, report)
+    return PlanResult(drawing, c, placement, motion, val, sim, report, reach)
 
 
 def _resumed(drawing: Drawing, start: str) -> tuple[Drawing, Any]:
@@ -1179,6 +1196,76 @@ def _resumed(drawing: Drawing, start: str) -> tuple[Drawing, Any]:
     if not any(layer.strokes for layer in rest.layers):
         raise ParameterError(f"--from {start} is at the end of the drawing: nothing is left to draw")
     return rest, None
+
+
+def write_plan_outputs(res: PlanResult, tmp: Path, out: Path, *, formats: tuple[str, ...] = ("csv",),
+                       bag_storage: str = "mcap", animate: bool = True) -> dict[str, Path]:
+    """Write a plan's files (all but ``report.json`` and ``report.html``) into ``tmp``, the staging
+    folder of the plan folder ``out``; returns their paths in ``out`` by kind (see :func:`plan`).
+
+    The exporters share each arm's resampled stream (:func:`tspbot.export._traj.shared_streams`)
+    and ``drawn.npz`` and the viewer reuse the replay's pen tips (``res.sim.replay.tips``, emptied
+    once they are used): the files are those each writer makes on its own, computed once.
+    """
+    from tspbot.cell import reachability_map
+    from tspbot.export._traj import drop_shared, shared_streams
+    from tspbot.export.checkpoint import INDEX_NAME, drawn_index, write_drawn_index
+    from tspbot.export.rosbag import write_goals, write_rosbag
+    from tspbot.export.trajectories import write_trajectories
+    from tspbot.export.urscript import write_urscript
+
+    drawing = res.drawing
+    paths: dict[str, Path] = {}
+    # first what reads the replay's pen tips (then dropped: they are as large as a stream), then the
+    # streams, shared by their four writers
+    tips = res.sim.replay.tips if res.sim is not None else None
+    # what each arm draws when, so that a run that stops can resume where it stopped
+    write_drawn_index(tmp / INDEX_NAME, drawn_index(res.motion, res.cell, res.placement, drawing,
+                                                    tips=tips))
+    if animate:
+        from tspbot.sim import write_animation
+        from tspbot.sim.report_html import run_name
+
+        write_animation(tmp / "animation.html", res.motion, res.cell, drawing,
+                        placement=res.placement, title=f"{run_name(out)}: 3D cell viewer", tips=tips)
+    if res.sim is not None:
+        res.sim.replay.tips = {}
+    del tips
+    release_memory()
+    with shared_streams():
+        # the URScript servo stream is rounded its own way from the resampled track, the other
+        # three writers share the rounded stream: once both exist, the resampled one can go
+        programs = write_urscript(res.motion, tmp / "programs", skip_unsplittable=True)
+        write_trajectories(res.motion, tmp / "trajectories", formats=formats)
+        drop_shared("prepare")
+        paths["trajectories"] = out / "trajectories"
+        if programs:
+            paths["programs"] = out / "programs"
+        write_rosbag(res.motion, tmp / "rosbag2_plan", storage=bag_storage)
+        paths["rosbag"] = out / "rosbag2_plan"
+        write_goals(res.motion, tmp / "ros2_goals")
+        paths["ros2_goals"] = out / "ros2_goals"
+    release_memory()
+    if res.sim is not None:
+        from tspbot.sim.figures import save_figure, sim_figure
+
+        save_figure(sim_figure(res.sim, drawing, placement=res.placement), tmp / "sim.png", dpi=200)
+        paths["sim"] = out / "sim.png"
+    try:
+        from tspbot.sim.figures import write_plan_figures
+
+        reach = res.reach if res.reach is not None else reachability_map(res.cell)
+        for name in write_plan_figures(tmp, res.motion, res.cell, drawing=drawing,
+                                       placement=res.placement, reach=reach):
+            paths[name] = out / f"{name}.png"  # reach, timeline, joints
+    except OSError:
+        raise
+    except Exception as exc:  # a picture, not a reason to lose the plan
+        res.report["reach_image_error"] = f"{type(exc).__name__}: {exc}"
+    if animate:
+        paths["animation"] = out / "animation.html"
+    release_memory()
+    return paths
 
 
 def plan(
@@ -1221,10 +1308,6 @@ def plan(
     """
     import json
 
-    from tspbot.cell import reachability_map
-    from tspbot.export.rosbag import write_goals, write_rosbag
-    from tspbot.export.trajectories import write_trajectories
-    from tspbot.export.urscript import write_urscript
     from tspbot.sim import write_report_html
 
     say = progress or (lambda _msg: None)
@@ -1250,45 +1333,10 @@ def plan(
     out = Path(out_dir)
     paths: dict[str, Path] = {}
     with fsutil.output_dir(out, "plan", force=force, protect=(drawing_dir,), legacy=PLAN_OUTPUTS) as tmp:
-        write_trajectories(res.motion, tmp / "trajectories", formats=formats)
-        paths["trajectories"] = out / "trajectories"
-        release_memory()
-        if write_urscript(res.motion, tmp / "programs", skip_unsplittable=True):
-            paths["programs"] = out / "programs"
-        write_rosbag(res.motion, tmp / "rosbag2_plan", storage=bag_storage)
-        paths["rosbag"] = out / "rosbag2_plan"
-        release_memory()
-        write_goals(res.motion, tmp / "ros2_goals")
-        paths["ros2_goals"] = out / "ros2_goals"
-        release_memory()
-        from tspbot.export.checkpoint import INDEX_NAME, drawn_index, write_drawn_index
-
-        # what each arm draws when, so that a run that stops can resume where it stopped
-        write_drawn_index(tmp / INDEX_NAME, drawn_index(res.motion, res.cell, res.placement, drawing))
-        release_memory()
-        if res.sim is not None:
-            from tspbot.sim.figures import save_figure, sim_figure
-
-            save_figure(sim_figure(res.sim, drawing, placement=res.placement), tmp / "sim.png", dpi=200)
-            paths["sim"] = out / "sim.png"
-        try:
-            from tspbot.sim.figures import write_plan_figures
-
-            reach = reachability_map(res.cell)
-            for name in write_plan_figures(tmp, res.motion, res.cell, drawing=drawing,
-                                           placement=res.placement, reach=reach):
-                paths[name] = out / f"{name}.png"  # reach, timeline, joints
-        except OSError:
-            raise
-        except Exception as exc:  # a picture, not a reason to lose the plan
-            res.report["reach_image_error"] = f"{type(exc).__name__}: {exc}"
-        if animate:
-            from tspbot.sim import write_animation
-            from tspbot.sim.report_html import run_name
-
-            write_animation(tmp / "animation.html", res.motion, res.cell, drawing,
-                            placement=res.placement, title=f"{run_name(out)}: 3D cell viewer")
-            paths["animation"] = out / "animation.html"
+        t0 = time.perf_counter()
+        paths.update(write_plan_outputs(res, tmp, out, formats=formats, bag_storage=bag_storage,
+                                        animate=animate))
+        res.report["totals"]["write_s"] = round(time.perf_counter() - t0, 4)
         merged = dict(art_report)
         merged.setdefault("layers", [])
         by_pen = {la["pen"]: la for la in res.report["layers"]}

@@ -9,7 +9,7 @@ import re
 
 from tspbot.errors import ParameterError
 
-__all__ = ["UNITS_MM", "PAGE_SIZES_MM", "parse_length", "parse_size"]
+__all__ = ["PAGE_SIZES_MM", "UNITS_MM", "parse_length", "parse_size"]
 
 UNITS_MM: dict[str, float] = {
     "mm": 1.0,

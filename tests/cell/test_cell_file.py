@@ -35,13 +35,15 @@ def test_presets_load_and_describe():
     assert dual.tool.gripper == "robotiq-3f"
     np.testing.assert_allclose(dual.canvas.normal, [0, 0, 1], atol=1e-12)
     mob = load_cell("mobile-iiwa")
-    assert mob.is_mobile and mob.robots[0].model == "iiwa7"
+    assert mob.is_mobile
+    assert mob.robots[0].model == "iiwa7"
     assert 0.3 <= mob.robots[0].base[2, 3] <= 0.4
     # Wall canvas: normal horizontal, canvas y points down.
     assert abs(mob.canvas.normal[2]) < 1e-12
     np.testing.assert_allclose(mob.canvas.pose[:3, 1], [0, 0, -1], atol=1e-12)
     text = describe_cell(dual, drawable=False)
-    assert "arm left: ur5e" in text and "dock pen 0 -> arm left" in text
+    assert "arm left: ur5e" in text
+    assert "dock pen 0 -> arm left" in text
     assert "clearpath-ridgeback" in describe_cell(mob, drawable=False)
 
 
@@ -60,11 +62,15 @@ def test_file_round_trip_and_error_names_file(tmp_path: Path):
     assert c.reach_options == {}
     assert parse_cell(MINIMAL.replace('name = "t"', 'name = "t"\n[reach]\nlimit_margin_rad = 0.1')
                       ).reach_options == {"limit_margin": 0.1}
-    assert c.name == "t" and c.tool.tcp_m == pytest.approx(0.2) and c.robots[0].tcp_m == pytest.approx(0.2)
+    assert c.name == "t"
+    assert c.tool.tcp_m == pytest.approx(0.2)
+    assert c.robots[0].tcp_m == pytest.approx(0.2)
     p.write_text(MINIMAL.replace('"ur5e"', '"ur10"'), encoding="utf-8")
     with pytest.raises(ParameterError) as e:
         load_cell(p)
-    assert "mycell.toml" in str(e.value) and "robots[0].model" in str(e.value) and "ur10" in str(e.value)
+    assert "mycell.toml" in str(e.value)
+    assert "robots[0].model" in str(e.value)
+    assert "ur10" in str(e.value)
 
 
 @pytest.mark.parametrize("old,new,err,words", [
@@ -99,7 +105,7 @@ def test_missing_sections_and_cross_checks():
         parse_cell('name = "t"\n' + no_canvas, source="x.toml")
     with pytest.raises(InputError, match="robots"):
         parse_cell(MINIMAL[:MINIMAL.index("[[robots]]")], source="x.toml")
-    with pytest.raises(InputError, match="missing key robots.0..name|missing key robots\\[0\\].name"):
+    with pytest.raises(InputError, match=r"missing key robots\[0\]\.name"):
         parse_cell(MINIMAL.replace('name = "a"\n', ""), source="x.toml")
     dup = MINIMAL + MINIMAL[MINIMAL.index("[[robots]]"):]
     with pytest.raises(ParameterError, match="duplicate arm"):

@@ -57,7 +57,9 @@ def test_not_mirrored_seen_from_the_pen(placed):
     x_dir = p["top_right"] - p["top_left"]
     up_dir = p["top_left"] - p["bottom_left"]
     n = cell.canvas.normal
-    assert abs(x_dir @ n) < 1e-9 and abs(up_dir @ n) < 1e-9  # on the surface
+    # on the surface
+    assert abs(x_dir @ n) < 1e-9
+    assert abs(up_dir @ n) < 1e-9
     orient = np.cross(x_dir, up_dir) @ n / (np.linalg.norm(x_dir) * np.linalg.norm(up_dir))
     assert orient == pytest.approx(1.0, abs=1e-9), "the drawing lands mirrored on the canvas"
 
@@ -88,9 +90,12 @@ def test_placement_maps_both_ways(placed):
     c = pl.to_canvas(corners)
     np.testing.assert_allclose(pl.to_drawing(c), corners, atol=1e-9)
     rect = pl.drawing_rect
-    assert c[:, 0].min() == pytest.approx(rect.x) and c[:, 0].max() == pytest.approx(rect.x + rect.w)
-    assert c[:, 1].min() == pytest.approx(rect.y) and c[:, 1].max() == pytest.approx(rect.y + rect.h)
-    assert rect.w == pytest.approx(W * pl.scale) and rect.h == pytest.approx(H * pl.scale)
+    assert c[:, 0].min() == pytest.approx(rect.x)
+    assert c[:, 0].max() == pytest.approx(rect.x + rect.w)
+    assert c[:, 1].min() == pytest.approx(rect.y)
+    assert c[:, 1].max() == pytest.approx(rect.y + rect.h)
+    assert rect.w == pytest.approx(W * pl.scale)
+    assert rect.h == pytest.approx(H * pl.scale)
     pts = np.vstack([s.canvas_mm for a in pl.arms for pw in a.pens for s in pw.strokes])
     back = pl.to_drawing(pts)
     d = np.min([np.hypot(*(back - np.array(xy)).T) for xy in CORNERS.values()], axis=0)

@@ -43,7 +43,9 @@ def test_floor_boustrophedon(floor):
     regions = plan_regions(floor, 2000.0, 1500.0, resolution_m=0.03)
     rows = max(r.row for r in regions) + 1
     cols = max(r.col for r in regions) + 1
-    assert len(regions) == rows * cols and rows >= 2 and cols >= 2
+    assert len(regions) == rows * cols
+    assert rows >= 2
+    assert cols >= 2
     assert sum(r.rect.area_mm2 for r in regions) == pytest.approx(2000.0 * 1500.0)
     # Snake order: each next region shares an edge with the previous one.
     for a, b in itertools.pairwise(regions):
@@ -67,7 +69,8 @@ def test_floor_place_bezier_and_report(floor):
     d = Drawing(2000.0, 1500.0, [Layer(Pen("k", "#000000"), [Stroke(b[0, [0, 3]], b)])])
     pl = place(d, floor, step_mm=20.0, resolution_m=0.03)
     rep = pl.report
-    assert rep["n_regions"] == len(pl.regions) >= 4 and rep["base_moves"] == len(pl.regions) - 1
+    assert rep["n_regions"] == len(pl.regions) >= 4
+    assert rep["base_moves"] == len(pl.regions) - 1
     json.dumps(rep)  # report.json-ready
     strokes = pl.arms[0].pens[0].strokes
     assert len({s.region for s in strokes}) >= 2
@@ -84,8 +87,9 @@ def test_floor_place_bezier_and_report(floor):
 def test_static_cell_regions_and_errors():
     dual = load_cell("dual-ur5e")
     (r,) = plan_regions(dual, 300.0, 200.0, resolution_m=0.02)
-    assert r.rect.w == pytest.approx(300.0) and r.rect.h == pytest.approx(200.0)
-    with pytest.raises(ReachabilityError, match="without a mobile base.*can draw at most"):
+    assert r.rect.w == pytest.approx(300.0)
+    assert r.rect.h == pytest.approx(200.0)
+    with pytest.raises(ReachabilityError, match=r"without a mobile base.*can draw at most"):
         plan_regions(dual, 2000.0, 200.0, resolution_m=0.02)
 
 
@@ -96,4 +100,5 @@ def test_standoff_search_reduces_regions():
                             standoffs_m=[0.62, 0.70, 0.75, 0.80])
     assert len(searched) <= len(nominal)
     d = [float(np.dot(r.bases["arm"][:3, 3] - cell.canvas.pose[:3, 3], cell.canvas.normal)) for r in searched]
-    assert np.ptp(d) < 1e-12 and min(abs(x - s) for x in d for s in (0.62, 0.70, 0.75, 0.80)) < 1e-9
+    assert np.ptp(d) < 1e-12
+    assert min(abs(x - s) for x in d for s in (0.62, 0.70, 0.75, 0.80)) < 1e-9

@@ -51,7 +51,8 @@ def _check_poses_reachable(placement, cell, *, every: int = 1) -> int:
                     t = rob.fk(sols[0])
                     assert np.linalg.norm(t[:3, 3] - p[:3, 3]) < 1e-5
                     assert np.arccos(np.clip(t[:3, 2] @ p[:3, 2], -1, 1)) < 1e-4
-                    assert np.all(sols[0] >= rob.lower - 1e-9) and np.all(sols[0] <= rob.upper + 1e-9)
+                    assert np.all(sols[0] >= rob.lower - 1e-9)
+                    assert np.all(sols[0] <= rob.upper + 1e-9)
                     n += 1
     return n
 
@@ -59,21 +60,25 @@ def _check_poses_reachable(placement, cell, *, every: int = 1) -> int:
 def test_dual_shared_every_pose_reachable(dual, dual_map):
     d = _drawing(315.0, 250.0, strokes=2, n=6)
     pl = place(d, dual, reach=dual_map, step_mm=6.0)
-    assert pl.mode == "shared" and len(pl.regions) == 1
+    assert pl.mode == "shared"
+    assert len(pl.regions) == 1
     c = pl.canvas
     assert c.w / c.h == pytest.approx(315 / 250)
     assert pl.scale == pytest.approx(c.w / 315.0)
     # Each pen goes to the arm holding its dock, with the dock pose in that arm's base frame.
     for arm in pl.arms:
         for pw in arm.pens:
-            assert pw.dock is not None and pw.dock.arm == arm.name
+            assert pw.dock is not None
+            assert pw.dock.arm == arm.name
             np.testing.assert_allclose(arm.base @ pw.dock_pose, pw.dock.pose, atol=1e-12)
             for s in pw.strokes:
                 assert c.contains(s.canvas_mm, tol=1e-9).all()
     assert _check_poses_reachable(pl, dual) == pl.report["n_poses"]
     rep = pl.report
-    assert rep["cell"] == "dual-ur5e" and rep["canvas_mm"] == pytest.approx(c.as_list())
-    assert rep["regions"][0]["rect_mm"] == pytest.approx(c.as_list()) and rep["reachable_area_m2"] > 0
+    assert rep["cell"] == "dual-ur5e"
+    assert rep["canvas_mm"] == pytest.approx(c.as_list())
+    assert rep["regions"][0]["rect_mm"] == pytest.approx(c.as_list())
+    assert rep["reachable_area_m2"] > 0
     # Lift poses: pen raised along the canvas normal.
     s = pl.arms[0].pens[0].strokes[0]
     up = s.lifted(pl.lift_mm)
@@ -93,7 +98,8 @@ def test_strokes_sampled_and_mapped(dual, dual_map):
     np.testing.assert_allclose(s.canvas_mm[0], [400.0, 200.0])
     np.testing.assert_allclose(s.canvas_mm[-1], [600.0, 100.0])
     gaps = np.hypot(*np.diff(s.canvas_mm, axis=0).T)
-    assert gaps.max() <= 2.0 + 1e-9 and gaps.min() > 1.0
+    assert gaps.max() <= 2.0 + 1e-9
+    assert gaps.min() > 1.0
 
 
 def test_empty_layers_and_json(dual, dual_map):
@@ -101,7 +107,8 @@ def test_empty_layers_and_json(dual, dual_map):
 
     d = Drawing(100.0, 80.0, [Layer(Pen("a", "#000000"), []), Layer(Pen("b", "#ff0000"), [])])
     pl = place(d, dual, reach=dual_map)
-    assert pl.report["n_poses"] == 0 and all(not a.pens for a in pl.arms)
+    assert pl.report["n_poses"] == 0
+    assert all(not a.pens for a in pl.arms)
     json.dumps(pl.report)
 
 
@@ -110,7 +117,9 @@ def test_unreachable_canvas_error(dual, dual_map):
     with pytest.raises(ReachabilityError) as e:
         place(d, dual, reach=dual_map, canvas=(900.0, 700.0))
     msg = str(e.value)
-    assert "dual-ur5e" in msg and "can draw at most" in msg and " mm at (" in msg
+    assert "dual-ur5e" in msg
+    assert "can draw at most" in msg
+    assert " mm at (" in msg
     with pytest.raises(ReachabilityError, match="can draw at most"):
         place(d, dual, reach=dual_map, canvas=Rect(0.0, 600.0, 300.0, 100.0))
 
@@ -144,14 +153,16 @@ def test_mobile_ewu_regions():
     # Regions tile the canvas exactly once.
     assert sum(r.rect.area_mm2 for r in regions) == pytest.approx(3600.0 * 400.0)
     xs = sorted((r.rect.x, r.rect.x1) for r in regions)
-    assert xs[0][0] == pytest.approx(0.0) and xs[-1][1] == pytest.approx(3600.0)
-    for (a0, a1), (b0, b1) in itertools.pairwise(xs):
+    assert xs[0][0] == pytest.approx(0.0)
+    assert xs[-1][1] == pytest.approx(3600.0)
+    for (_, a1), (b0, _) in itertools.pairwise(xs):
         assert a1 == b0
     # Boustrophedon on one row: left to right, the base moves along the wall only.
     assert [r.col for r in regions] == list(range(n))
     z = [r.bases["arm"][2, 3] for r in regions]
     y = [r.bases["arm"][1, 3] for r in regions]
-    assert np.ptp(z) == 0 and np.ptp(y) == 0
+    assert np.ptp(z) == 0
+    assert np.ptp(y) == 0
     # Too tall for the arm on a wall: clear error.
     with pytest.raises(ReachabilityError, match="can draw at most"):
         plan_regions(cell, 3600.0, 1300.0, resolution_m=0.02)
@@ -161,7 +172,8 @@ def test_mobile_place_reachable_and_stitched():
     cell = load_cell("mobile-iiwa")
     d = _drawing(1500.0, 300.0, layers=1, strokes=3, n=8, seed=5)
     pl = place(d, cell, step_mm=10.0, resolution_m=0.02)
-    assert len(pl.regions) >= 2 and pl.report["base_moves"] == len(pl.regions) - 1
+    assert len(pl.regions) >= 2
+    assert pl.report["base_moves"] == len(pl.regions) - 1
     assert _check_poses_reachable(pl, cell, every=3) > 0
     # Pieces of each source stroke, in order, rebuild it with the cut points shared exactly.
     (arm,) = pl.arms

@@ -49,7 +49,7 @@ def test_map_agrees_with_ik(dual, dual_map):
         np.testing.assert_allclose(poses[:, :3, 2] @ (inv_pose(spec.base)[:3, :3] @ dual.canvas.normal),
                                    -1.0, atol=1e-12)
         np.testing.assert_array_equal(reachable_by_ik(rob, poses), mask[idx])
-        for k, p in zip(idx, poses):
+        for k, p in zip(idx, poses, strict=True):
             if mask[k]:
                 assert _fk_matches(rob, p, rob.ik(p, free_yaw=True))
 
@@ -75,12 +75,14 @@ def test_dual_intersection_smaller_than_each(dual, dual_map):
 def test_image_and_3d(dual, dual_map):
     r = largest_canvas(dual_map)
     img = dual_map.to_image(rect=r, scale=2)
-    assert img.dtype == np.uint8 and img.shape == (dual_map.shape[0] * 2, dual_map.shape[1] * 2, 3)
+    assert img.dtype == np.uint8
+    assert img.shape == (dual_map.shape[0] * 2, dual_map.shape[1] * 2, 3)
     both = np.repeat(np.repeat(dual_map.mask, 2, 0), 2, 1)
     inner = img[2:-2, 2:-2][both[2:-2, 2:-2]]
     assert ((inner == [220, 40, 40]).all(axis=1) | (inner == 0).all(axis=1)).all()
     m3 = reachability_map_3d(dual, resolution_m=0.1, heights_m=(0.0, 0.2))
-    assert m3.points.shape[0] == 2 and m3.reachable["left"].shape == m3.points.shape[:3]
+    assert m3.points.shape[0] == 2
+    assert m3.reachable["left"].shape == m3.points.shape[:3]
     # Level 0 lies on the canvas plane.
     np.testing.assert_allclose(m3.points[0, ..., 2], dual.canvas.pose[2, 3], atol=1e-12)
     assert m3.reachable["left"].any()
@@ -105,11 +107,15 @@ def test_cell_margins_shrink_the_map():
     strict = reachability_map(dataclasses.replace(
         cell, reach_options={"limit_margin": 0.3, "singularity_margin": 0.3}), resolution_m=0.05)
     a, b = loose.masks["arm"], strict.masks["arm"]
-    assert not (b & ~a).any() and b.sum() < a.sum()
+    assert not (b & ~a).any()
+    assert b.sum() < a.sum()
 
 
 def test_describe_and_plane_false(dual):
     text = describe_cell(dual, resolution_m=0.04)
-    assert "drawable canvas (shared)" in text and "drawable canvas (split)" in text and "m^2" in text
+    assert "drawable canvas (shared)" in text
+    assert "drawable canvas (split)" in text
+    assert "m^2" in text
     m3 = reachability_map(dual, "left", plane=False, resolution_m=0.1)
-    assert set(m3.reachable) == {"left"} and m3.points.ndim == 4
+    assert set(m3.reachable) == {"left"}
+    assert m3.points.ndim == 4

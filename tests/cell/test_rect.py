@@ -18,11 +18,11 @@ def _brute(m: np.ndarray):
     """All all-true blocks (top, left, h, w)."""
     rows, cols = m.shape
     for t in range(rows):
-        for l in range(cols):
+        for left in range(cols):
             for h in range(1, rows - t + 1):
-                for w in range(1, cols - l + 1):
-                    if m[t:t + h, l:l + w].all():
-                        yield t, l, h, w
+                for w in range(1, cols - left + 1):
+                    if m[t:t + h, left:left + w].all():
+                        yield t, left, h, w
 
 
 @settings(max_examples=150, deadline=None)
@@ -42,20 +42,23 @@ def test_largest_vs_brute_force(m, aspect):
     r = largest_canvas(m, aspect=aspect, resolution_mm=res, origin_mm=(10.0, -4.0))
     blocks = list(_brute(m))
     if not blocks:
-        assert r.w == 0 and r.h == 0
+        assert r.w == 0
+        assert r.h == 0
         return
     if aspect is None:
         best = max(h * w for _, _, h, w in blocks) * res * res
         assert r.w * r.h == pytest.approx(best)
     else:
         best = max(min(h * res, w * res / aspect) for _, _, h, w in blocks)
-        assert r.h == pytest.approx(best) and r.w == pytest.approx(best * aspect)
+        assert r.h == pytest.approx(best)
+        assert r.w == pytest.approx(best * aspect)
     # Every cell the rectangle overlaps is true.
     j0 = int(np.floor((r.x - 10.0) / res + 1e-9))
     j1 = int(np.ceil((r.x1 - 10.0) / res - 1e-9))
     i0 = int(np.floor((r.y + 4.0) / res + 1e-9))
     i1 = int(np.ceil((r.y1 + 4.0) / res - 1e-9))
-    assert 0 <= i0 < i1 <= m.shape[0] and 0 <= j0 < j1 <= m.shape[1]
+    assert 0 <= i0 < i1 <= m.shape[0]
+    assert 0 <= j0 < j1 <= m.shape[1]
     assert m[i0:i1, j0:j1].all()
 
 

@@ -32,7 +32,8 @@ def _check_pieces(poly: np.ndarray, pieces, regions) -> None:
         assert np.array_equal(a[-1], b[0])
     # Stitched: the original vertices appear in order and every new point lies on an original segment.
     stitched = np.vstack([pieces[0][1]] + [p[1:] for _, p in pieces[1:]])
-    assert np.array_equal(stitched[0], poly[0]) and np.array_equal(stitched[-1], poly[-1])
+    assert np.array_equal(stitched[0], poly[0])
+    assert np.array_equal(stitched[-1], poly[-1])
     k = 0
     for q in stitched:
         if k < len(poly) and np.array_equal(q, poly[k]):
@@ -45,8 +46,10 @@ def _check_pieces(poly: np.ndarray, pieces, regions) -> None:
         assert np.linalg.norm(a + t * d - q) < 1e-9
     assert k == len(poly)
     # Stitched length equals the original length.
-    L = lambda p: float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
-    assert L(stitched) == pytest.approx(L(poly), rel=1e-12, abs=1e-9)
+    def length(p):
+        return float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
+
+    assert length(stitched) == pytest.approx(length(poly), rel=1e-12, abs=1e-9)
 
 
 @settings(max_examples=60, deadline=None)
@@ -85,7 +88,9 @@ def test_clip_edge_cases():
     along = np.array([[100.0, 10.0], [100.0, 90.0]])
     to_border = np.array([[10.0, 10.0], [100.0, 10.0], [190.0, 10.0]])
     out = clip_strokes_to_regions([dot, along, to_border, np.zeros((0, 2))], regions)
-    assert len(out[0]) == 1 and out[0][0][0] == 1 and np.array_equal(out[0][0][1], dot)
+    assert len(out[0]) == 1
+    assert out[0][0][0] == 1
+    assert np.array_equal(out[0][0][1], dot)
     assert len(out[1]) == 1
     assert [r for r, _ in out[2]] == [0, 1]
     assert np.array_equal(out[2][0][1][-1], [100.0, 10.0])

@@ -29,4 +29,6 @@ def test_straight_line_keeps_the_step():
     bz = np.array([[[0, 0], [10 / 3, 0], [20 / 3, 0], [10, 0]]], float)
     pts = sample_stroke(Stroke(np.zeros((2, 2)), bz), 1.0)
     gaps = np.diff(pts[:, 0])
-    assert np.all(gaps > 0) and gaps.max() <= 1.0 + 1e-9 and len(pts) <= 13
+    assert np.all(gaps > 0)
+    assert gaps.max() <= 1.0 + 1e-9
+    assert len(pts) <= 13

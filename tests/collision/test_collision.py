@@ -121,14 +121,15 @@ def test_demo_plan_keeps_every_link_above_the_table(dual, dual_plan):
     rep = check_plan(plan, dual, robots)
     assert rep.ok, rep.violations[:3]
     assert rep.classes["environment"]["min_mm"] >= 10.0
-    assert rep.classes["self"]["min_mm"] >= 10.0 and rep.classes["arm-arm"]["min_mm"] >= 10.0
+    assert rep.classes["self"]["min_mm"] >= 10.0
+    assert rep.classes["arm-arm"]["min_mm"] >= 10.0
     # independently: URDF link frames (numpy chain) of every sample; capsule ends minus radius above z = 0
     model = collision_model(dual, robots)
     for name, tr in plan.arms.items():
         rob, bodies = robots[name], model.arms[name]
         links = rob.fk_links(tr.q)
         world = model.bases[name] @ links
-        for li, c in enumerate(bodies.capsules):
+        for c in bodies.capsules:
             if c.frame <= 0:
                 continue  # base link: stands on the table; tool capsules: checked by the gate above
             for p in (c.p0, c.p1):
@@ -142,7 +143,9 @@ def test_validator_gate_reports_collision_figures(dual, dual_plan):
     assert rep.ok
     assert set(rep.collision["classes"]) == {"self", "environment", "arm-arm"}
     for v in rep.collision["classes"].values():
-        assert v["min_mm"] >= 10.0 and len(v["bodies"]) == 2 and v["t"] >= 0
+        assert v["min_mm"] >= 10.0
+        assert len(v["bodies"]) == 2
+        assert v["t"] >= 0
 
 
 def test_box_across_the_strokes_is_refused(dual, dual_plan):
@@ -151,13 +154,16 @@ def test_box_across_the_strokes_is_refused(dual, dual_plan):
     rect = pl.canvas
     centre = dual.canvas.to_world(np.array([[rect.x + rect.w / 2, rect.y + rect.h / 2]]))[0]
     bar = Obstacle(
-        "bar", pose_from_xyz_rpy(centre + [0, 0, 0.06], [0, 0, 0]), np.array([0.6, 0.02, 0.02])
+        "bar", pose_from_xyz_rpy(centre + np.array([0.0, 0.0, 0.06]), [0, 0, 0]), np.array([0.6, 0.02, 0.02])
     )
     blocked = dataclasses.replace(dual, obstacles=[*dual.obstacles, bar])
     with pytest.raises(ValidationError) as exc:
         validate(plan, _robots(pl), cell=blocked)
     msg = str(exc.value)
-    assert "collision t = " in msg and " s: arm " in msg and "bar" in msg and "mm apart" in msg
+    assert "collision t = " in msg
+    assert " s: arm " in msg
+    assert "bar" in msg
+    assert "mm apart" in msg
 
 
 def test_bases_too_close_are_refused(dual):
@@ -205,18 +211,22 @@ def test_clearance_prefers_elbow_up_over_the_table(dual):
     elbow_z = (model.bases["left"] @ rob.fk_links(sols)[:, 3])[
         :, 2, 3
     ]  # forearm frame = elbow joint
-    assert (d[elbow_z < 0] < 0).all() and (d[elbow_z > 0.1] >= 0.01).any()
+    assert (d[elbow_z < 0] < 0).all()
+    assert (d[elbow_z > 0.1] >= 0.01).any()
 
 
 def test_cell_obstacles_parse_and_list():
     cell = load_cell("dual-ur5e")
-    assert [o.name for o in cell.obstacles] == ["table"] and cell.safety_margin_mm == 10.0
+    assert [o.name for o in cell.obstacles] == ["table"]
+    assert cell.safety_margin_mm == 10.0
     text = describe_cell(cell, drawable=False)
-    assert "obstacle table" in text and "safety margin 10 mm" in text
+    assert "obstacle table" in text
+    assert "safety margin 10 mm" in text
     lines = collision_model(cell).describe()
-    assert any("holder" in x for x in lines) and any("dock_pen" in x for x in lines)
+    assert any("holder" in x for x in lines)
+    assert any("dock_pen" in x for x in lines)
     base = load_cell_text("dual-ur5e")
-    with pytest.raises(ParameterError, match="obstacles\\[1\\].size_m"):
+    with pytest.raises(ParameterError, match=r"obstacles\[1\]\.size_m"):
         parse_cell(
             base
             + '\n[[obstacles]]\nname = "x"\nxyz = [0, 0, 0]\nrpy_deg = [0, 0, 0]\nsize_m = [1, 0, 1]\n'
@@ -234,7 +244,8 @@ def test_mobile_iiwa_plan_passes_the_gate():
     pl, plan = _plan(cell, d)
     rep = check_plan(plan, cell, _robots(pl))
     assert rep.ok, rep.violations[:3]
-    assert rep.classes["arm-arm"] is None and rep.classes["environment"]["min_mm"] >= 10.0
+    assert rep.classes["arm-arm"] is None
+    assert rep.classes["environment"]["min_mm"] >= 10.0
 
 
 def load_cell_text(name: str) -> str:
@@ -361,7 +372,9 @@ def test_streamed_check_matches_the_reference_on_random_configurations(n):
     bodies = [model.arms["left"], model.arms["right"]]
     ref = ck._ref_distances(model, tls)[1]
     if n > 1000:
-        assert (ref[4] < 0.0).any() and (ref[0] < 0.05).any()  # real collisions to find
+        # real collisions to find
+        assert (ref[4] < 0.0).any()
+        assert (ref[0] < 0.05).any()
     for margin in (0.01, 0.1, 3.0):
         _same_distances(ck._joint_distances(model, [rob, rob], bodies, samples, n, margin)[1], ref,
                         margin)

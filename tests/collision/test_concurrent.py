@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from collision_fixtures import small_drawing
@@ -23,8 +25,10 @@ def test_split_at_x_cuts_exactly_on_the_line():
         runs = _split_at_x(pts, x, ["L", "R"])
         total = sum(np.hypot(*np.diff(r, axis=0).T).sum() for _, r in runs)
         assert total == pytest.approx(np.hypot(*np.diff(pts, axis=0).T).sum(), rel=1e-12)
-        for (a, r), (b, r2) in zip(runs, runs[1:]):
-            assert a != b and np.allclose(r[-1], r2[0]) and r[-1][0] == pytest.approx(x)
+        for (a, r), (b, r2) in itertools.pairwise(runs):
+            assert a != b
+            assert np.allclose(r[-1], r2[0])
+            assert r[-1][0] == pytest.approx(x)
         for a, r in runs:
             assert (r[:, 0] <= x + 1e-9).all() if a == "L" else (r[:, 0] >= x - 1e-9).all()
 
@@ -38,7 +42,7 @@ def concurrent_plan():
 
 
 def test_every_pen_is_drawn_by_both_arms_from_their_own_docks(concurrent_plan):
-    cell, pl, plan = concurrent_plan
+    _, pl, plan = concurrent_plan
     for aw in pl.arms:
         assert sorted(p.pen.name for p in aw.pens) == ["cyan", "magenta"]
         for pw in aw.pens:
@@ -54,13 +58,15 @@ def test_waits_only_at_pen_up_rest_points(concurrent_plan):
         kinds = [s.kind for s in arm.segments]
         for k, s in enumerate(arm.segments):
             if s.kind == "wait":
-                assert kinds[k - 1] not in ("draw", "approach") and kinds[k + 1] not in (
+                assert kinds[k - 1] not in ("draw", "approach")
+                assert kinds[k + 1] not in (
                     "draw",
                     "lift",
                 )
                 assert np.allclose(arm.q[s.i0], arm.q[s.i1])
         for a, b, i0, i1 in rest_blocks(arm):
-            assert i1 > i0 and b > a
+            assert i1 > i0
+            assert b > a
         idx = [p.index for p in arm.syncs]
         assert idx == list(range(1, len(idx) + 1))
         waits = [p.wait_for for p in arm.syncs]

@@ -25,9 +25,9 @@ def _pieces(traj):
     cuts = {s.t: s for s in traj.syncs}
     grip_t = [g.t for g in traj.gripper]
     for seg in traj.segments:
-        if seg.kind == "pause" or any(abs(seg.t0 - g) < 1e-9 for g in grip_t):
-            if not any(abs(seg.t0 - c) < 1e-9 for c in cuts):
-                cuts[seg.t0] = None
+        starts_hold = seg.kind == "pause" or any(abs(seg.t0 - g) < 1e-9 for g in grip_t)
+        if starts_hold and not any(abs(seg.t0 - c) < 1e-9 for c in cuts):
+            cuts[seg.t0] = None
     times = sorted(t for t in cuts if 1e-9 < t < traj.duration - 1e-9)
     return [0.0, *times, traj.duration], [cuts.get(t) for t in [0.0, *times]]
 
@@ -167,4 +167,5 @@ def test_without_interlocks_a_delay_can_crash():
         cut = [0.0, w.t0, w.t1, tr.duration]
         arms[a] = warped(tr, cut, [0.0, w.t0, w.t0], drop=(1,))  # skip the first wait entirely
     rep = check_plan(dataclasses.replace(plan, arms=_end_together(arms)), cell, robots)
-    assert not rep.ok and rep.classes["arm-arm"]["min_mm"] < 10.0
+    assert not rep.ok
+    assert rep.classes["arm-arm"]["min_mm"] < 10.0

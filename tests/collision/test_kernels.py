@@ -121,7 +121,8 @@ def test_segment_segment_matches_reference(seed):
         d, s, t = segment_segment(p0, p1, q0, q1)
         dr, _, _ = segment_segment_ref(p0, p1, q0, q1)
         assert abs(d - dr) <= 1e-9, (kind, d, dr)
-        assert 0.0 <= s <= 1.0 and 0.0 <= t <= 1.0, kind
+        assert 0.0 <= s <= 1.0, kind
+        assert 0.0 <= t <= 1.0, kind
         # the parameters name the closest points
         gap = np.linalg.norm(p0 + s * (p1 - p0) - q0 - t * (q1 - q0))
         assert abs(gap - d) <= 1e-12, kind
@@ -136,12 +137,12 @@ def test_segment_segment_matches_reference(seed):
 def _segment_segment_exact(p0, p1, q0, q1) -> float:
     """Ground truth in rational arithmetic: the best stationary point of the square (KKT)."""
     p0, p1, q0, q1 = ([Fraction(float(x)) for x in v] for v in (p0, p1, q0, q1))
-    u = [y - x for x, y in zip(p0, p1)]
-    v = [y - x for x, y in zip(q0, q1)]
-    w = [x - y for x, y in zip(p0, q0)]
+    u = [y - x for x, y in zip(p0, p1, strict=True)]
+    v = [y - x for x, y in zip(q0, q1, strict=True)]
+    w = [x - y for x, y in zip(p0, q0, strict=True)]
 
     def dot(x, y):
-        return sum(i * j for i, j in zip(x, y))
+        return sum(i * j for i, j in zip(x, y, strict=True))
 
     def clamp(x):
         return min(Fraction(1), max(Fraction(0), x))
@@ -156,7 +157,7 @@ def _segment_segment_exact(p0, p1, q0, q1) -> float:
         s, t = (b * f - c * e) / den, (a * f - b * c) / den
         if 0 <= s <= 1 and 0 <= t <= 1:
             cands.append((s, t))
-    d2 = min(dot(*[[wi + s * ui - t * vi for wi, ui, vi in zip(w, u, v)]] * 2) for s, t in cands)
+    d2 = min(dot(*[[wi + s * ui - t * vi for wi, ui, vi in zip(w, u, v, strict=True)]] * 2) for s, t in cands)
     return float(d2) ** 0.5
 
 
@@ -327,7 +328,9 @@ def test_pairs_min_matches_reference(gap, radius):
     dr, _ = pairs_min_ref(A, ra, ia, B, rb, ib, pairs)
     assert np.abs(d - dr).max() <= 1e-9
     if gap == 0.5:
-        assert (d < 0).any() and (d > 0).any()  # penetrating and separated samples
+        # penetrating and separated samples
+        assert (d < 0).any()
+        assert (d > 0).any()
     for t in range(len(d)):  # the reported pair attains the minimum
         a, b = pairs[k[t]]
         dd = segment_segment(A[t, a, 0], A[t, a, 1], B[t, b, 0], B[t, b, 1])[0]
@@ -341,13 +344,14 @@ def test_pairs_min_equals_the_unpruned_kernel_on_a_long_timeline():
     d, k = pairs_min(A, ra, ia, B, rb, ib, pairs)
     d0, _ = pairs_min_noprune(A, ra, ia, B, rb, ib, pairs)
     assert np.abs(d - d0).max() <= 1e-12
-    assert (k >= 0).all() and (k < len(pairs)).all()
+    assert (k >= 0).all()
+    assert (k < len(pairs)).all()
 
 
 def test_pairs_min_self_collision_with_the_same_array():
     A, ra, ia, _, _, _ = _two_arms(2, 80, 7, 1, radius=(0.05, 0.15))
     pairs = np.array([(a, b) for a in range(7) for b in range(a + 2, 7)], np.int64)
-    d, k = pairs_min(A, ra, ia, A, ra, ia, pairs)
+    d, _ = pairs_min(A, ra, ia, A, ra, ia, pairs)
     dr, _ = pairs_min_ref(A, ra, ia, A, ra, ia, pairs)
     assert np.abs(d - dr).max() <= 1e-9
 
@@ -360,7 +364,8 @@ def test_capsules_switched_off_by_a_negative_inflation():
     pairs = _all_pairs(4, 3)
     d, _ = pairs_min(A, ra, ia, B, rb, ib, pairs)
     dr, _ = pairs_min_ref(A, ra, ia, B, rb, ib, pairs)
-    assert np.abs(d - dr).max() <= 1e-9 and d.max() < 10.0
+    assert np.abs(d - dr).max() <= 1e-9
+    assert d.max() < 10.0
     rng = np.random.default_rng(12)
     C, R, H = _boxes(rng, 3)
     d, _ = boxes_min(A, ra, ia, C, R, H, _all_pairs(4, 3))
@@ -372,23 +377,29 @@ def test_capsules_switched_off_by_a_negative_inflation():
     # every capsule off: the minimum is the huge value itself, not a pruned-away +inf
     off = np.full_like(ia, -1e9)
     d, k = pairs_min(A, ra, off, B, rb, ib, pairs)
-    assert np.all(d > 1e8) and np.all(np.isfinite(d)) and np.all(k >= 0)
+    assert np.all(d > 1e8)
+    assert np.all(np.isfinite(d))
+    assert np.all(k >= 0)
 
 
 def test_pairs_min_edge_cases():
     A, ra, ia, B, rb, ib = _two_arms(3, 5)
     d, k = pairs_min(A, ra, ia, B, rb, ib, np.zeros((0, 2), np.int64))
-    assert np.all(np.isinf(d)) and np.all(k == -1)
+    assert np.all(np.isinf(d))
+    assert np.all(k == -1)
     d, k = pairs_min(A[:0], ra, ia[:0], B[:0], rb, ib[:0], _all_pairs(4, 3))
-    assert d.shape == (0,) and k.shape == (0,)
+    assert d.shape == (0,)
+    assert k.shape == (0,)
     # a pair listed twice: the first listing is reported, like the reference's
     pairs = np.array([[1, 2], [0, 0], [1, 2], [3, 1]], np.int64)
     d, k = pairs_min(A, ra, ia, B, rb, ib, pairs)
     dr, kr = pairs_min_ref(A, ra, ia, B, rb, ib, pairs)
-    assert np.abs(d - dr).max() <= 1e-9 and np.all(k != 2) and np.array_equal(k, kr)
+    assert np.abs(d - dr).max() <= 1e-9
+    assert np.all(k != 2)
+    assert np.array_equal(k, kr)
     with pytest.raises(IndexError):
         pairs_min(A, ra, ia, B, rb, ib, np.array([[0, 3]], np.int64))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="same number of samples"):
         pairs_min(A, ra, ia, B[:4], rb, ib[:4], _all_pairs(4, 3))
 
 
@@ -411,7 +422,8 @@ def test_boxes_min_matches_reference(radius):
     if radius[1] > 0.2:
         assert (d < 0).any()
     e, ke = boxes_min(A, ra, ia, C, R, H, np.zeros((0, 2), np.int64))
-    assert np.all(np.isinf(e)) and np.all(ke == -1)
+    assert np.all(np.isinf(e))
+    assert np.all(ke == -1)
 
 
 # -------------------------------------------------------------------------------- swept sets
@@ -566,4 +578,6 @@ def test_capsule_box_against_fcl(fcl):
         assert abs(seg - _fcl_distance(fcl, tri, boxm)) <= 1e-9
     gjk = np.array(gjk)
     assert len(gjk) > 100
-    assert np.median(gjk) <= 1e-6 and np.mean(gjk <= 1e-6) >= 0.8 and gjk.max() <= 1e-3
+    assert np.median(gjk) <= 1e-6
+    assert np.mean(gjk <= 1e-6) >= 0.8
+    assert gjk.max() <= 1e-3

@@ -23,7 +23,7 @@ def drawing():
         float,
     )
     rng = np.random.default_rng(3)
-    walk = np.clip(np.cumsum(rng.normal(0, 2, size=(300, 2)), axis=0) + [60, 40], 1, [119, 79])
+    walk = np.clip(np.cumsum(rng.normal(0, 2, size=(300, 2)), axis=0) + np.array([60, 40]), 1, [119, 79])
     return Drawing(
         120,
         80,

@@ -93,7 +93,8 @@ def test_gzip_csv_holds_the_csv_and_every_reader_takes_it(long_plan, tmp_path):
     np.testing.assert_array_equal(num[:, 1:7], f.q)
     ref = read_csv(plain[0])
     np.testing.assert_array_equal(f.q, ref.q)
-    assert f.pen_name == ref.pen_name and f.meta == ref.meta
+    assert f.pen_name == ref.pen_name
+    assert f.meta == ref.meta
     # the plan-directory reader (tspbot run, export rosbag) takes .csv.gz too
     back = read_plan_dir(tmp_path / "gz")
     assert sorted(back) == ["left", "right"]
@@ -112,7 +113,9 @@ def test_blockwise_csv_reader_equals_one_block(long_plan, tmp_path, monkeypatch)
     np.testing.assert_array_equal(f.t, whole.t)
     np.testing.assert_array_equal(f.q, whole.q)
     np.testing.assert_array_equal(f.pen_down, whole.pen_down)
-    assert f.pen_name == whole.pen_name and f.columns == whole.columns and f.meta == whole.meta
+    assert f.pen_name == whole.pen_name
+    assert f.columns == whole.columns
+    assert f.meta == whole.meta
 
 
 def test_parquet_holds_the_csv_and_pyarrow_reads_it(long_plan, tmp_path, monkeypatch):
@@ -132,13 +135,15 @@ def test_parquet_holds_the_csv_and_pyarrow_reads_it(long_plan, tmp_path, monkeyp
         assert table.column("pen_name").to_pylist() == ref.pen_name
         assert table.column("pen_down").type == "int8"
         meta = json.loads(table.schema.metadata[b"tspbot"])
-        assert meta["arm"] == arm and meta == json.loads(
+        assert meta["arm"] == arm
+        assert meta == json.loads(
             (tmp_path / "csv" / "trajectories" / f"{arm}.csv-metadata.json").read_text())["tspbot"]
     back, csv_back = read_plan_dir(tmp_path / "pq"), read_plan_dir(tmp_path / "csv")
     assert sorted(back) == ["left", "right"]
     for arm in back:
         np.testing.assert_array_equal(back[arm].q, csv_back[arm].q)
-        assert back[arm].segments == csv_back[arm].segments and back[arm].events == csv_back[arm].events
+        assert back[arm].segments == csv_back[arm].segments
+        assert back[arm].events == csv_back[arm].events
 
 
 def test_not_a_trajectory_parquet_is_a_clear_error(tmp_path):
@@ -158,7 +163,7 @@ def test_not_a_trajectory_parquet_is_a_clear_error(tmp_path):
 def test_csv_and_csv_gz_together_are_refused(long_plan, tmp_path):
     from tspbot.errors import ParameterError
 
-    with pytest.raises(ParameterError, match="csv or as csv.gz"):
+    with pytest.raises(ParameterError, match=r"csv or as csv\.gz"):
         write_trajectories(long_plan, tmp_path, formats=("csv", "csv.gz"))
     assert not tmp_path.joinpath("left.csv").exists()
 
@@ -256,12 +261,16 @@ def test_bag_chunks_are_zstd_and_read_back_the_same(long_plan, rest_plan, tmp_pa
 
     a = _bag_messages(write_rosbag(rest_plan, tmp_path / "rp", max_points=300))
     b = _bag_messages(write_rosbag(rest_plan, tmp_path / "rq", max_points=300, compress=False))
-    assert a == b and len(a) >= 3  # chunks end at the holds
+    # chunks end at the holds
+    assert a == b
+    assert len(a) >= 3
     packed = write_rosbag(long_plan, tmp_path / "packed", max_points=300)
     plain = write_rosbag(long_plan, tmp_path / "plain", max_points=300, compress=False)
     # the same messages, decoded by rosbags' AnyReader from either bag
     a, b = _bag_messages(packed), _bag_messages(plain)
-    assert a == b and len(a) == 2  # one per arm: the sine never rests
+    # one per arm: the sine never rests
+    assert a == b
+    assert len(a) == 2
     ts = _typestore()
     for _, _, raw in a:
         assert len(ts.deserialize_cdr(raw, MSG).points) >= 2
@@ -269,12 +278,15 @@ def test_bag_chunks_are_zstd_and_read_back_the_same(long_plan, rest_plan, tmp_pa
     r = McapReader(packed / "packed.mcap")
     r.open()
     try:
-        assert r.chunks and {c.compression for c in r.chunks} == {"zstd"}
+        assert r.chunks
+        assert {c.compression for c in r.chunks} == {"zstd"}
     finally:
         r.close()
     meta = (packed / "metadata.yaml").read_text()
-    assert "compression_mode: ''" in meta and "compression_format: ''" in meta
-    size = lambda d: sum(p.stat().st_size for p in d.iterdir())
+    assert "compression_mode: ''" in meta
+    assert "compression_format: ''" in meta
+    def size(d):
+        return sum(p.stat().st_size for p in d.iterdir())
     assert size(packed) < size(plain)
 
 
@@ -299,7 +311,7 @@ def test_streamed_goals_are_the_in_memory_document(which, request, tmp_path, mon
     gz = write_goals(plan, tmp_path / "gz", max_points=200)
     plain = write_goals(plan, tmp_path / "plain", max_points=200, compress=False)
     specs = rosbag._specs(plan, None, None)
-    for spec, g, p in zip(specs, gz, plain):
+    for spec, g, p in zip(specs, gz, plain, strict=True):
         doc = goal_document(rosbag._arm_out(spec, None, 200, True))
         assert len(doc["goals"]) == 1 if which == "long_plan" else len(doc["goals"]) >= 3
         text = p.read_text(encoding="utf-8")
@@ -307,7 +319,8 @@ def test_streamed_goals_are_the_in_memory_document(which, request, tmp_path, mon
         # compared as booleans: pytest's diff of megabytes of JSON would take minutes
         same = json.loads(text) == doc
         assert same
-        assert text.endswith("}\n") and "NaN" not in text
+        assert text.endswith("}\n")
+        assert "NaN" not in text
         assert gzip.decompress(g.read_bytes()).decode("utf-8") == text
         assert g.stat().st_size < p.stat().st_size / 2
 
@@ -334,7 +347,8 @@ def test_plan_cli_writes_gzip_csv_that_run_and_export_read(drawing, tmp_path):
     assert 'href="trajectories/left.csv.gz"' in page
     # tspbot run reads the compressed CSVs (a dry run on the simulated controller)
     r = CliRunner().invoke(main, ["run", str(out), "--dry-run", "-q"])
-    assert r.exit_code == 0 and "done (dry run; servo period 8 ms)" in r.output, r.output
+    assert r.exit_code == 0, r.output
+    assert "done (dry run; servo period 8 ms)" in r.output, r.output
     # and so does the bag export from a plan directory
     bag = tmp_path / "again"
     r = CliRunner().invoke(main, ["export", "rosbag", str(out), "-o", str(bag)])

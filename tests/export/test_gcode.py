@@ -127,7 +127,8 @@ def test_inch_units(drawing):
     base = load_profile("generic-z")
     prof = GcodeProfile(**{**base.__dict__, "units": "inch"})
     text = drawing_to_gcode(drawing, profile=prof)
-    assert "G20" in text and "G21" not in text
+    assert "G20" in text
+    assert "G21" not in text
     assert parse(text, prof)["drawn"] * 25.4 == pytest.approx(drawing_length(drawing), rel=2e-3)
 
 

@@ -105,7 +105,8 @@ def test_every_profile_parses_with_pygcode_and_gcodeparser(art, name):
     assert any(("Y up" if prof.flip_y else "Y down") in h for h in head)
     tail = [r for r in lines if not r.startswith(";")][-3:]
     if prof.firmware == "marlin":
-        assert "M2" not in tail and "M400" in tail
+        assert "M2" not in tail
+        assert "M400" in tail
     if prof.firmware == "grbl" and prof.lift == "z":
         assert tail[-1] == "M2"
     if prof.firmware == "generic":
@@ -123,7 +124,8 @@ def test_profiles_cli_lists_and_prints_a_copyable_file(tmp_path):
     (tmp_path / "mine.toml").write_text(r.output.replace('name = "grbl-servo"', 'name = "mine"'))
     assert load_profile(tmp_path / "mine.toml").lift == "servo"
     r = CliRunner().invoke(main, ["profiles", "nope"])
-    assert r.exit_code != 0 and "unknown G-code profile" in r.output
+    assert r.exit_code != 0
+    assert "unknown G-code profile" in r.output
 
 
 # --- layout -------------------------------------------------------------------------------------
@@ -133,8 +135,10 @@ def test_layout_keeps_xy_inside_the_paper_and_margins(art):
     assert (page.width_mm, page.height_mm) == (210.0, 297.0)
     prof = load_profile("grbl")
     pts = np.vstack(_polylines(drawing_to_gcode(page, profile=prof)))
-    assert pts[:, 0].min() >= 12 - 1e-6 and pts[:, 0].max() <= 210 - 12 + 1e-6
-    assert pts[:, 1].min() >= 12 - 1e-6 and pts[:, 1].max() <= 297 - 12 + 1e-6
+    assert pts[:, 0].min() >= 12 - 1e-6
+    assert pts[:, 0].max() <= 210 - 12 + 1e-6
+    assert pts[:, 1].min() >= 12 - 1e-6
+    assert pts[:, 1].max() <= 297 - 12 + 1e-6
     # the canvas (120 x 80 mm, turned) fills the page inside the margins along its long side
     assert lay.scale == pytest.approx(min((297 - 24) / 120, (210 - 24) / 80))
     assert lay.offset_mm == pytest.approx(((210 - 80 * lay.scale) / 2, 12.0))
@@ -143,7 +147,7 @@ def test_layout_keeps_xy_inside_the_paper_and_margins(art):
 
 
 def test_layout_refuses_what_does_not_fit_unless_fitted(art):
-    with pytest.raises(ParameterError, match="does not fit.*--fit"):
+    with pytest.raises(ParameterError, match=r"does not fit.*--fit"):
         layout_drawing(art, (100.0, 70.0), margin_mm=5)
     _, lay = layout_drawing(art, (100.0, 70.0), margin_mm=5, fit=True, rotate="no")
     assert lay.scale == pytest.approx(min(90 / 120, 60 / 80))
@@ -180,7 +184,8 @@ def test_pen_runs_stay_within_the_limit_and_rebuild_the_path():
     for run in runs[1:]:
         _, off, _part = run[0]
         k = int(np.searchsorted(np.cumsum(lengths), off - 1e-9)) + 1  # first piece of the run
-        assert lengths[k - 1] == pytest.approx(0.3) and lengths[k] == pytest.approx(0.3)
+        assert lengths[k - 1] == pytest.approx(0.3)
+        assert lengths[k] == pytest.approx(0.3)
     assert pen_runs([s], 1e9) == [[s]]
     with pytest.raises(ParameterError):
         pen_runs([s], 0.0)
@@ -248,9 +253,11 @@ def test_cut_stroke_is_exact_de_casteljau():
 
 
 def test_parse_from_forms_and_errors():
-    assert parse_from("120").kind == "stroke" and parse_from("stroke:7").value == 7
+    assert parse_from("120").kind == "stroke"
+    assert parse_from("stroke:7").value == 7
     assert parse_from("40%").value == pytest.approx(0.4)
-    assert parse_from("12:30").value == 750 and parse_from("1:02:03").value == 3723
+    assert parse_from("12:30").value == 750
+    assert parse_from("1:02:03").value == 3723
     assert parse_from("750s").value == 750
     assert parse_from("line:12").kind == "line"
     for bad in ("abc", "120%", "-3", "line:0"):
@@ -272,14 +279,17 @@ def test_resumed_export_joined_with_its_prefix_reproduces_the_path(art, tmp_path
         line = entries[0]["draw_line"] + 777  # a move in the middle of the first tour
         spec = f"{written[0]}:{line}"
         pos = resume_position(art, spec, index=index)
-        assert pos.layer == 0 and pos.stroke == 0 and pos.offset_mm > 0
+        assert pos.layer == 0
+        assert pos.stroke == 0
+        assert pos.offset_mm > 0
     else:
         pos = resume_position(art, spec, profile=prof)
     head = _draw_lines(drawing_to_gcode(drawing_until(art, pos), profile=prof))
     tail_text = drawing_to_gcode(drawing_from(art, pos), profile=prof)
     tail = _draw_lines(tail_text)
     full = _draw_lines(written[0].read_text())
-    length = lambda ps: sum(float(np.hypot(*np.diff(p, axis=0).T).sum()) for p in ps)
+    def length(ps):
+        return sum(float(np.hypot(*np.diff(p, axis=0).T).sum()) for p in ps)
     assert length(head) + length(tail) == pytest.approx(length(full), rel=2e-4)
     from scipy.spatial import cKDTree
 
@@ -316,7 +326,8 @@ def test_cli_export_gcode_resume_from_file_line(art, tmp_path):
     r = CliRunner().invoke(main, ["export", "gcode", str(d), "--profile", "grbl", "--paper", "a4",
                                   "--fit", "--pen-length", "0.3m", "-o", str(tmp_path / "g")])
     assert r.exit_code == 0, r.output
-    assert "estimated" in r.output and "pen(s) of 0.3 m" in r.output
+    assert "estimated" in r.output
+    assert "pen(s) of 0.3 m" in r.output
     f = tmp_path / "g" / "drawing-01-cyan.gcode"
     r = CliRunner().invoke(main, ["export", "gcode", str(d), "--profile", "grbl", "--from",
                                   f"{f}:900", "-o", str(tmp_path / "g2")])
@@ -326,7 +337,9 @@ def test_cli_export_gcode_resume_from_file_line(art, tmp_path):
     assert "resumed part-way" in text
     r = CliRunner().invoke(main, ["export", "gcode", str(d), "--paper", "50x40mm", "-o",
                                   str(tmp_path / "g3")])
-    assert r.exit_code != 0 and "does not fit" in r.output and "Traceback" not in r.output
+    assert r.exit_code != 0
+    assert "does not fit" in r.output
+    assert "Traceback" not in r.output
     assert not (tmp_path / "g3").exists()
 
 

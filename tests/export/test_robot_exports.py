@@ -48,7 +48,7 @@ def test_urscript_one_program_per_arm(ur_plan, tmp_path):
     paths = write_urscript(ur_plan, tmp_path)
     assert [p.name for p in paths] == ["left_p001.script", "right_p001.script", "RUN.txt"]
     assert "1. left_p001.script" in paths[-1].read_text()
-    for p, arm in zip(paths, ["left", "right"]):
+    for p, arm in zip(paths[:2], ["left", "right"], strict=True):  # not RUN.txt
         text = p.read_text()
         tops = [line for line in text.splitlines() if line.startswith("def ")]
         assert tops == [f"def {program_name(arm)}():"]  # one part: no _pNNN suffix
@@ -59,7 +59,8 @@ def test_urscript_one_program_per_arm(ur_plan, tmp_path):
         assert len(q) == len(traj.t)
         np.testing.assert_allclose(q, traj.q, atol=5e-8)  # 7 decimals
         ur5e = robot.load(traj.model)
-        assert np.all(q >= ur5e.lower) and np.all(q <= ur5e.upper)
+        assert np.all(q >= ur5e.lower)
+        assert np.all(q <= ur5e.upper)
         servo = [m.groups() for m in map(_SERVOJ.match, text.splitlines()) if m]
         assert servo == [("0.008", "0.1", "300")] * 2  # in tspbot_s and tspbot_hold
         # the main body runs movej to the start, then the parts in order
@@ -74,10 +75,13 @@ def test_urscript_one_program_per_arm(ur_plan, tmp_path):
         assert (
             main.index(calls[0]) == main.index(next(s for s in main if s.startswith("movej("))) + 1
         )
-        assert calls == sorted(calls) and len(calls) == 2
+        assert calls == sorted(calls)
+        assert len(calls) == 2
         # both gripper events, as blocking popups, in time order
         pops = [line for line in text.splitlines() if "popup(" in line]
-        assert len(pops) == 2 and "open" in pops[0] and "close" in pops[1]
+        assert len(pops) == 2
+        assert "open" in pops[0]
+        assert "close" in pops[1]
 
 
 def test_urscript_reorders_joints_and_resamples():
@@ -91,7 +95,8 @@ def test_urscript_reorders_joints_and_resamples():
     assert len(q) == 99  # 0.98 s at 0.01 s, both ends
     np.testing.assert_allclose(q[::2], want, atol=5e-6)  # controller order restored
     # events past the end of the (shortened) trajectory are placed at its last sample; comments only
-    assert "popup(" not in text and "# gripper at t = 2.400 s: Gripper open (pen cyan)" in text
+    assert "popup(" not in text
+    assert "# gripper at t = 2.400 s: Gripper open (pen cyan)" in text
 
 
 def test_urscript_socket_gripper():
@@ -134,12 +139,17 @@ def test_csv_json_round_trip(ur_plan, tmp_path):
         np.testing.assert_allclose(f.t, traj.t, atol=1e-6)  # already on the 8 ms grid
         np.testing.assert_allclose(f.q, traj.q, atol=1e-8)
         np.testing.assert_array_equal(f.pen_down, traj.pen)
-        assert f.meta["dt"] == 0.008 and f.meta["arm"] == arm
+        assert f.meta["dt"] == 0.008
+        assert f.meta["arm"] == arm
         # the pen held, by name, from the segments' layers
-        assert f.pen_name[0] == "cyan" and f.pen_name[-1] == "magenta"
+        assert f.pen_name[0] == "cyan"
+        assert f.pen_name[-1] == "magenta"
         js = json.loads((tmp_path / f"{arm}.json").read_text())
-        assert js["arm"] == arm and js["joint_names"] == traj.joint_names and js["model"] == "ur5e"
-        assert js["format_version"] == 2 and js["units"]["q"] == "rad"
+        assert js["arm"] == arm
+        assert js["joint_names"] == traj.joint_names
+        assert js["model"] == "ur5e"
+        assert js["format_version"] == 2
+        assert js["units"]["q"] == "rad"
         np.testing.assert_allclose(np.array(js["q"]), traj.q, atol=1e-8)
         assert [s["kind"] for s in js["segments"]] == ["travel", "draw", "toolchange"]
         assert [e["action"] for e in js["gripper"]] == ["open", "closed"]
@@ -151,7 +161,9 @@ def test_csv_json_round_trip(ur_plan, tmp_path):
 def test_table_and_resample():
     tr = ur_traj(n=101, dt=0.01)
     cols, a = trajectory_table(tr, dt=0.025)
-    assert cols[0] == "t" and cols[-1] == "pen_down" and a.shape == (41, 8)
+    assert cols[0] == "t"
+    assert cols[-1] == "pen_down"
+    assert a.shape == (41, 8)
     np.testing.assert_allclose(np.diff(a[:, 0]), 0.025)
     # through the samples' positions and velocities: the fixture's sine itself, to O(dt^2)
     phase = np.random.default_rng(0).uniform(0, 2 * np.pi, 6)
@@ -200,7 +212,8 @@ def test_rtde_sequence_on_fake_interface():
     stats = stream_trajectory(tr, interface=fake, on_event=lambda e: seen.append(e["action"]))
     assert stats == {"samples": 400, "events": 2, "dt": pytest.approx(0.008)}
     names = [c[0] for c in fake.calls]
-    assert names[0] == "moveJ" and names[-2:] == ["servoStop", "stopScript"]
+    assert names[0] == "moveJ"
+    assert names[-2:] == ["servoStop", "stopScript"]
     servo = [c[1] for c in fake.calls if c[0] == "servoJ"]
     assert len(servo) == 400
     np.testing.assert_allclose(np.array([s[0] for s in servo]), tr.q)
@@ -208,7 +221,8 @@ def test_rtde_sequence_on_fake_interface():
     # each servoJ is wrapped by initPeriod / waitPeriod with the period's handle
     for k, name in enumerate(names):
         if name == "servoJ":
-            assert names[k - 1] == "initPeriod" and names[k + 1] == "waitPeriod"
+            assert names[k - 1] == "initPeriod"
+            assert names[k + 1] == "waitPeriod"
     assert seen == ["open", "closed"]
     # the servo stream stops before each gripper event
     i_first_ev = next(k for k, n in enumerate(names) if n == "servoStop")
@@ -235,7 +249,8 @@ def test_gripper_commands_in_time_order():
     tr.gripper = [GripperEvent(2.4, "half"), GripperEvent(2.0, "open")]
     text = trajectory_to_urscript(tr, gripper="comment")
     lines = [line.strip() for line in text.splitlines() if "# gripper" in line]
-    assert lines[0] == "# gripper at t = 2.000 s: Gripper open" and "half" in lines[1]
+    assert lines[0] == "# gripper at t = 2.000 s: Gripper open"
+    assert "half" in lines[1]
 
 
 def test_manual_pause_events_always_stop():

@@ -61,13 +61,16 @@ def test_csv_is_uniform_with_units_and_pen_names(real_plans, tmp_path):
             traj = plan.arms[arm]
             assert f.columns == ["t", *traj.joint_names, "pen_down", "pen_name"]
             np.testing.assert_allclose(np.diff(f.t), dt, atol=1.5e-6)  # µs rounding only
-            assert f.t[0] == traj.t[0] and f.t[-1] == pytest.approx(traj.t[-1], abs=dt)
+            assert f.t[0] == traj.t[0]
+            assert f.t[-1] == pytest.approx(traj.t[-1], abs=dt)
             side = json.loads((tmp_path / name / f"{arm}.csv-metadata.json").read_text())
             cols = side["tableSchema"]["columns"]
             assert [c["name"] for c in cols] == f.columns
             units = {c["name"]: c["unit"] for c in side["tspbot"]["columns"]}
-            assert units["t"] == "s" and {units[j] for j in traj.joint_names} == {"rad"}
-            assert f.meta["dt"] == dt and f.meta["holds"] == "written as samples"
+            assert units["t"] == "s"
+            assert {units[j] for j in traj.joint_names} == {"rad"}
+            assert f.meta["dt"] == dt
+            assert f.meta["holds"] == "written as samples"
             # pen_down is the contact flag; the pen is a name, the segment's layer
             assert set(np.unique(f.pen_down)) == {0, 1}
             layers = {s.layer for s in traj.segments if s.layer}
@@ -99,7 +102,9 @@ def _bag_points_anyreader(bag):
                  if c.msgtype == "trajectory_msgs/msg/JointTrajectory"]
         for conn, stamp_ns, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
-            assert msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0  # start on receipt
+            # start on receipt
+            assert msg.header.stamp.sec == 0
+            assert msg.header.stamp.nanosec == 0
             t = [stamp_ns * 1e-9 + p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
                  for p in msg.points]
             out.setdefault(conn.topic, []).append(
@@ -143,7 +148,8 @@ def test_bag_read_back_by_both_readers_matches_the_csv(real_plans, tmp_path, sto
     files = csv_of(plan, tmp_path)
     bag = write_rosbag(plan, tmp_path / "rosbag2_plan", storage=storage, max_points=800)
     meta = (bag / "metadata.yaml").read_text()
-    assert f"storage_identifier: {storage}" in meta and "version: 8" in meta
+    assert f"storage_identifier: {storage}" in meta
+    assert "version: 8" in meta
     assert sorted(p.suffix for p in bag.iterdir()) == sorted([".yaml", f".{storage[:4]}"
                                                               if storage == "mcap" else ".db3"])
     any_ = _bag_points_anyreader(bag)
@@ -152,7 +158,7 @@ def test_bag_read_back_by_both_readers_matches_the_csv(real_plans, tmp_path, sto
     for arm, f in files.items():
         chunks = any_[default_topic(arm, "ur5e", 2)]
         assert len(chunks) > 2  # chunks end at rests and sync points
-        for (names, t, q, v), (t2, q2) in zip(chunks, r2[default_topic(arm, "ur5e", 2)]):
+        for (names, t, q, v), (t2, q2) in zip(chunks, r2[default_topic(arm, "ur5e", 2)], strict=True):
             assert names == f.joint_names
             np.testing.assert_array_equal(t, t2)
             np.testing.assert_array_equal(q, q2)
@@ -160,7 +166,8 @@ def test_bag_read_back_by_both_readers_matches_the_csv(real_plans, tmp_path, sto
             assert np.all(np.abs(v[-1]) <= 1e-6)  # every chunk ends at rest
         # each chunk starts from the previous one's end state, at time_from_start 0
         for (_, ta, qa, _), (_, tb, qb, _) in pairwise(chunks):
-            assert tb[0] == pytest.approx(ta[-1], abs=1e-9) and np.array_equal(qb[0], qa[-1])
+            assert tb[0] == pytest.approx(ta[-1], abs=1e-9)
+            assert np.array_equal(qb[0], qa[-1])
         t = np.concatenate([c[1] for c in chunks])
         q = np.concatenate([c[2] for c in chunks])
         first = np.concatenate([[True], np.diff(t) > 1e-7])  # the shared boundary points once
@@ -216,7 +223,7 @@ def test_base_moves_are_pose_stamped_messages(tmp_path):
         got = [(ts * 1e-9, reader.deserialize(raw, c.msgtype))
                for c, ts, raw in reader.messages(connections=conns)]
     assert [round(ts, 9) for ts, _ in got] == [0.0, 0.4]
-    for (_, msg), pose in zip(got, poses):
+    for (_, msg), pose in zip(got, poses, strict=True):
         assert msg.header.frame_id == "map"
         p, o = msg.pose.position, msg.pose.orientation
         np.testing.assert_allclose([p.x, p.y, p.z], pose[:3, 3])
@@ -233,7 +240,7 @@ def test_goals_are_the_bag_chunks_as_follow_joint_trajectory(real_plans, tmp_pat
     plain = write_goals(plan, tmp_path / "plain", max_points=800, compress=False)
     assert [p.name for p in paths] == [p.name + ".gz" for p in plain]
     bag = _bag_points_anyreader(write_rosbag(plan, tmp_path / "bag", max_points=800))
-    for p, u in zip(paths, plain):
+    for p, u in zip(paths, plain, strict=True):
         with gzip.open(p, "rt", encoding="utf-8") as fh:
             text = fh.read()
         assert text == u.read_text(encoding="utf-8")  # the .json.gz holds the .json, nothing else
@@ -245,7 +252,7 @@ def test_goals_are_the_bag_chunks_as_follow_joint_trajectory(real_plans, tmp_pat
         assert len(doc["goals"]) == len(chunks)
         waits = [g["sync"]["index"] for g in doc["goals"] if g["sync"]]
         assert waits == [sp.index for sp in plan.arms[arm].syncs]  # a chunk ends at each sync
-        for g, (_, t, q, _) in zip(doc["goals"], chunks):
+        for g, (_, t, q, _) in zip(doc["goals"], chunks, strict=True):
             tj = g["goal"]["trajectory"]
             # the trajectory is a valid trajectory_msgs/JointTrajectory for the real serializer
             D = ts.types["builtin_interfaces/msg/Duration"]
@@ -331,9 +338,10 @@ def test_parts_start_where_the_last_ended(tmp_path):
     parts = urscript_parts(tr, max_commands=400)
     assert len(parts) >= 3
     tg = [_targets(p) for p in parts]
-    for (a, b), text in zip(pairwise(tg), parts[1:]):
+    for (a, b), text in zip(pairwise(tg), parts[1:], strict=True):
         assert b[0] == a[-1]  # the boundary target, at rest, streamed by both
-        assert "get_actual_joint_positions()" in text and "halt" in text
+        assert "get_actual_joint_positions()" in text
+        assert "halt" in text
     joined = tg[0] + [x for b in tg[1:] for x in b[1:]]
     assert joined == whole
     for p in parts:  # each under the limit: holds count once
@@ -348,10 +356,11 @@ def test_parts_start_where_the_last_ended(tmp_path):
 
 def test_a_motion_too_long_for_a_part_is_refused_or_reported(tmp_path):
     tr = rest_to_rest(moves=2, n=600)
-    with pytest.raises(ParameterError, match="without rest.*tspbot run"):
+    with pytest.raises(ParameterError, match=r"without rest.*tspbot run"):
         urscript_parts(tr, max_commands=300)
     paths = write_urscript(motion_plan({"left": tr}), tmp_path, max_commands=300, skip_unsplittable=True)
-    assert [p.name for p in paths] == ["RUN.txt"] and "no programs written" in paths[0].read_text()
+    assert [p.name for p in paths] == ["RUN.txt"]
+    assert "no programs written" in paths[0].read_text()
 
 
 # --- RTDE streaming: the dry run ---------------------------------------------------------------------
@@ -362,7 +371,8 @@ def test_dry_run_reproduces_the_plan_timing(real_plans, tmp_path):
     files = csv_of(plan, tmp_path)
     seen = []
     res = run_plan(tmp_path, dry_run=True, on_progress=seen.append, progress_every_s=5.0)
-    assert res.state == "done" and res.dt == 0.008
+    assert res.state == "done"
+    assert res.dt == 0.008
     for arm, f in files.items():
         sent = res.sent[arm]
         assert res.samples[arm] == len(sent) == len(f.t)
@@ -399,7 +409,8 @@ def test_dry_run_holds_an_arm_at_its_interlock(tmp_path):
     assert res.end_s["right"] == pytest.approx(res.end_s["left"] + res.waited_s["right"], abs=1e-9)
     # left, done first, is kept at its last pose until right has finished
     q_left = np.array([s[1] for s in res.sent["left"]])
-    assert len(q_left) == len(q_right) and np.all(q_left[res.samples["left"] :] == q_left[-1])
+    assert len(q_left) == len(q_right)
+    assert np.all(q_left[res.samples["left"] :] == q_left[-1])
 
 
 def test_dry_run_pause_resume_and_stop_at_rest(tmp_path):
@@ -418,7 +429,9 @@ def test_dry_run_pause_resume_and_stop_at_rest(tmp_path):
 
     res = run_plan(tmp_path, dry_run=True, control=control, on_progress=progress,
                    progress_every_s=0.05)
-    assert res.state == "done" and res.paused_s > 0.1 and "paused" in states
+    assert res.state == "done"
+    assert res.paused_s > 0.1
+    assert "paused" in states
     sent = np.array([s[1] for s in res.sent["left"]])
     # the stream is the CSV with repeats inserted only where the arm stood still
     j = inserted = 0
@@ -426,14 +439,18 @@ def test_dry_run_pause_resume_and_stop_at_rest(tmp_path):
         if j < len(csv_q) and np.array_equal(x, csv_q[j]):
             j += 1
         else:
-            assert j >= 2 and np.array_equal(x, csv_q[j - 1]) and np.array_equal(x, csv_q[j - 2])
+            assert j >= 2
+            assert np.array_equal(x, csv_q[j - 1])
+            assert np.array_equal(x, csv_q[j - 2])
             inserted += 1
-    assert j == len(csv_q) and inserted == round(res.paused_s / res.dt)
+    assert j == len(csv_q)
+    assert inserted == round(res.paused_s / res.dt)
     control = RunControl()
     control.stop()
     res = run_plan(tmp_path, dry_run=True, control=control)
     # stopped at the first rest: the end of the first move (149) and its first hold sample
-    assert res.state == "stopped" and res.samples["left"] == 151
+    assert res.state == "stopped"
+    assert res.samples["left"] == 151
     np.testing.assert_array_equal(res.sent["left"][-1][1], csv_q[149])
 
 
@@ -460,9 +477,11 @@ def test_cli_run_dry_run(real_plans, tmp_path):
     csv_of(real_plans["dual-ur5e"], tmp_path)
     r = CliRunner().invoke(main, ["run", str(tmp_path), "--dry-run", "-q"])
     assert r.exit_code == 0, r.output
-    assert "done (dry run; servo period 8 ms)" in r.output and "left" in r.output
+    assert "done (dry run; servo period 8 ms)" in r.output
+    assert "left" in r.output
     r = CliRunner().invoke(main, ["run", str(tmp_path), "--arm", "left"])
-    assert r.exit_code == 2 and "NAME=HOST" in r.output
+    assert r.exit_code == 2
+    assert "NAME=HOST" in r.output
 
 
 def test_cli_export_rosbag_from_a_plan_dir(real_plans, tmp_path):
@@ -505,7 +524,8 @@ def test_run_sends_the_ur_rtde_servo_sequence(tmp_path):
     rt = _RecordingRTDE()
     res = run_plan(tmp_path, interfaces={"left": rt}, lookahead_time=0.05, gain=500)
     names = [c[0] for c in rt.calls]
-    assert names[0] == "moveJ" and names[-2:] == ["servoStop", "stopScript"]
+    assert names[0] == "moveJ"
+    assert names[-2:] == ["servoStop", "stopScript"]
     assert names[1:-2] == ["initPeriod", "servoJ", "waitPeriod"] * len(f.t)
     servo = [c[1] for c in rt.calls if c[0] == "servoJ"]
     np.testing.assert_array_equal(np.array([s[0] for s in servo]), f.q)
@@ -513,7 +533,8 @@ def test_run_sends_the_ur_rtde_servo_sequence(tmp_path):
     waits = [c[1][0] for c in rt.calls if c[0] == "waitPeriod"]
     inits = [k + 1 for k, c in enumerate(rt.calls) if c[0] == "initPeriod"]
     assert waits == inits  # each period waits from its own start
-    assert res.state == "done" and res.sent == {}
+    assert res.state == "done"
+    assert res.sent == {}
 
 
 def test_runs_cut_for_the_pendant_give_parts_that_end_at_rest():

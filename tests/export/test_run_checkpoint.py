@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import sys
 from pathlib import Path
@@ -17,7 +18,7 @@ from tspbot.export.rtde import RunControl, run_plan
 from tspbot.pipeline import plan
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "collision"))
-from collision_fixtures import small_drawing  # noqa: E402
+from collision_fixtures import small_drawing
 
 
 def _length(polys):
@@ -30,7 +31,7 @@ def _drawn(index, until=None):
     for a in index["arms"]:
         t, xy, start = index[f"{a}/t"], index[f"{a}/xy"], index[f"{a}/start"]
         bounds = [*np.flatnonzero(start).tolist(), len(t)]
-        for s, e in zip(bounds, bounds[1:]):
+        for s, e in itertools.pairwise(bounds):
             keep = slice(s, e) if until is None else slice(s, s + int(np.searchsorted(t[s:e], until[a], "right")))
             if keep.stop - keep.start >= 2:
                 out.append(xy[keep])
@@ -56,7 +57,9 @@ def stopped(tmp_path_factory):
 def test_a_stopped_run_leaves_a_checkpoint(stopped):
     root, _art, res = stopped
     doc = json.loads((root / "plan" / CHECKPOINT_NAME).read_text())
-    assert res.state == "stopped" and doc["state"] == "stopped" and doc["dry_run"] is True
+    assert res.state == "stopped"
+    assert doc["state"] == "stopped"
+    assert doc["dry_run"] is True
     index = _read_index(root / "plan" / INDEX_NAME)
     ends = {a: float(index[f"{a}/t"][-1]) for a in index["arms"]}
     # it got part of the way: some arm has pen-down work after the point reached

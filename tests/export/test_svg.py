@@ -31,16 +31,19 @@ def exact_length(stroke: Stroke) -> float:
 def test_structure(drawing):
     root = ET.fromstring(drawing_to_svg(drawing))
     assert root.tag == "{{{}}}svg".format(NS["svg"])
-    assert root.get("width") == "120mm" and root.get("height") == "80mm"
+    assert root.get("width") == "120mm"
+    assert root.get("height") == "80mm"
     assert root.get("viewBox") == "0 0 120 80"
     layers = root.findall("svg:g", NS)
     assert len(layers) == 3
-    for i, (g, layer) in enumerate(zip(layers, drawing.layers), start=1):
+    for i, (g, layer) in enumerate(zip(layers, drawing.layers, strict=True), start=1):
         assert g.get("{{{}}}groupmode".format(NS["ink"])) == "layer"
         assert g.get("{{{}}}label".format(NS["ink"])) == f"{i} {layer.pen.name}"
-        assert g.get("fill") == "none" and g.get("stroke") == layer.pen.color
+        assert g.get("fill") == "none"
+        assert g.get("stroke") == layer.pen.color
         assert float(g.get("stroke-width")) == pytest.approx(layer.pen.width_mm)
-        assert g.get("stroke-linecap") == "round" and g.get("stroke-linejoin") == "round"
+        assert g.get("stroke-linecap") == "round"
+        assert g.get("stroke-linejoin") == "round"
         assert len(g.findall("svg:path", NS)) == len(layer.strokes)
     ids = [g.get("id") for g in layers]
     assert len(set(ids)) == len(ids)

@@ -174,7 +174,8 @@ _OPS = [
 def functions(text: str) -> tuple[dict[str, list[str]], list[str]]:
     """The sub-functions of a program (name -> body lines) and the main body's statements."""
     lines = text.splitlines()
-    assert re.match(r"^def \w+\(\):$", lines[0]) and lines[-1] == "end"
+    assert re.match(r"^def \w+\(\):$", lines[0])
+    assert lines[-1] == "end"
     funcs: dict[str, list[str]] = {}
     main: list[str] = []
     cur = None
@@ -200,12 +201,10 @@ def operations(text: str) -> list[tuple]:
         out: list[tuple] = []
         for s in stmts:
             s = s.strip()
-            for kind, rx in _OPS:
-                m = rx.match(s)
-                if m:
-                    break
-            else:
+            hits = [(k, m) for k, rx in _OPS if (m := rx.match(s))]
+            if not hits:
                 raise AssertionError(f"unexpected statement in the streamed body: {s!r}")
+            kind, m = hits[0]  # the first pattern that matches
             if kind == "move1":
                 out.append(("move", 1, m.group(1)))
             elif kind == "move":
@@ -308,7 +307,9 @@ def check_interlocks(plan: MotionPlan, log: dict, samples: dict | None = None) -
     for a in plan.arms if samples is not None else ():
         t0, t1, p, n = np.array(log[a]["moves"]).T
         first, last = samples[a][p], samples[a][p + n - 1]
-        assert np.all(np.diff(first) > 0) and np.all(last >= first)  # in the program's order
+        # in the program's order
+        assert np.all(np.diff(first) > 0)
+        assert np.all(last >= first)
         moves[a] = {
             "first": first,
             "last": last,
@@ -325,7 +326,8 @@ def check_interlocks(plan: MotionPlan, log: dict, samples: dict | None = None) -
                 continue
             k, tick, seq = next(waits)
             assert k == sp.wait_for
-            assert seq > sig_b[k][1] and tick >= sig_b[k][0]
+            assert seq > sig_b[k][1]
+            assert tick >= sig_b[k][0]
             if samples is None:
                 continue
             # a's motion past its sync point starts after b's motion up to sync k has ended
@@ -371,7 +373,8 @@ def test_generated_helpers_run(canvas_programs, division):
     b = lines.index("  end", b)
     # the helpers' URScript is Python once the `end`s go (the generator indents its blocks)
     src = "\n".join(x[2:] for x in lines[a : b + 1] if x.strip() != "end")
-    assert "tspbot_hold" not in src and "sleep" not in src
+    assert "tspbot_hold" not in src
+    assert "sleep" not in src
     src = src.replace(" / ", f" {division} ")
     dout, din, msgs = [False] * 8, [False] * 8, []
     state = {"other": 0, "syncs": 0, "step": 0}
@@ -392,7 +395,7 @@ def test_generated_helpers_run(canvas_programs, division):
         "sync": sync,
         "textmsg": lambda *s: msgs.append("".join(map(str, s))),
     }
-    exec(src, env)  # noqa: S102 - the generator's own helper code
+    exec(src, env)  # the generator's own helper code
     for n in range(700):
         env["tspbot_signal"](n)
         assert sum(v << i for i, v in enumerate(dout)) == ref_gray(n), n
@@ -414,9 +417,11 @@ def test_generated_helpers_run(canvas_programs, division):
         env["tspbot_wait_for"](k)
         # the other moves on one count per cycle: seen at k (or past), seen again, gone on
         assert state["other"] == max(other, k) + 2 * step
-        assert state["syncs"] >= 2 and len(msgs) == n_msgs
+        assert state["syncs"] >= 2
+        assert len(msgs) == n_msgs
         if n_msgs:
-            assert "waits for left to pass sync" in msgs[0] and msgs[0].endswith(str(k))
+            assert "waits for left to pass sync" in msgs[0]
+            assert msgs[0].endswith(str(k))
             assert "goes on" in msgs[1]
     # a wrap: the other at 254, waiting for 258 ( = 2 mod 256): goes on at 258, not before
     state.update(other=254, syncs=0, step=1)
@@ -430,12 +435,14 @@ def test_program_structure(canvas_programs):
     for arm, text in progs.items():
         tr = plan.arms[arm]
         other = tr.syncs[0].other
-        assert "sleep(" not in text and "popup(" not in text
+        assert "sleep(" not in text
+        assert "popup(" not in text
         for f in ("tspbot_bit", "tspbot_signal", "tspbot_count", "tspbot_wait_for"):
             assert f"  def {f}(" in text
         assert "this arm's DO0-7 -> the other's DI0-7" in text
         assert f"{len(tr.syncs)} sync points with arm {other}" in text
-        assert "below 128" in text and "reset DO0-7 of both controllers" in text
+        assert "below 128" in text
+        assert "reset DO0-7 of both controllers" in text
         funcs, main = functions(text)
         # outputs reset before the first motion
         assert main.index(next(s for s in main if s.startswith("tspbot_signal(0)"))) + 1 == (
@@ -445,7 +452,7 @@ def test_program_structure(canvas_programs):
         body = [x.strip() for x in text.splitlines()]
         at = [i for i, x in enumerate(body) if x.startswith("# sync ")]
         assert len(at) == len(tr.syncs)
-        for i, sp in zip(at, tr.syncs):
+        for i, sp in zip(at, tr.syncs, strict=True):
             head = f"# sync {sp.index}: wait for {other} >= {sp.wait_for}"
             assert body[i].startswith(head), body[i]
             nxt = body[i + 1 : i + 3]
@@ -474,7 +481,7 @@ def test_syncs_at_rest_points_and_wait_rows_dropped(canvas_programs):
             elif op[0] == "signal" and op[1] > 0:
                 signals.append((op[1], n_before))
         assert [n for n, _ in signals] == [sp.index for sp in tr.syncs]
-        for (_, nb), sp in zip(signals, tr.syncs):
+        for (_, nb), sp in zip(signals, tr.syncs, strict=True):
             assert keep[nb - 1] == sp.i  # no hold runs across the sync point
             assert nb == len(keep) or keep[nb] == sp.i + 1
         # of a wait hold before a sync that waits, only the settle is streamed
@@ -576,7 +583,8 @@ def test_interlocks_table(tmp_path):
         "left_p001.script", "right_p001.script", "RUN.txt", "interlocks.txt"
     ]
     text = (tmp_path / "interlocks.txt").read_text()
-    assert "left DO0..DO7 -> right DI0..DI7" in text and "right DO0..DO7 -> left DI0..DI7" in text
+    assert "left DO0..DO7 -> right DI0..DI7" in text
+    assert "right DO0..DO7 -> left DI0..DI7" in text
     assert "reset DO0..DO7 of both controllers" in text
     rows = [x.split() for x in text.splitlines() if re.match(r"^(left|right)\s+\d+\s", x)]
     assert len(rows) == 8
@@ -600,7 +608,8 @@ def test_interlock_none_refuses_syncs_and_keeps_old_output():
     tr.syncs = []
     text = trajectory_to_urscript(tr, interlock="none", check=False)
     assert text == trajectory_to_urscript(tr, check=False)
-    assert "tspbot_signal" not in text and "DO0" not in text
+    assert "tspbot_signal" not in text
+    assert "DO0" not in text
     # without interlocks the wait holds stay timed: every sample is streamed
     assert len(targets(operations(text))) == len(tr.t)
 
@@ -616,15 +625,16 @@ def test_bad_interlocks_are_refused(tmp_path):
         write_urscript(
             plan_with([Sync(1.0, 125, 1, "right", 1)], [Sync(1.0, 125, 1, "left", 1)]), tmp_path
         )
+    many = [Sync(0.001 * j, 0, j, "left", 0) for j in range(1, 201)]
+    too_many = plan_with([Sync(1.0, 125, 1, "right", 200)], many)
     with pytest.raises(InputError, match="128"):
-        many = [Sync(0.001 * j, 0, j, "left", 0) for j in range(1, 201)]
-        write_urscript(plan_with([Sync(1.0, 125, 1, "right", 200)], many), tmp_path, check=False)
+        write_urscript(too_many, tmp_path, check=False)
     with pytest.raises(InputError, match="has 1 sync points"):
         write_urscript(plan_with([Sync(1.0, 125, 1, "right", 2)], one_r), tmp_path, check=False)
     with pytest.raises(InputError, match="count 1, 2, 3"):
         trajectory_to_urscript(plan_with([Sync(1.0, 125, 2, "right", 0)], one_r).arms["left"])
+    tr = plan_with([*one, Sync(2.0, 250, 2, "third", 0)], one_r).arms["left"]
     with pytest.raises(InputError, match="exactly one other arm"):
-        tr = plan_with(one + [Sync(2.0, 250, 2, "third", 0)], one_r).arms["left"]
         trajectory_to_urscript(tr, check=False)
     with pytest.raises(InputError, match="not in the plan"):
         write_urscript(plan_with([Sync(1.0, 125, 1, "ghost", 0)], []), tmp_path, check=False)
@@ -651,7 +661,7 @@ def test_real_arm_trajectory_resampled():
             for sp in tr.syncs
         ]
         arms[a] = ArmTrajectory(a, "ur5e", list(UR), t, tr.q, qd, tr.pen, segs, syncs=syncs)
-    for a, at in arms.items():
+    for at in arms.values():
         text = trajectory_to_urscript(at, dt=DT, check=False)
         ops = operations(text)
         q = targets(ops)
@@ -664,7 +674,7 @@ def test_real_arm_trajectory_resampled():
             if op[0] == "signal" and op[1]:
                 sig.append(n_before)
         assert len(sig) == len(at.syncs)
-        for nb, sp in zip(sig, at.syncs):
+        for nb, sp in zip(sig, at.syncs, strict=True):
             np.testing.assert_allclose(q[nb - 1], at.q[sp.i], atol=1e-4)  # at the rest pose
     log = simulate(
         {a: operations(trajectory_to_urscript(at, dt=DT, check=False)) for a, at in arms.items()},
@@ -679,7 +689,8 @@ def _strip_start_check(text: str) -> str:
     lines = text.splitlines()
     i = next(k for k, x in enumerate(lines) if x.startswith("  tspbot_start = "))
     j = next(k for k in range(i, len(lines)) if lines[k] == "  end")
-    assert "get_actual_joint_positions()" in lines[i + 1] and "halt" in "".join(lines[i:j])
+    assert "get_actual_joint_positions()" in lines[i + 1]
+    assert "halt" in "".join(lines[i:j])
     return "\n".join(lines[:i] + lines[j + 1 :])
 
 

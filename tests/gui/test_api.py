@@ -16,7 +16,6 @@ from tspbot.errors import TspBotError
 
 pytest.importorskip("starlette", reason="the gui extra (starlette) is not installed")
 pytest.importorskip("sse_starlette", reason="the gui extra (sse-starlette) is not installed")
-pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -69,7 +68,9 @@ def test_queue_runs_jobs_in_order_and_cancels_at_a_boundary():
     while not ended and time.time() < deadline:  # "end" follows the state change by a moment
         seen, ended = a.wait_events(len(seen), 0.1)
         seen = a.events
-    assert ended and seen[-1]["type"] == "end" and seen[-1]["state"] == "cancelled"
+    assert ended
+    assert seen[-1]["type"] == "end"
+    assert seen[-1]["state"] == "cancelled"
     q.close()
 
 
@@ -98,7 +99,7 @@ def two_tabs(tmp_path_factory, small_png):
     the pens edited in the page (one named with markup)."""
     runs = tmp_path_factory.mktemp("runs")
     with make_client(runs) as client:
-        a = start_run(client, small_png, name="tab <one>.png", points=500)
+        a = start_run(client, small_png, name="tab <one>.png", points=1000)
         b = start_run(client, small_png, name="../../tab two.png", pens=MY_PENS, palette="custom",
                       points=200)
         ev_a, ev_b = events(client, a["job"]["id"]), events(client, b["job"]["id"])
@@ -107,11 +108,14 @@ def two_tabs(tmp_path_factory, small_png):
 
 def test_a_run_streams_its_stages_and_writes_its_folder(two_tabs):
     client, runs, (a, ev), _ = two_tabs
-    assert ev[-1]["type"] == "end" and ev[-1]["state"] == "done", ev[-1]
+    assert ev[-1]["type"] == "end", ev[-1]
+    assert ev[-1]["state"] == "done", ev[-1]
     stages = [e["stage"] for e in ev if e["type"] == "stage"]
-    assert stages[0] == "colour" and {"stipple", "tour", "path", "write"} <= set(stages)
+    assert stages[0] == "colour"
+    assert {"stipple", "tour", "path", "write"} <= set(stages)
     fractions = [e["fraction"] for e in ev if e["type"] == "stage"]
-    assert fractions == sorted(fractions) and 0 < fractions[0] < 1
+    assert fractions == sorted(fractions)
+    assert 0 < fractions[0] < 1
     assert all(e["remaining_s"] >= 0 for e in ev if e["type"] == "stage")
     assert all(e["next"] and e["next_s"] >= 0 for e in ev if e["type"] == "stage"
                and e["stage"] in ("colour", "stipple", "tour", "path"))
@@ -121,13 +125,17 @@ def test_a_run_streams_its_stages_and_writes_its_folder(two_tabs):
     assert any(e["type"] == "picture" and e["stage"] == "preview" for e in ev[:done])
     rid = a["run"]["id"]
     folder = runs / rid
-    assert folder.parent == runs and rid.endswith("-tab-one")  # a slug of the name, with an id
+    # a slug of the name, with an id
+    assert folder.parent == runs
+    assert rid.endswith("-tab-one")
     for name in ("art.svg", "preview.png", "drawing.json", "report.json", ".tspbot-manifest.json"):
         assert (folder / "art" / name).is_file()
     meta = json.loads((folder / "run.json").read_text())
-    assert meta["state"] == "done" and meta["first_preview_s"] > 0
+    assert meta["state"] == "done"
+    assert meta["first_preview_s"] > 0
     r = client.get(f"/api/runs/{rid}/files/art/art.svg")
-    assert r.status_code == 200 and r.content.startswith(b"<?xml")
+    assert r.status_code == 200
+    assert r.content.startswith(b"<?xml")
     assert r.headers["content-security-policy"].startswith("sandbox")
     r = client.get(f"/api/runs/{rid}/files/art/art.svg?download=1")
     assert "attachment" in r.headers["content-disposition"]
@@ -137,7 +145,9 @@ def test_two_tabs_get_their_own_folders(two_tabs):
     client, runs, (a, _), (b, ev_b) = two_tabs
     assert ev_b[-1]["state"] == "done"
     ra, rb = a["run"]["id"], b["run"]["id"]
-    assert ra != rb and rb.endswith("-tab-two")  # "../../" gave no path
+    # "../../" gave no path
+    assert ra != rb
+    assert rb.endswith("-tab-two")
     assert sorted(p.name for p in runs.iterdir() if not p.name.startswith(".")) == sorted([ra, rb])
     pens_a = json.loads((runs / ra / "art" / "report.json").read_text())["palette"]["pens"]
     pens_b = json.loads((runs / rb / "art" / "report.json").read_text())["palette"]["pens"]
@@ -159,13 +169,15 @@ def test_pen_names_stay_text_in_every_page(two_tabs):
     client, _runs, _, (b, _) = two_tabs
     rid, name = b["run"]["id"], MY_PENS[0]["name"]
     html = client.get(f"/api/runs/{rid}/files/art/report.html").text
-    assert "&lt;i&gt;deep&lt;/i&gt;" in html and "<i>deep" not in html
+    assert "&lt;i&gt;deep&lt;/i&gt;" in html
+    assert "<i>deep" not in html
     svg = ET.fromstring(client.get(f"/api/runs/{rid}/files/art/art.svg").content)
     labels = [g.get("{http://www.inkscape.org/namespaces/inkscape}label")
               for g in svg.iter("{http://www.w3.org/2000/svg}g")]
     assert f"1 {name}" in labels
     info = client.get(f"/api/runs/{rid}").json()
-    assert info["figures"]["pens"][0]["name"] == name and info["pens"][0]["name"] == name
+    assert info["figures"]["pens"][0]["name"] == name
+    assert info["pens"][0]["name"] == name
 
 
 def test_the_live_preview_is_the_drawing(two_tabs):
@@ -182,9 +194,12 @@ def test_the_live_preview_is_the_drawing(two_tabs):
     drawing = Drawing.load(folder / "art")
     live = np.asarray(Image.open(folder / "live" / "preview.png").convert("RGB"), dtype=float)
     whole = render_drawing(drawing, px_per_mm=800 / max(drawing.width_mm, drawing.height_mm))
-    assert live.shape == whole.shape and len(drawing.layers) == 4
+    assert live.shape == whole.shape
+    assert len(drawing.layers) == 4
     diff = np.abs(live - whole)
-    assert diff.max() <= 4 and diff.mean() < 0.2, (diff.max(), diff.mean())  # uint8 rounding only
+    # uint8 rounding only
+    assert diff.max() <= 4, (diff.max(), diff.mean())
+    assert diff.mean() < 0.2, (diff.max(), diff.mean())
     assert (whole < 250).any(axis=2).mean() > 0.01  # and there is ink to compare
 
 
@@ -197,8 +212,10 @@ def test_the_pages_palette_choices_reach_the_pipeline(tmp_path):
     assert art_options({"palette": "cmy+k"}, None)[0].palette == "cmy+k"
     own = tmp_path / "palette.toml"
     opts, kept = art_options({"palette": "custom", "canvas": "a4", "points": "3,000"}, own)
-    assert opts.palette == str(own) and kept["palette"] == "custom"
-    assert opts.canvas_mm == (210.0, 297.0) and opts.points == 3000
+    assert opts.palette == str(own)
+    assert kept["palette"] == "custom"
+    assert opts.canvas_mm == (210.0, 297.0)
+    assert opts.points == 3000
     for bad in ({"palette": "kmeans:1"}, {"palette": "custom"}, {"colour": "red"}):
         with pytest.raises(TspBotError):
             art_options(bad, None)
@@ -207,7 +224,7 @@ def test_the_pages_palette_choices_reach_the_pipeline(tmp_path):
 def test_a_changed_parameter_reruns_only_the_stages_it_affects(two_tabs):
     client, runs, (a, _), _ = two_tabs
     r = client.post("/api/runs", json={"parent": a["run"]["id"],
-                                       "options": {"points": 500, "canvas": CANVAS,
+                                       "options": {"points": 1000, "canvas": CANVAS,
                                                    "tsp_time": 0.2}})
     assert r.status_code == 200, r.text
     ev = events(client, r.json()["job"]["id"])
@@ -215,10 +232,15 @@ def test_a_changed_parameter_reruns_only_the_stages_it_affects(two_tabs):
     lines = [e["message"] for e in ev if e["type"] == "stage" and e["stage"] in ("stipple", "tour")]
     stipples = [m for m in lines if m.startswith("stipple")]
     tours = [m for m in lines if m.startswith("tour")]
-    assert stipples and all(m.endswith("(cached)") for m in stipples)  # the stipples are reused
-    assert tours and not any(m.endswith("(cached)") for m in tours)  # a new TSP budget: new tours
+    # the stipples are reused
+    # a new TSP budget: new tours
+    assert stipples
+    assert all(m.endswith("(cached)") for m in stipples)
+    assert tours
+    assert not any(m.endswith("(cached)") for m in tours)
     new = r.json()["run"]["id"]
-    assert new != a["run"]["id"] and (runs / new / "art" / "art.svg").is_file()
+    assert new != a["run"]["id"]
+    assert (runs / new / "art" / "art.svg").is_file()
     assert json.loads((runs / new / "run.json").read_text())["parent"] == a["run"]["id"]
 
 
@@ -240,12 +262,13 @@ def test_downloads_stay_inside_the_run(two_tabs, tmp_path):
         (runs / rid / "art" / "link.txt").unlink()
     z = zipfile.ZipFile(io.BytesIO(client.get(f"/api/runs/{rid}/zip").content))
     names = z.namelist()
-    assert f"{rid}/art/art.svg" in names and f"{rid}/run.json" in names
+    assert f"{rid}/art/art.svg" in names
+    assert f"{rid}/run.json" in names
     assert not any("/." in n for n in names)  # no cache, manifests or staging
 
 
 def test_gcode_per_profile_and_unknown_profiles(two_tabs):
-    from gcodeparser import GcodeParser
+    from gcodeparser import parse_gcode_lines
 
     client, runs, (a, _), _ = two_tabs
     rid = a["run"]["id"]
@@ -257,9 +280,10 @@ def test_gcode_per_profile_and_unknown_profiles(two_tabs):
     assert "gcode-grbl/drawing.resume.json" in r.json()["files"]  # the index to resume a plot
     assert all(f.startswith("gcode-grbl/") for f in files)
     text = client.get(f"/api/runs/{rid}/files/{files[0]}").text
-    assert any(line.command == ("G", 1) for line in GcodeParser(text).lines)
+    assert any(line.command == ("G", 1) for line in parse_gcode_lines(text))
     r = client.post(f"/api/runs/{rid}/gcode", json={"profile": "../../etc/profile.toml"})
-    assert r.status_code == 400 and r.json()["error"].startswith("error: unknown G-code profile")
+    assert r.status_code == 400
+    assert r.json()["error"].startswith("error: unknown G-code profile")
 
 
 def test_gcode_on_a_page_with_pen_wear_and_its_estimate(two_tabs):
@@ -271,7 +295,8 @@ def test_gcode_on_a_page_with_pen_wear_and_its_estimate(two_tabs):
                                                    "pen_length_m": 0.5})
     assert r.status_code == 200, r.text
     est = r.json()["estimate"]
-    assert est["plotter_min"] >= est["naive_min"] > 0 and est["pens"]
+    assert est["plotter_min"] >= est["naive_min"] > 0
+    assert est["pens"]
     files = [f for f in r.json()["files"] if f.endswith(".gcode")]
     xs, ys = [], []
     for f in files:
@@ -280,13 +305,18 @@ def test_gcode_on_a_page_with_pen_wear_and_its_estimate(two_tabs):
             if ln.command in (("G", 0), ("G", 1)) and "X" in ln.params:
                 xs.append(ln.params["X"])
                 ys.append(ln.params["Y"])
-    assert 0 <= min(xs) and max(xs) <= 148 and 0 <= min(ys) and max(ys) <= 210  # on the A5 page
+    # on the A5 page
+    assert min(xs) >= 0
+    assert max(xs) <= 148
+    assert min(ys) >= 0
+    assert max(ys) <= 210
     inks = [p["ink_m"] for p in est["pens"]]
     text = "".join(client.get(f"/api/runs/{rid}/files/{f}").text for f in files)
     assert text.count("fit a fresh") >= sum(int(m // 0.5) for m in inks) - len(inks)
     for bad in ({"paper": "huge"}, {"pen_length_m": -1}, {"fit": "yes"}):
         r = client.post(f"/api/runs/{rid}/gcode", json={"profile": "grbl", **bad})
-        assert r.status_code == 400 and r.json()["error"].startswith("error:")
+        assert r.status_code == 400
+        assert r.json()["error"].startswith("error:")
 
 
 def test_a_restarted_server_lists_the_earlier_runs(two_tabs):
@@ -295,7 +325,8 @@ def test_a_restarted_server_lists_the_earlier_runs(two_tabs):
     meta = json.loads((runs / rid / "run.json").read_text())
     with make_client(runs) as again:
         listed = {r["id"]: r for r in again.get("/api/runs").json()["runs"]}
-        assert rid in listed and listed[rid]["state"] == "done"
+        assert rid in listed
+        assert listed[rid]["state"] == "done"
         assert listed[rid]["options"] == meta["options"]
         assert "art.svg" in listed[rid]["outputs"]["art"]
 
@@ -313,7 +344,8 @@ def test_a_run_left_running_by_a_dead_server_reads_as_interrupted(two_tabs, tmp_
     with make_client(tmp_path) as client:
         listed = client.get("/api/runs").json()["runs"]
         assert [r["id"] for r in listed] == [rid]
-        assert listed[0]["state"] == "interrupted" and "server stopped" in listed[0]["error"]
+        assert listed[0]["state"] == "interrupted"
+        assert "server stopped" in listed[0]["error"]
     assert json.loads((tmp_path / rid / "run.json").read_text())["state"] == "interrupted"
 
 
@@ -333,7 +365,8 @@ def test_cancel_keeps_the_outputs_whole(two_tabs):
             if line.startswith("data:") and json.loads(line[5:]).get("type") == "started":
                 assert client.post(f"/api/jobs/{job}/cancel").status_code == 200
     snap = client.get(f"/api/jobs/{job}").json()
-    assert snap["state"] == "cancelled" and snap["error"] is None
+    assert snap["state"] == "cancelled"
+    assert snap["error"] is None
     assert events(client, other)[-1]["state"] == "cancelled"
     for resp in (r, queued):
         folder = runs / resp.json()["run"]["id"]
@@ -376,7 +409,8 @@ def test_pipeline_errors_are_one_line(tmp_path, small_png):
         assert r.json()["error"].startswith("error: --kappa-eps must be a curvature from 0.1")
         for pal in ("/etc/passwd", "../x.toml", "kmeans:99"):
             r = client.post("/api/runs", json={"image": tok, "options": {"palette": pal}})
-            assert r.status_code == 400 and r.json()["error"].startswith("error: unknown palette")
+            assert r.status_code == 400
+            assert r.json()["error"].startswith("error: unknown palette")
         assert not any(p.name != ".uploads" for p in tmp_path.iterdir())
         # a truncated PNG passes the header check and fails in the pipeline: the same one line
         r = client.post("/api/images?name=cut.png", content=small_png[: len(small_png) // 2])
@@ -384,8 +418,10 @@ def test_pipeline_errors_are_one_line(tmp_path, small_png):
                                            "options": {"points": 300, "canvas": CANVAS}})
         ev = events(client, r.json()["job"]["id"])
         err = ev[-1]["error"]
-        assert ev[-1]["state"] == "failed" and err.startswith("error: cannot decode image ")
-        assert "\n" not in err and "truncated" in err
+        assert ev[-1]["state"] == "failed"
+        assert err.startswith("error: cannot decode image ")
+        assert "\n" not in err
+        assert "truncated" in err
 
 
 def test_uploads_are_checked_before_work(tmp_path, small_png):
@@ -393,7 +429,8 @@ def test_uploads_are_checked_before_work(tmp_path, small_png):
 
     with make_client(tmp_path, max_upload_bytes=200_000, max_pixels=10_000) as client:
         r = client.post("/api/images?name=notes.png", content=b"just some text, not an image")
-        assert r.status_code == 400 and "not an image" in r.json()["error"]
+        assert r.status_code == 400
+        assert "not an image" in r.json()["error"]
         r = client.post("/api/images?name=big.bin", content=b"\0" * 200_001)
         assert r.status_code == 413
         assert r.json()["error"] == ("error: the file is 0.191 MiB, above the upload limit of "
@@ -401,13 +438,16 @@ def test_uploads_are_checked_before_work(tmp_path, small_png):
         buf = io.BytesIO()
         Image.new("RGB", (200, 100), "white").save(buf, format="PNG")
         r = client.post("/api/images?name=wide.png", content=buf.getvalue())
-        assert r.status_code == 400 and "megapixels, above the limit" in r.json()["error"]
+        assert r.status_code == 400
+        assert "megapixels, above the limit" in r.json()["error"]
         buf = io.BytesIO()
         Image.new("RGB", (8, 8)).save(buf, format="ICO")
         r = client.post("/api/images?name=x.ico", content=buf.getvalue())
-        assert r.status_code == 400 and "not accepted" in r.json()["error"]
+        assert r.status_code == 400
+        assert "not accepted" in r.json()["error"]
         r = client.post("/api/images?name=ok.png", content=small_png)
-        assert r.status_code == 200 and (r.json()["width"], r.json()["height"]) == (96, 75)
+        assert r.status_code == 200
+        assert (r.json()["width"], r.json()["height"]) == (96, 75)
         assert sorted(p.name for p in (tmp_path / ".uploads").iterdir()) == [r.json()["image"]]
 
 
@@ -422,7 +462,8 @@ def test_cross_site_requests_are_refused(tmp_path, small_png):
         assert "script-src 'self'" in r.headers["content-security-policy"]
         assert r.headers["x-content-type-options"] == "nosniff"
         page = client.get("/static/app.js").text
-        assert "innerHTML" not in page and "insertAdjacentHTML" not in page
+        assert "innerHTML" not in page
+        assert "insertAdjacentHTML" not in page
 
 
 def test_the_page_loads_nothing_from_elsewhere():
@@ -433,7 +474,8 @@ def test_the_page_loads_nothing_from_elsewhere():
     static = resources.files("tspbot") / "gui" / "static"
     html = (static / "index.html").read_text()
     refs = re.findall(r'(?:src|href)="([^"]*)"', html)
-    assert "/static/app.js" in refs and "/static/style.css" in refs
+    assert "/static/app.js" in refs
+    assert "/static/style.css" in refs
     assert all(r.startswith(("/static/", "data:")) for r in refs), refs
     for name in ("index.html", "app.js", "style.css"):
         text = (static / name).read_text()
@@ -449,7 +491,8 @@ def test_palette_toml_from_the_page_keeps_names_as_data(tmp_path):
             {"name": "blue", "color": "#0033aa", "width_mm": 0.3}]
     with make_client(tmp_path) as client:
         r = client.post("/api/palette", json={"pens": pens})
-        assert r.status_code == 200 and "attachment" in r.headers["content-disposition"]
+        assert r.status_code == 200
+        assert "attachment" in r.headers["content-disposition"]
         pal = parse_palette(tomllib.loads(r.text))
         assert [(p.name, p.color, p.width_mm) for p in pal.pens] == \
                [('<b>red</b> "quoted" = x', "#cc2200", 0.5), ("blue", "#0033aa", 0.3)]
@@ -458,9 +501,11 @@ def test_palette_toml_from_the_page_keeps_names_as_data(tmp_path):
                           ([], "no pens"),
                           ([{"name": "w", "color": "#ffffff"}], "as light as the paper")):
             r = client.post("/api/palette", json={"pens": bad})
-            assert r.status_code == 400 and what in r.json()["error"], r.json()
+            assert r.status_code == 400, r.json()
+            assert what in r.json()["error"], r.json()
         cfg = client.get("/api/config").json()
-        assert "cmy+k" in cfg["palettes"] and "dual-ur5e" in cfg["cells"]
+        assert "cmy+k" in cfg["palettes"]
+        assert "dual-ur5e" in cfg["cells"]
         assert "grbl" in cfg["gcode_profiles"]
 
 
@@ -468,11 +513,13 @@ def test_kmeans_suggests_pens(tmp_path, small_png):
     with make_client(tmp_path) as client:
         tok = client.post("/api/images?name=a.png", content=small_png).json()["image"]
         r = client.post(f"/api/images/{tok}/kmeans", json={"k": 3})
-        assert r.status_code == 200 and len(r.json()["pens"]) <= 3
+        assert r.status_code == 200
+        assert len(r.json()["pens"]) <= 3
         assert all(p["color"].startswith("#") for p in r.json()["pens"])
         assert client.post("/api/images/../x/kmeans", json={"k": 3}).status_code == 404
         r = client.post("/api/images/0123456789abcdef01234567.png/kmeans", json={"k": 3})
-        assert r.status_code == 400 and "drop the image again" in r.json()["error"]
+        assert r.status_code == 400
+        assert "drop the image again" in r.json()["error"]
 
 
 @pytest.mark.slow
@@ -480,9 +527,11 @@ def test_plan_in_a_cell(two_tabs, tmp_path):
     client, runs, (a, _), (b, _) = two_tabs
     rid = a["run"]["id"]
     r = client.post(f"/api/runs/{rid}/plan", json={"cell": "../cells/x"})
-    assert r.status_code == 400 and "unknown cell" in r.json()["error"]
+    assert r.status_code == 400
+    assert "unknown cell" in r.json()["error"]
     r = client.post(f"/api/runs/{rid}/plan", json={"cell_toml": "not = [toml"})
-    assert r.status_code == 400 and "not valid TOML" in r.json()["error"]
+    assert r.status_code == 400
+    assert "not valid TOML" in r.json()["error"]
     # a cell file from the page: the dual-UR5e preset under a name of its own
     from importlib import resources
 
@@ -502,11 +551,15 @@ def test_plan_in_a_cell(two_tabs, tmp_path):
     info = client.get(f"/api/runs/{rid}").json()
     for name in ("reach.png", "sim.png", "animation.html", "report.html", "programs"):
         assert name in info["outputs"]["plan"]
-    assert info["outputs"]["programs"] and info["plan_cell"] == "cell file"
-    assert info["plan_state"] == "cancelled" and info["plan_error"] is None  # the latest plan job
+    # the latest plan job
+    assert info["outputs"]["programs"]
+    assert info["plan_cell"] == "cell file"
+    assert info["plan_state"] == "cancelled"
+    assert info["plan_error"] is None
     assert json.loads((runs / rid / "plan" / "report.json").read_text())["cell"] == "studio-cell"
     page = client.get(f"/api/runs/{rid}/files/plan/animation.html")
-    assert page.status_code == 200 and page.headers["content-security-policy"].startswith("sandbox")
+    assert page.status_code == 200
+    assert page.headers["content-security-policy"].startswith("sandbox")
     assert Path(runs / rid / "plan" / "report.json").is_file()
     _check_bag_download(client, runs / rid, tmp_path)
     # the other plan folders download the same way; a run without a plan has none
@@ -516,7 +569,8 @@ def test_plan_in_a_cell(two_tabs, tmp_path):
     assert all(n.startswith("trajectories/") for n in names)
     other = b["run"]["id"]
     r = client.get(f"/api/runs/{other}/zip/rosbag2_plan")
-    assert r.status_code == 404 and "plan it first" in r.json()["error"]
+    assert r.status_code == 404
+    assert "plan it first" in r.json()["error"]
     for bad in ("%2E%2E", "..%2Fart", "art", "rosbag2_plan%2F..", ".cache", "plan"):
         assert client.get(f"/api/runs/{rid}/zip/{bad}").status_code == 404, bad
 
@@ -527,11 +581,13 @@ def _check_bag_download(client, run_dir: Path, tmp_path: Path) -> None:
     from rosbags.highlevel import AnyReader
 
     r = client.get(f"/api/runs/{run_dir.name}/zip/rosbag2_plan")
-    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    assert r.status_code == 200
+    assert r.headers["content-type"] == "application/zip"
     assert f'filename="{run_dir.name}-rosbag2_plan.zip"' in r.headers["content-disposition"]
     z = zipfile.ZipFile(io.BytesIO(r.content))
     names = z.namelist()
-    assert "rosbag2_plan/metadata.yaml" in names and all(n.startswith("rosbag2_plan/") for n in names)
+    assert "rosbag2_plan/metadata.yaml" in names
+    assert all(n.startswith("rosbag2_plan/") for n in names)
     z.extractall(tmp_path / "unzipped")
     bag = tmp_path / "unzipped" / "rosbag2_plan"
     original = run_dir / "plan" / "rosbag2_plan"
@@ -567,9 +623,11 @@ def _check_reach(client):
     from PIL import Image
 
     r = client.get("/api/cells/dual-ur5e/reach.png")
-    assert r.status_code == 200 and r.headers["content-type"] == "image/png"
+    assert r.status_code == 200
+    assert r.headers["content-type"] == "image/png"
     im = np.asarray(Image.open(io.BytesIO(r.content)).convert("RGB"))
-    assert im.shape[0] > 100 and im.shape[1] > 100
+    assert im.shape[0] > 100
+    assert im.shape[1] > 100
     # the two arms' colours and the shared (red) region are all in the figure, and the canvas outline
     assert (np.all(im == [0, 0, 0], axis=2)).any()
     assert len(np.unique(im.reshape(-1, 3), axis=0)) >= 4

@@ -18,7 +18,6 @@ from browser_support import launched
 
 pytest.importorskip("starlette", reason="the gui extra (starlette) is not installed")
 pytest.importorskip("sse_starlette", reason="the gui extra (sse-starlette) is not installed")
-pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 SAMPLE = Path(__file__).resolve().parents[2] / "src/tspbot/data/starry_night_576x448.jpg"
 MAX_UPLOAD = 1 * 2**20
@@ -110,7 +109,9 @@ def test_drop_draw_and_download_the_svg(page, server, tmp_path):
     assert len(doc.layers) == 4
     assert all(len(layer) > 0 for layer in doc.layers.values())
     w, h = doc.page_size
-    assert abs(w / 96 * 25.4 - 120) < 0.5 and abs(h / 96 * 25.4 - 100) < 0.5  # mm, as asked
+    # mm, as asked
+    assert abs(w / 96 * 25.4 - 120) < 0.5
+    assert abs(h / 96 * 25.4 - 100) < 0.5
     report = server[1] / page.evaluate("state.run.id") / "art" / "report.json"
     assert 1900 <= json.loads(report.read_text())["totals"]["points"] <= 2100
 
@@ -170,7 +171,8 @@ def test_a_pen_name_with_markup_shows_as_text(page, tmp_path):
     path = tmp_path / "palette.toml"
     dl.value.save_as(path)
     pens = tomllib.loads(path.read_text())["pen"]
-    assert pens[0]["name"] == evil and len(pens) == 4
+    assert pens[0]["name"] == evil
+    assert len(pens) == 4
 
 
 def test_compare_two_runs_side_by_side(page, server):
@@ -202,9 +204,10 @@ def test_compare_two_runs_side_by_side(page, server):
     for i in range(2):
         side = sides.nth(i)
         assert side.locator("h3").text_content() == "pair.png"
-        rows = dict(zip(side.locator("dt").all_text_contents(), side.locator("dd").all_text_contents()))
+        rows = dict(zip(side.locator("dt").all_text_contents(), side.locator("dd").all_text_contents(), strict=True))
         shown.add(rows["d_eps"])
-        assert rows["points"] == "200" and int(rows["stipples"]) > 0
+        assert rows["points"] == "200"
+        assert int(rows["stipples"]) > 0
         side.locator("img").evaluate("e => e.decode()")  # the drawing's picture has loaded
         assert side.locator("img").evaluate("e => e.naturalWidth") > 0
     assert shown == {"0.5", "0.3"}

@@ -29,13 +29,16 @@ def test_localhost_by_default_and_a_warning_for_other_hosts(monkeypatch, tmp_pat
     calls = []
     monkeypatch.setattr(gui_mod, "serve", lambda runs, **kw: calls.append((runs, kw)))
     res = CliRunner().invoke(main, ["gui", "--no-open", "--runs", str(tmp_path)])
-    assert res.exit_code == 0 and "warning" not in res.output
-    assert calls[-1][1]["host"] == "127.0.0.1" and calls[-1][1]["open_browser"] is False
+    assert res.exit_code == 0
+    assert "warning" not in res.output
+    assert calls[-1][1]["host"] == "127.0.0.1"
+    assert calls[-1][1]["open_browser"] is False
     res = CliRunner().invoke(main, ["gui", "--no-open", "--host", "0.0.0.0", "--port", "9000"])
     assert res.exit_code == 0
     assert res.output.startswith("warning: listening on 0.0.0.0: anyone who can reach this machine "
                                  "on port 9000")
-    assert calls[-1][1]["host"] == "0.0.0.0" and calls[-1][1]["port"] == 9000
+    assert calls[-1][1]["host"] == "0.0.0.0"
+    assert calls[-1][1]["port"] == 9000
 
 
 def _ipv6_loopback() -> bool:
@@ -74,13 +77,15 @@ def test_listens_on_the_ipv6_loopback(tmp_path):
                              str(port), "--no-open", "--runs", str(tmp_path / "runs")],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     lines: queue.Queue[str] = queue.Queue()
-    threading.Thread(target=lambda: [lines.put(x) for x in proc.stderr], daemon=True).start()
+    reader = threading.Thread(target=lambda: [lines.put(x) for x in proc.stderr], daemon=True)
+    reader.start()
     try:
         first = lines.get(timeout=120)  # the server says where it listens once it does
         assert first.startswith(f"tspbot gui on http://[::1]:{port}/ "), first
         base = f"http://[::1]:{port}"
         with urllib.request.urlopen(f"{base}/", timeout=30) as r:
-            assert r.status == 200 and b'<script src="/static/app.js"' in r.read()
+            assert r.status == 200
+            assert b'<script src="/static/app.js"' in r.read()
         with urllib.request.urlopen(f"{base}/api/runs", timeout=30) as r:
             assert json.load(r) == {"runs": []}
         # the page's own requests carry Origin http://[::1]:port; another site's are refused
@@ -93,14 +98,17 @@ def test_listens_on_the_ipv6_loopback(tmp_path):
                     got = r.status
             except urllib.error.HTTPError as exc:
                 got = exc.code
+                exc.close()  # the error holds the response open
             assert got == status, origin
         req = urllib.request.Request(f"{base}/api/runs", headers={"host": "evil.example"})
         with pytest.raises(urllib.error.HTTPError) as bad:  # DNS rebinding: not the bound host
             urllib.request.urlopen(req, timeout=30)
+        bad.value.close()
         assert bad.value.code == 400
-        with socket.socket() as s, pytest.raises(OSError):  # IPv6 loopback only, not IPv4
+        with socket.socket() as s:  # IPv6 loopback only, not IPv4
             s.settimeout(5)
-            s.connect(("127.0.0.1", port))
+            with pytest.raises(ConnectionRefusedError):
+                s.connect(("127.0.0.1", port))
         res = CliRunner().invoke(main, ["gui", "--host", "::1", "--port", str(port), "--no-open",
                                         "--runs", str(tmp_path / "runs2")])
         assert res.exit_code == 2
@@ -109,6 +117,8 @@ def test_listens_on_the_ipv6_loopback(tmp_path):
     finally:
         proc.terminate()
         proc.wait(30)
+        reader.join(30)  # the pipe ends with the server; then close it (an open one warns when freed)
+        proc.stderr.close()
     assert not any("warning" in x for x in list(lines.queue))
 
 
@@ -122,14 +132,16 @@ def test_page_urls_and_unusable_hosts():
     assert page_url("127.0.0.1", 80) == "http://127.0.0.1:80/"
     assert page_url("0.0.0.0", 80) == "http://127.0.0.1:80/"  # every address: open it locally
     assert page_url("::", 80) == "http://[::1]:80/"
-    with pytest.raises(InputError, match="^cannot listen on 192.0.2.1 port 8765: "):
+    with pytest.raises(InputError, match=r"^cannot listen on 192\.0\.2\.1 port 8765: "):
         listen("192.0.2.1", 8765)  # TEST-NET-1: an address no machine here has
 
 
 def test_host_headers_are_read_with_ipv6_brackets():
     from tspbot.gui.server import host_name
 
-    assert host_name("[::1]:8765") == "::1" and host_name("[::1]") == "::1"
-    assert host_name("127.0.0.1:8765") == "127.0.0.1" and host_name("LocalHost") == "localhost"
+    assert host_name("[::1]:8765") == "::1"
+    assert host_name("[::1]") == "::1"
+    assert host_name("127.0.0.1:8765") == "127.0.0.1"
+    assert host_name("LocalHost") == "localhost"
     for bad in ("[::1", "::1", "[::1]x", "host:port", ""):
         assert host_name(bad) is None, bad

@@ -84,7 +84,8 @@ def test_controller_base_frame() -> None:
 def test_limits_and_defaults() -> None:
     ur = robot.load("ur5e")
     iw = robot.load("iiwa7", accel_limits=4.0)
-    assert ur.dof == 6 and iw.dof == 7
+    assert ur.dof == 6
+    assert iw.dof == 7
     np.testing.assert_allclose(np.degrees(ur.upper), [360, 360, 180, 360, 360, 360])
     np.testing.assert_allclose(np.degrees(iw.upper), [170, 120, 170, 120, 170, 120, 175])
     np.testing.assert_allclose(np.degrees(iw.vmax), [98, 98, 100, 130, 140, 180, 180])

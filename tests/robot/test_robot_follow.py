@@ -18,10 +18,19 @@ from tspbot import robot
 from tspbot.errors import IKError, ParameterError
 
 
+def _check_refusal(exc: IKError, P: np.ndarray) -> None:
+    """A path the arm cannot follow is refused at a named pose, with that pose's position."""
+    assert 0 <= exc.index < len(P)
+    assert f"pose {exc.index} " in str(exc)
+    np.testing.assert_allclose(exc.position, P[exc.index, :3, 3])
+
+
 def _check_result(model: robot.RobotModel, P: np.ndarray, res: robot.FollowResult, max_step: float) -> None:
     q, yaw = res.q, res.yaw
-    assert q.shape == (len(P), model.dof) and yaw.shape == (len(P),)
-    assert np.all(q >= model.lower) and np.all(q <= model.upper)
+    assert q.shape == (len(P), model.dof)
+    assert yaw.shape == (len(P),)
+    assert np.all(q >= model.lower)
+    assert np.all(q <= model.upper)
     # the arm reaches each pose turned about its own pen axis by yaw
     T = model.fk(q)
     c, s = np.cos(yaw), np.sin(yaw)
@@ -86,7 +95,7 @@ def test_iiwa_fixed_yaw_respects_a7(iiwa7: robot.RobotModel, drawing_xy: np.ndar
     try:
         res = iiwa7.follow(P, free_yaw=False)
     except IKError as exc:  # a fixed yaw may be impossible; then it must say where
-        assert "pose" in str(exc) and hasattr(exc, "index")
+        _check_refusal(exc, P)
         return
     assert np.all(res.yaw == 0.0)
     _check_result(iiwa7, P, res, max_step=0.05)
@@ -182,7 +191,8 @@ def test_iiwa_tracker_matches_numpy_reference(iiwa7: robot.RobotModel, drawing_x
     q, psi, yaw, fail, code = _kin.iiwa_follow(
         F, iiwa7.dh_d, iiwa7.lower, iiwa7.upper, res.branch, psi0, 0.0, True, iiwa7.limit_comfort,
         iiwa7.singularity_comfort, iiwa7.singularity_margin, _follow._WINDOW, _follow._W_PSI, 0.25, False)
-    assert fail == -1 and code == 0
+    assert fail == -1
+    assert code == 0
     rq, rpsi, ryaw = _reference.iiwa_track(
         F, iiwa7.dh_d, iiwa7.lower, iiwa7.upper, res.branch, psi0, 0.0, comfort=iiwa7.limit_comfort,
         sing_comfort=iiwa7.singularity_comfort, hard_sing=iiwa7.singularity_margin,
@@ -221,9 +231,7 @@ def test_follow_succeeds_or_says_where(name: str, radius: float, bearing: float,
     try:
         res = model.follow(P)
     except IKError as exc:
-        assert 0 <= exc.index < len(P)
-        assert f"pose {exc.index} " in str(exc)
-        np.testing.assert_allclose(exc.position, P[exc.index, :3, 3])
+        _check_refusal(exc, P)
         return
     _check_result(model, P, res, max_step=0.25)
     assert res.stats["min_singularity_margin"] >= model.singularity_margin
@@ -249,7 +257,8 @@ def test_follow_from_q0_starts_exactly_at_q0(name: str, drawing_xy: np.ndarray) 
         F = model._flange_targets((P[0] @ _rz(first.yaw[0]))[None])[0]
         M = np.empty((7, 3, 3))
         ok, q4 = _kin.iiwa_setup_sign(F, model.dh_d, np.sign(q0[3]), M)
-        assert ok and len(sols)
+        assert ok
+        assert len(sols)
         best = None
         for psi in np.linspace(-np.pi, np.pi, 721):
             q = np.empty(7)

@@ -39,8 +39,10 @@ def test_ur_ik_roundtrip_and_limits(u: list[float]) -> None:
     assert len(sols) >= 1
     for s in sols:
         pe, re = _pose_err(UR, s, pose)
-        assert pe <= 1e-9 and re <= 1e-9
-        assert np.all(s >= UR.lower) and np.all(s <= UR.upper)
+        assert pe <= 1e-9
+        assert re <= 1e-9
+        assert np.all(s >= UR.lower)
+        assert np.all(s <= UR.upper)
     # the seed is one of the solutions, so it comes first (away from singular poses)
     if abs(np.sin(q[4])) > 1e-3 and abs(np.sin(q[2])) > 1e-3:
         np.testing.assert_allclose(sols[0], q, atol=1e-7)
@@ -56,7 +58,8 @@ def test_ur_all_eight_branches_generic_pose() -> None:
     assert np.all(d[~np.eye(8, dtype=bool)] > 1e-3)
     for s in sols:
         pe, re = _pose_err(UR, s, pose)
-        assert pe <= 1e-9 and re <= 1e-9
+        assert pe <= 1e-9
+        assert re <= 1e-9
 
 
 def test_ur_wrapping_follows_seed() -> None:
@@ -87,8 +90,10 @@ def test_iiwa_ik_roundtrip_and_limits(u: list[float]) -> None:
     assert len(sols) >= 1
     for s in sols:
         pe, re = _pose_err(IIWA, s, pose)
-        assert pe <= 1e-9 and re <= 1e-9
-        assert np.all(s >= IIWA.lower) and np.all(s <= IIWA.upper)
+        assert pe <= 1e-9
+        assert re <= 1e-9
+        assert np.all(s >= IIWA.lower)
+        assert np.all(s <= IIWA.upper)
     # the seed's own arm angle and branch reproduce it
     if min(abs(q[1]), abs(q[3]), abs(q[5])) > 1e-3:
         np.testing.assert_allclose(sols[0], q, atol=1e-7)
@@ -128,7 +133,8 @@ def test_iiwa_without_seed_keeps_margins() -> None:
     assert m["wrist"] > IIWA.singularity_margin
     assert m["limits"] > 0.0
     pe, re = _pose_err(IIWA, best, pose)
-    assert pe <= 1e-9 and re <= 1e-9
+    assert pe <= 1e-9
+    assert re <= 1e-9
 
 
 @pytest.mark.parametrize("model", [UR, IIWA], ids=["ur5e", "iiwa7"])

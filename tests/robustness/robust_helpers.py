@@ -40,7 +40,7 @@ def bomb_png(width: int, height: int) -> bytes:
             + png_chunk(b"IDAT", zlib.compress(b"\x00" * 64)) + png_chunk(b"IEND", b""))
 
 
-def test_image(h: int = 20, w: int = 24, seed: int = 0) -> np.ndarray:
+def sample_image(h: int = 20, w: int = 24, seed: int = 0) -> np.ndarray:
     """A small colourful uint8 test image (gradients plus noise)."""
     rng = np.random.default_rng(seed)
     yy, xx = np.mgrid[0:h, 0:w]
@@ -50,9 +50,6 @@ def test_image(h: int = 20, w: int = 24, seed: int = 0) -> np.ndarray:
     a[..., 2] = 0.5
     a = np.clip(a + 0.1 * rng.standard_normal(a.shape), 0, 1)
     return (a * 255).astype(np.uint8)
-
-
-test_image.__test__ = False  # a helper, not a test
 
 
 def invoke(args: list[str], **kw) -> Result:

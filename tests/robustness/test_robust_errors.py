@@ -19,7 +19,7 @@ from robust_helpers import (
     leftovers,
     part_files,
     png_bytes,
-    test_image,
+    sample_image,
 )
 
 CELLS = Path(__file__).resolve().parents[2] / "src" / "tspbot" / "data" / "cells"
@@ -27,7 +27,7 @@ CELLS = Path(__file__).resolve().parents[2] / "src" / "tspbot" / "data" / "cells
 
 # --- bad images ------------------------------------------------------------------------------------
 def _make_bad_image(kind: str, tmp_path: Path) -> Path:
-    good = png_bytes(test_image())
+    good = png_bytes(sample_image())
     p = tmp_path / f"{kind}.png"
     if kind == "zero-byte":
         p.write_bytes(b"")
@@ -62,14 +62,15 @@ def test_bad_image(tmp_path, kind, words):
     out = tmp_path / "out"
     r = invoke(["art", img, "-o", out, "-q", "--points", "50"])
     assert_clean_error(r, *words)
-    assert leftovers(out) == [] and part_files(tmp_path) == []
+    assert leftovers(out) == []
+    assert part_files(tmp_path) == []
 
 
 @pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0,
                     reason="running as root: file permissions do not stop reading")
 def test_unreadable_image(tmp_path):
     img = tmp_path / "secret.png"
-    img.write_bytes(png_bytes(test_image()))
+    img.write_bytes(png_bytes(sample_image()))
     img.chmod(0)
     try:
         r = invoke(["art", img, "-o", tmp_path / "out", "-q", "--points", "50"])
@@ -126,7 +127,8 @@ def test_bad_art_option(tmp_path, image_file, args, words):
     out = tmp_path / "out"
     r = invoke(["art", image_file, "-o", out, "-q", *args])
     assert_clean_error(r, *words)
-    assert leftovers(out) == [] and part_files(tmp_path) == []
+    assert leftovers(out) == []
+    assert part_files(tmp_path) == []
 
 
 @pytest.mark.parametrize("args,words", [
@@ -145,8 +147,10 @@ def test_bad_art_option(tmp_path, image_file, args, words):
 def test_bad_other_command(tmp_path, image_file, args, words):
     args = [a.format(img=image_file, tmp=tmp_path) for a in args]
     assert_clean_error(invoke(args), *words)
-    assert not (tmp_path / "plan").exists() and not (tmp_path / "s.csv").exists()
-    assert not (tmp_path / "t.tour").exists() and not (tmp_path / "a.svg").exists()
+    assert not (tmp_path / "plan").exists()
+    assert not (tmp_path / "s.csv").exists()
+    assert not (tmp_path / "t.tour").exists()
+    assert not (tmp_path / "a.svg").exists()
     assert part_files(tmp_path) == []
 
 
@@ -170,7 +174,8 @@ def test_bad_palette_file(tmp_path, image_file, kind):
     out = tmp_path / "out"
     assert_clean_error(invoke(["art", image_file, "-o", out, "-q", "--palette", pal]), f"{kind}.toml",
                        *words)
-    assert leftovers(out) == [] and part_files(tmp_path) == []
+    assert leftovers(out) == []
+    assert part_files(tmp_path) == []
 
 
 # --- cell files ------------------------------------------------------------------------------------
@@ -207,7 +212,7 @@ def art_dir(tmp_path_factory) -> Path:
     """A small finished art directory (`tspbot art` at 200 points)."""
     d = tmp_path_factory.mktemp("art")
     img = d / "img.png"
-    img.write_bytes(png_bytes(test_image()))
+    img.write_bytes(png_bytes(sample_image()))
     r = invoke(["art", img, "--points", "200", "-q", "-o", d / "art"])
     assert r.exit_code == 0, r.output
     return d / "art"
@@ -220,7 +225,8 @@ def test_bad_cell_file_plan(tmp_path, art_dir, kind):
     plan = tmp_path / "plan"
     assert_clean_error(invoke(["plan", art_dir, "--cell", cell, "-o", plan, "--no-animation", "-q"]),
                        *words)
-    assert not plan.exists() and part_files(tmp_path) == []
+    assert not plan.exists()
+    assert part_files(tmp_path) == []
 
 
 def test_unreachable_canvas(tmp_path, art_dir):
@@ -230,7 +236,8 @@ def test_unreachable_canvas(tmp_path, art_dir):
     line = assert_clean_error(invoke(["plan", art_dir, "--cell", cell, "-o", plan, "--no-animation",
                                       "-q"]), "reach")
     assert "canvas" in line
-    assert not plan.exists() and part_files(tmp_path) == []
+    assert not plan.exists()
+    assert part_files(tmp_path) == []
 
 
 def test_ik_failure(tmp_path, art_dir, monkeypatch):
@@ -246,7 +253,8 @@ def test_ik_failure(tmp_path, art_dir, monkeypatch):
     plan = tmp_path / "plan"
     assert_clean_error(invoke(["plan", art_dir, "--cell", "dual-ur5e", "-o", plan, "--no-animation",
                                "-q"]), "pose 17")
-    assert not plan.exists() and part_files(tmp_path) == []
+    assert not plan.exists()
+    assert part_files(tmp_path) == []
 
 
 # --- error classes, -v and the real executable -------------------------------------------------------
@@ -267,7 +275,8 @@ def test_verbose_shows_the_exception(tmp_path):
     r = invoke(["-v", "art", img, "-o", tmp_path / "out", "-q"])
     from tspbot.errors import InputError
 
-    assert r.exit_code != 0 and isinstance(r.exception, InputError)
+    assert r.exit_code != 0
+    assert isinstance(r.exception, InputError)
 
 
 def _tspbot_cmd() -> list[str]:
@@ -285,9 +294,11 @@ def test_subprocess_no_traceback(tmp_path, kind):
     p = subprocess.run([*_tspbot_cmd(), "art", str(img), "-o", str(out)], capture_output=True,
                        text=True, timeout=120, check=False)
     assert p.returncode == 2, (p.returncode, p.stderr)
-    assert "Traceback" not in p.stderr and "Traceback" not in p.stdout
+    assert "Traceback" not in p.stderr
+    assert "Traceback" not in p.stdout
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), p.stderr
+    assert len(lines) == 1, p.stderr
+    assert lines[0].startswith("error: "), p.stderr
     assert leftovers(out) == []
 
 

@@ -70,7 +70,8 @@ def test_one_pixel_one_point():
     assert res.report["totals"]["points"] == 1
     assert [la.pen.name for la in res.drawing.layers] == ["black"]
     p = res.drawing.layers[0].strokes[0].points
-    assert np.all(p >= 0) and np.all(p <= [res.drawing.width_mm, res.drawing.height_mm])
+    assert np.all(p >= 0)
+    assert np.all(p <= [res.drawing.width_mm, res.drawing.height_mm])
 
 
 @pytest.mark.parametrize("palette", ["cmyk", "kmeans:2"])
@@ -111,8 +112,10 @@ def test_single_colour(tmp_path):
     r = _run(img, out)
     assert r.exit_code == 0, r.output
     by_pen = _points_by_pen(_finished(out))
-    assert by_pen.get("magenta", 0) > 0 and by_pen.get("yellow", 0) > 0, by_pen
-    assert by_pen.get("cyan", 0) == 0 and by_pen.get("black", 0) == 0, by_pen
+    assert by_pen.get("magenta", 0) > 0, by_pen
+    assert by_pen.get("yellow", 0) > 0, by_pen
+    assert by_pen.get("cyan", 0) == 0, by_pen
+    assert by_pen.get("black", 0) == 0, by_pen
 
 
 def test_single_colour_more_clusters_than_colours(tmp_path):
@@ -134,7 +137,8 @@ def test_extreme_aspect_ratio(tmp_path, shape):
     rep = _finished(out)
     w, h = rep["canvas_mm"]
     # the default canvas is a sheet of paper, not a 157 m long strip
-    assert 0 < w <= DEFAULT_WIDTH_MM + 1e-9 and 0 < h <= DEFAULT_WIDTH_MM + 1e-9, rep["canvas_mm"]
+    assert 0 < w <= DEFAULT_WIDTH_MM + 1e-9, rep["canvas_mm"]
+    assert 0 < h <= DEFAULT_WIDTH_MM + 1e-9, rep["canvas_mm"]
     assert rep["totals"]["points"] > 0
 
 
@@ -150,7 +154,8 @@ def test_sixteen_bit_png(tmp_path):
     r = _run(img16, out)
     assert r.exit_code == 0, r.output
     rep = _finished(out)
-    assert rep["input"]["size_px"] == [20, 16] and rep["totals"]["points"] > 0
+    assert rep["input"]["size_px"] == [20, 16]
+    assert rep["totals"]["points"] > 0
 
 
 def test_sixteen_bit_grey_png(tmp_path):

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from robust_helpers import assert_clean_error, invoke, part_files, png_bytes, test_image
+from robust_helpers import assert_clean_error, invoke, part_files, png_bytes, sample_image
 
 from tspbot import fsutil
 from tspbot.errors import ParameterError
@@ -46,15 +46,18 @@ def snapshot(root: Path) -> dict[str, str]:
 def art_dir(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("hostile")
     img = d / "img.png"
-    img.write_bytes(png_bytes(test_image(24, 32)))
+    img.write_bytes(png_bytes(sample_image(24, 32)))
     r = invoke(["art", img, "-o", d / "art", *ART])
     assert r.exit_code == 0, r.output
     return d / "art"
 
 
+_COLOURS = ("#000000", "#00a0e0", "#e0007a", "#f0d000")  # one per pen name: at most four pens
+
+
 def _palette(tmp_path: Path, *names: str) -> Path:
     body = "".join(f'[[pen]]\nname = {json.dumps(n)}\ncolor = "{c}"\n\n'
-                   for n, c in zip(names, ("#000000", "#00a0e0", "#e0007a", "#f0d000")))
+                   for n, c in zip(names, _COLOURS[:len(names)], strict=True))
     p = tmp_path / "pens.toml"
     p.write_text(body, encoding="utf-8")
     return p
@@ -95,7 +98,8 @@ def test_hostile_printable_pen_name_stays_data_in_every_art_output(tmp_path, ima
     assert any(str(lay.property("vp_name")).endswith(HOSTILE) for lay in doc.layers.values())
     # HTML report: no element or attribute comes from the name
     html = (out / "report.html").read_text(encoding="utf-8")
-    assert "<img src=x" not in html and "</script><img" not in html
+    assert "<img src=x" not in html
+    assert "</script><img" not in html
     # G-code: the same commands as for a plain name (the name only ever lands inside comments)
     plain = tmp_path / "plain"
     (tmp_path / "plain-pens").mkdir()
@@ -109,7 +113,8 @@ def test_hostile_printable_pen_name_stays_data_in_every_art_output(tmp_path, ima
         r = invoke(["export", "gcode", art, "--profile", profile, "--single-file", "-o", d])
         assert r.exit_code == 0, r.output
         text = next(d.glob("*.gcode")).read_text()
-        assert "\x00" not in text and all(ln.isascii() for ln in text.splitlines())
+        assert "\x00" not in text
+        assert all(ln.isascii() for ln in text.splitlines())
         return [(ln.command, ln.params) for ln in parse_gcode_lines(text, include_comments=True)
                 if ln.command[0] in "GMT"]
 
@@ -119,7 +124,8 @@ def test_hostile_printable_pen_name_stays_data_in_every_art_output(tmp_path, ima
     r = invoke(["export", "gcode", out, "-o", gdir / "per-pen"])
     assert r.exit_code == 0, r.output
     for p in (gdir / "per-pen").iterdir():
-        assert p.parent == gdir / "per-pen" and all(c.isalnum() or c in "._-" for c in p.name), p
+        assert p.parent == gdir / "per-pen", p
+        assert all(c.isalnum() or c in "._-" for c in p.name), p
 
 
 def test_hostile_arm_names_in_a_cell(tmp_path, art_dir):
@@ -143,14 +149,21 @@ def test_name_forms_are_safe(text):
     try:
         name = check_name(text, "pen")
     except ParameterError as exc:
-        assert "pen name" in str(exc)
+        # either outcome is allowed, which pytest.raises cannot express; a refusal names the field
+        assert "pen name" in str(exc)  # noqa: PT017
         return
-    assert name == text and 0 < len(name) <= MAX_NAME_LENGTH
+    assert name == text
+    assert 0 < len(name) <= MAX_NAME_LENGTH
     s = slug(name)
-    assert s and not s.startswith(".") and ".." not in s and "/" not in s and len(s) <= 48
+    assert s
+    assert not s.startswith(".")
+    assert ".." not in s
+    assert "/" not in s
+    assert len(s) <= 48
     assert all(c.isascii() and (c.isalnum() or c in "._-") for c in s)
     c = comment_text(name)
-    assert all(" " <= ch <= "~" for ch in c) and not set(c) & set("();#%\"'\\")
+    assert all(" " <= ch <= "~" for ch in c)
+    assert not set(c) & set("();#%\"'\\")
 
 
 def test_some_names_are_accepted():
@@ -168,7 +181,8 @@ def test_art_refuses_a_folder_with_other_files(tmp_path, image_file):
     before = snapshot(out)
     r = invoke(["art", image_file, "-o", out, *ART])
     assert_clean_error(r, "not empty", "--force")
-    assert snapshot(out) == before and sorted(os.listdir(out)) == ["notes.txt", "report.html"]
+    assert snapshot(out) == before
+    assert sorted(os.listdir(out)) == ["notes.txt", "report.html"]
     # --force writes beside the user's files but never over one of them
     r = invoke(["art", image_file, "-o", out, "--force", *ART])
     assert_clean_error(r, "report.html", "did not write")
@@ -179,7 +193,8 @@ def test_art_refuses_a_folder_with_other_files(tmp_path, image_file):
     assert r.exit_code == 0, r.output
     assert (out / "notes.txt").read_text() == "my notes"
     manifest = json.loads((out / fsutil.MANIFEST).read_text())
-    assert "notes.txt" not in manifest["files"] and "art.svg" in manifest["files"]
+    assert "notes.txt" not in manifest["files"]
+    assert "art.svg" in manifest["files"]
     # a rerun (now a tspbot folder) needs no --force and still keeps the user's file
     r = invoke(["art", image_file, "-o", out, "--seed", "3", *ART])
     assert r.exit_code == 0, r.output
@@ -190,12 +205,13 @@ def test_art_never_overwrites_its_input(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     img = out / "input.png"  # the name of art's own copy of the input
-    img.write_bytes(png_bytes(test_image()))
+    img.write_bytes(png_bytes(sample_image()))
     before = snapshot(out)
     for extra in ((), ("--force",)):
         r = invoke(["art", img, "-o", out, *extra, *ART])
         assert_clean_error(r, "input.png")
-        assert snapshot(out) == before and sorted(os.listdir(out)) == ["input.png"]
+        assert snapshot(out) == before
+        assert sorted(os.listdir(out)) == ["input.png"]
 
 
 def test_stale_outputs_go_and_user_files_stay(tmp_path, image_file):
@@ -206,8 +222,10 @@ def test_stale_outputs_go_and_user_files_stay(tmp_path, image_file):
     (out / "mine.txt").write_text("keep me")
     r = invoke(["art", image_file, "-o", out, *ART])
     assert r.exit_code == 0, r.output
-    assert not (out / "palette.toml").exists() and (out / "mine.txt").read_text() == "keep me"
-    assert not (out / ".staging").exists() and part_files(out) == []
+    assert not (out / "palette.toml").exists()
+    assert (out / "mine.txt").read_text() == "keep me"
+    assert not (out / ".staging").exists()
+    assert part_files(out) == []
 
 
 def test_plan_never_replaces_the_art_folder_or_a_users_folder(tmp_path, art_dir):
@@ -224,7 +242,8 @@ def test_plan_never_replaces_the_art_folder_or_a_users_folder(tmp_path, art_dir)
     r = invoke(["plan", art_dir, "-o", user, "--force", "--no-animation", "-q"])
     assert r.exit_code == 0, r.output
     assert (user / "thesis.tex").read_text() == "\\documentclass{article}"
-    assert (user / "report.json").is_file() and (user / fsutil.MANIFEST).is_file()
+    assert (user / "report.json").is_file()
+    assert (user / fsutil.MANIFEST).is_file()
     # a bag folder is written whole: never over a folder holding anything else, nor the plan
     before = snapshot(user)
     for target in (user, tmp_path):
@@ -232,10 +251,12 @@ def test_plan_never_replaces_the_art_folder_or_a_users_folder(tmp_path, art_dir)
     assert snapshot(user) == before
     assert_clean_error(invoke(["export", "rosbag", user, "-o", tmp_path / "bag", "--goals", user]),
                        "input folder")
-    assert snapshot(user) == before and not (tmp_path / "bag").exists()
+    assert snapshot(user) == before
+    assert not (tmp_path / "bag").exists()
     r = invoke(["export", "rosbag", user, "-o", tmp_path / "bag", "--goals", tmp_path / "goals"])
     assert r.exit_code == 0, r.output
-    assert (tmp_path / "bag" / "metadata.yaml").is_file() and (tmp_path / "goals" / "right.json.gz").is_file()
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
+    assert (tmp_path / "goals" / "right.json.gz").is_file()
 
 
 def test_plan_dot_in_a_busy_folder(tmp_path, art_dir, monkeypatch):
@@ -313,9 +334,12 @@ def test_file_size_limit_keeps_outputs(tmp_path, image_file):
                         "--seed", "5", *ART], capture_output=True, text=True, preexec_fn=limit,
                        timeout=300)
     assert r.returncode == 2, r.stderr
-    assert "Traceback" not in r.stderr and r.stderr.startswith("error: "), r.stderr
-    assert "larger than" in r.stderr and str(out) in r.stderr, r.stderr
-    assert snapshot(out) == before and part_files(out) == []
+    assert "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.startswith("error: "), r.stderr
+    assert "larger than" in r.stderr, r.stderr
+    assert str(out) in r.stderr, r.stderr
+    assert snapshot(out) == before
+    assert part_files(out) == []
 
 
 # --- bounded work --------------------------------------------------------------------------------
@@ -333,7 +357,7 @@ def test_huge_image_file_is_refused_before_reading(tmp_path, monkeypatch):
 
     monkeypatch.setattr(io_mod, "DEFAULT_MAX_BYTES", 1000)
     p = tmp_path / "big.png"
-    p.write_bytes(png_bytes(test_image(64, 64)))
+    p.write_bytes(png_bytes(sample_image(64, 64)))
     assert p.stat().st_size > 1000
     r = invoke(["art", p, "-o", tmp_path / "out", *ART])
     assert_clean_error(r, "MiB", "--allow-huge")
@@ -407,7 +431,8 @@ def test_damaged_drawing_is_refused_by_every_consumer(tmp_path, art_dir, damage,
                 ["export", "gcode", d, "-o", tmp_path / "g"],
                 ["plan", d, "-o", tmp_path / "p", "--no-animation"]):
         assert_clean_error(invoke(cmd), *words)
-    assert not (tmp_path / "x.svg").exists() and not (tmp_path / "g").exists()
+    assert not (tmp_path / "x.svg").exists()
+    assert not (tmp_path / "g").exists()
     assert not (tmp_path / "p").exists()
 
 
@@ -479,7 +504,8 @@ def test_one_pen_drawing_on_two_arms(tmp_path, image_file):
     r = invoke(["plan", art, "--cell", "dual-ur5e", "-o", tmp_path / "plan", "--no-animation", "-q"])
     assert r.exit_code == 0, r.output
     rep = json.loads((tmp_path / "plan" / "report.json").read_text())["plan"]
-    assert rep["validation"]["ok"] and rep["validation"]["collision"]["ok"]
+    assert rep["validation"]["ok"]
+    assert rep["validation"]["collision"]["ok"]
     assert sorted(rep["placement"]["arms"]) == ["left", "right"]
 
 
@@ -499,8 +525,12 @@ def test_numeric_options_are_accepted_or_refused_cleanly(points, seed, d_eps, ka
     except ParameterError:
         return
     assert points == "auto" or 0 < points <= MAX_POINTS
-    assert 0 <= seed < 2**63 and 0.1 <= kappa <= 1000 and 1 <= min(w, h) and max(w, h) <= 100_000
-    assert 0 <= d_eps <= min(w, h) / 20 and (tsp is None or 0 < tsp <= 86_400)
+    assert 0 <= seed < 2**63
+    assert 0.1 <= kappa <= 1000
+    assert min(w, h) >= 1
+    assert max(w, h) <= 100_000
+    assert 0 <= d_eps <= min(w, h) / 20
+    assert (tsp is None or 0 < tsp <= 86_400)
 
 
 @given(st.text(max_size=30))
@@ -523,7 +553,8 @@ def test_numeric_properties_accept_ordinary_values():
     from tspbot.units import parse_length, parse_size
 
     ArtOptions(points=20_000, seed=3, d_eps=0.5, kappa_eps=2.0, canvas_mm=(315, 250)).check()
-    assert parse_size("315x250mm") == (315.0, 250.0) and parse_length("2cm") == 20.0
+    assert parse_size("315x250mm") == (315.0, 250.0)
+    assert parse_length("2cm") == 20.0
 
 
 EVIL_ARM = '../../l"ef\\t; movej([0,0,0,0,0,0]) # %'
@@ -552,7 +583,8 @@ def test_hostile_printable_arm_name_through_every_robot_export(tmp_path, art_dir
     # CSV: read by the csv module, the header is the one documented
     for p in (out / "trajectories").glob("*.csv"):
         rows = list(csv.reader(q for q in p.read_text().splitlines() if not q.startswith("#")))
-        assert rows[0][0] == "t" and rows[0][-2:] == ["pen_down", "pen_name"]
+        assert rows[0][0] == "t"
+        assert rows[0][-2:] == ["pen_down", "pen_name"]
         assert {len(r) for r in rows} == {len(rows[0])}
     # URScript: the name appears in comments and string literals only, never as code
     scripts = list((out / "programs").rglob("*.script"))
@@ -560,11 +592,13 @@ def test_hostile_printable_arm_name_through_every_robot_export(tmp_path, art_dir
     for p in scripts:
         for line in p.read_text().splitlines():
             code = line.split("#", 1)[0]
-            assert "movej([0,0,0,0,0,0])" not in code and "../" not in code, line
+            assert "movej([0,0,0,0,0,0])" not in code, line
+            assert "../" not in code, line
             assert code.count('"') % 2 == 0, line  # every string literal closed on its line
     # ROS 2 bag: readable, topics are valid ROS names
     bags = [p.parent for p in out.rglob("metadata.yaml")]
     assert bags
     with AnyReader(bags) as reader:
-        assert reader.topics and all(t.startswith("/") and ".." not in t and '"' not in t
+        assert reader.topics
+        assert all(t.startswith("/") and ".." not in t and '"' not in t
                                      for t in reader.topics)

@@ -14,7 +14,7 @@ import sys
 import time
 
 import pytest
-from robust_helpers import ART_OUTPUTS, invoke, leftovers, part_files, png_bytes, test_image
+from robust_helpers import ART_OUTPUTS, invoke, leftovers, part_files, png_bytes, sample_image
 
 ART = ["--points", "200", "--seed", "3"]
 
@@ -55,8 +55,10 @@ def test_interrupt_in_tour_solver_then_resume(tmp_path, image_file, monkeypatch)
     monkeypatch.setattr(tspbot.tour, "solve_tour", solver)
     r = invoke(["art", image_file, "-o", out, *art_args])
     assert r.exit_code == 130, r.output
-    assert "Traceback" not in r.output and "interrupted" in r.output
-    assert leftovers(out) == [] and part_files(tmp_path) == []
+    assert "Traceback" not in r.output
+    assert "interrupted" in r.output
+    assert leftovers(out) == []
+    assert part_files(tmp_path) == []
     assert solver.calls == 2  # the first pen's tour finished, the second was interrupted
 
     # Rerun: every stipple (all are finished before the first tour) and the first tour come from the
@@ -68,8 +70,10 @@ def test_interrupt_in_tour_solver_then_resume(tmp_path, image_file, monkeypatch)
     assert r2.exit_code == 0, r2.output
     st = _stage_lines(r2.output, "stipple")
     tours = _stage_lines(r2.output, "tour")
-    assert len(st) >= 2 and all("(cached)" in ln for ln in st), r2.output
-    assert "(cached)" in tours[0] and not any("(cached)" in ln for ln in tours[1:]), r2.output
+    assert len(st) >= 2, r2.output
+    assert all("(cached)" in ln for ln in st), r2.output
+    assert "(cached)" in tours[0], r2.output
+    assert not any("(cached)" in ln for ln in tours[1:]), r2.output
     assert stippler.calls == 0
     for name in ("art.svg", "preview.png", "drawing.json", "report.json"):
         assert (out / name).is_file()
@@ -101,7 +105,8 @@ def test_failed_write_leaves_nothing(tmp_path, image_file, monkeypatch):
                         _Counter(None, at=1, exc=ParameterError("rendering is too large")))
     out = tmp_path / "out"
     r = invoke(["art", image_file, "-o", out, "-q", *ART])
-    assert r.exit_code == 2 and "error: rendering is too large" in r.output, r.output
+    assert r.exit_code == 2, r.output
+    assert "error: rendering is too large" in r.output, r.output
     assert leftovers(out) == [], f"partial outputs left after a failed write: {leftovers(out)}"
 
 
@@ -138,7 +143,7 @@ def test_damaged_cache_entry_is_recomputed(tmp_path, image_file):
 def test_real_sigint_subprocess_then_resume(tmp_path):
     """Ctrl-C on a real `tspbot art` process during the tours: exit 130, no outputs; the rerun resumes."""
     img = tmp_path / "img.png"
-    img.write_bytes(png_bytes(test_image(40, 48, seed=1)))
+    img.write_bytes(png_bytes(sample_image(40, 48, seed=1)))
     out = tmp_path / "out"
     cmd = [sys.executable, "-c", "import sys; from tspbot.cli import main; sys.exit(main())",
            "art", str(img), "-o", str(out), "--points", "3000", "--seed", "1"]
@@ -160,7 +165,8 @@ def test_real_sigint_subprocess_then_resume(tmp_path):
         pytest.skip("the run finished before the interrupt arrived")
     assert p.returncode == 130, err
     assert "Traceback" not in err, err
-    assert leftovers(out) == [] and part_files(tmp_path) == []
+    assert leftovers(out) == []
+    assert part_files(tmp_path) == []
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
     assert r.returncode == 0, r.stderr
     assert "(cached)" in r.stderr, r.stderr

@@ -67,20 +67,26 @@ def _check_art(kind, h, w, img_seed, points, palette, stippler, seed, closed, *,
         assert may_refuse, f"an ordinary image was refused: {msg}"
         note(f"clear refusal: {msg}")
         event("refused with a TspBotError")
-        assert msg and "\n" not in msg.strip()
+        assert msg
+        assert "\n" not in msg.strip()
         assert any(r in msg for r in REFUSALS), f"refused for an unexpected reason: {msg}"
         return
     if may_refuse:
         event("drawing made")
     d, rep = res.drawing, res.report
     W, H = d.width_mm, d.height_mm
-    assert W > 0 and H > 0 and np.isfinite(W) and np.isfinite(H)
+    assert W > 0
+    assert H > 0
+    assert np.isfinite(W)
+    assert np.isfinite(H)
 
     nonempty = [s for s in res.stipples_px if len(s)]
     assert len(nonempty) == len(res.tours_mm) == len(d.layers)
-    for pts_px, tour_mm, layer in zip(nonempty, res.tours_mm, d.layers):
+    for pts_px, tour_mm, layer in zip(nonempty, res.tours_mm, d.layers, strict=True):
         # stipples inside the image
-        assert np.all(pts_px >= 0) and np.all(pts_px[:, 0] <= img.shape[1]) and np.all(pts_px[:, 1] <= img.shape[0])
+        assert np.all(pts_px >= 0)
+        assert np.all(pts_px[:, 0] <= img.shape[1])
+        assert np.all(pts_px[:, 1] <= img.shape[0])
         # the tour is a permutation of the layer's stipples (same multiset of points)
         pts_mm = pts_px * res.scale_mm_per_px + np.asarray(res.offset_mm)
         assert tour_mm.shape == pts_mm.shape
@@ -91,7 +97,9 @@ def _check_art(kind, h, w, img_seed, points, palette, stippler, seed, closed, *,
         for stroke in layer.strokes:
             p = np.asarray(stroke.points)
             assert np.all(np.isfinite(p))
-            assert np.all(p >= -1e-9) and np.all(p[:, 0] <= W + 1e-9) and np.all(p[:, 1] <= H + 1e-9)
+            assert np.all(p >= -1e-9)
+            assert np.all(p[:, 0] <= W + 1e-9)
+            assert np.all(p[:, 1] <= H + 1e-9)
             if stroke.beziers is not None and len(stroke.beziers):
                 from tspbot.path import sample_chain
 
@@ -106,7 +114,7 @@ def _check_art(kind, h, w, img_seed, points, palette, stippler, seed, closed, *,
     assert abs(tot["tour_length_mm"] - sum(la["tour_length_mm"] for la in layers)) < 1e-2
     drawn = [la for la in layers if la["points"] > 0]
     assert [la["pen"] for la in drawn] == [layer.pen.name for layer in d.layers]
-    for la, tour in zip(drawn, res.tours_mm):
+    for la, tour in zip(drawn, res.tours_mm, strict=True):
         seg = np.diff(np.vstack([tour, tour[:1]]) if closed else tour, axis=0)
         length = float(np.hypot(seg[:, 0], seg[:, 1]).sum())
         assert abs(la["tour_length_mm"] - length) <= 1e-3 + 1e-6 * length

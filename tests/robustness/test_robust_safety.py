@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from robust_helpers import assert_clean_error, invoke, part_files, png_bytes, test_image
+from robust_helpers import assert_clean_error, invoke, part_files, png_bytes, sample_image
 
 SPEED_TOL = 1.05  # finite differences of the exported samples against speed_scale * vmax
 
@@ -18,7 +18,7 @@ SPEED_TOL = 1.05  # finite differences of the exported samples against speed_sca
 def art_dir(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("safety")
     img = d / "img.png"
-    img.write_bytes(png_bytes(test_image()))
+    img.write_bytes(png_bytes(sample_image()))
     r = invoke(["art", img, "--points", "300", "-q", "-o", d / "art"])
     assert r.exit_code == 0, r.output
     return d / "art"
@@ -45,11 +45,14 @@ def test_exported_trajectories_respect_limits(plan_dir):
         model = robot.load(plan["placement"]["arms"][csv.stem]["model"])
         f = read_csv(csv)
         t, q, pen = f.t, f.q, f.pen_down
-        assert f.joint_names == list(model.joint_names) and q.shape[1] == model.dof
-        assert np.all(np.isfinite(t)) and np.all(np.isfinite(q))
+        assert f.joint_names == list(model.joint_names)
+        assert q.shape[1] == model.dof
+        assert np.all(np.isfinite(t))
+        assert np.all(np.isfinite(q))
         assert set(np.unique(pen)) <= {0, 1}
         # a uniform grid at the model's servo period, stated in the sidecar
-        assert f.meta["dt"] in (0.008, 0.005) and np.allclose(np.diff(t), f.meta["dt"], atol=2e-6)
+        assert f.meta["dt"] in (0.008, 0.005)
+        assert np.allclose(np.diff(t), f.meta["dt"], atol=2e-6)
         tol = 2e-9  # the CSV keeps 9 decimals
         lo, hi = q.min(axis=0), q.max(axis=0)
         assert np.all(lo >= model.lower - tol), f"{csv.name}: below the lower limits {lo - model.lower}"
@@ -64,7 +67,8 @@ def test_exported_trajectories_respect_limits(plan_dir):
         slack = 2e-6 / dt[ok, None] * np.maximum(v, 1e-12)
         worst = np.max(v - slack - vlim, axis=0)
         assert np.all(worst <= 0), f"{csv.name}: joint speed beyond {speed} x vmax x 1.05 by {worst} rad/s"
-        assert t[-1] > 0 and pen.any(), f"{csv.name}: the arm never draws"
+        assert t[-1] > 0, f"{csv.name}: the arm never draws"
+        assert pen.any(), f"{csv.name}: the arm never draws"
 
 
 def test_plan_progress_states_the_canvas_size(plan_dir):
@@ -114,6 +118,7 @@ def test_injected_violation_is_not_exported(tmp_path, art_dir, monkeypatch, muta
     out = tmp_path / "plan"
     r = invoke(["plan", art_dir, "--cell", "dual-ur5e", "-o", out, "--no-animation", "-q"])
     line = assert_clean_error(r, "rejected", "left", *words)
-    assert "joint" in line and " s" in line, f"the error does not say where: {line!r}"
+    assert "joint" in line, f"the error does not say where: {line!r}"
+    assert " s" in line, f"the error does not say where: {line!r}"
     assert not out.exists(), "a rejected plan was exported"
     assert part_files(tmp_path) == []

@@ -28,12 +28,12 @@ class Scara:
     def _frames(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=np.float64)
         a, b, d = q[..., 0], q[..., 1], q[..., 2]
-        out = np.zeros(q.shape[:-1] + (4, 4, 4))
+        out = np.zeros((*q.shape[:-1], 4, 4, 4))
         out[..., :, 3, 3] = 1.0
         # frame 0: shoulder at the base, rotated by a
         for k, (ang, pos) in enumerate(
             [
-                (a, np.zeros(q.shape[:-1] + (3,))),
+                (a, np.zeros((*q.shape[:-1], 3))),
                 (a + b, np.stack([self.l1 * np.cos(a), self.l1 * np.sin(a), np.zeros_like(a)], -1)),
             ]
         ):

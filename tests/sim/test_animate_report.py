@@ -19,7 +19,8 @@ def test_decimate_keeps_run_ends():
     brk = np.zeros(1000, bool)
     brk[[0, 300, 301, 700]] = True
     keep = decimate(p, brk, 100)
-    assert len(keep) <= 100 + 8 and {0, 299, 300, 301, 699, 700, 999} <= set(keep.tolist())
+    assert len(keep) <= 100 + 8
+    assert {0, 299, 300, 301, 699, 700, 999} <= set(keep.tolist())
     nb = rebreak(brk, keep)
     assert nb.sum() == 4
 
@@ -48,8 +49,10 @@ def test_report_page(two_pen_drawing, tmp_path):
     assert html.count("data:image/png;base64,") == 2
     assert "http" not in html.replace('href="animation.html"', "")
     rows = dict(table_i(report))
-    assert rows["Canvas size"] == "315 × 250 mm" and rows["Stippled points"] == "81,591"
-    assert rows["Stippling time"] == "32 s" and rows["Drawing time"] == "124 min"
+    assert rows["Canvas size"] == "315 × 250 mm"
+    assert rows["Stippled points"] == "81,591"
+    assert rows["Stippling time"] == "32 s"
+    assert rows["Drawing time"] == "124 min"
     assert "mm²" not in html
     assert '"nested": {\n    "a": {\n      "b": 1' in html.replace("&quot;", '"')  # pretty-printed
     # the pipeline's report.json layout
@@ -75,7 +78,9 @@ def test_report_page(two_pen_drawing, tmp_path):
     order = re.findall(r"<code>([^<]+)</code></figcaption>", page)
     assert order == ["input.png", "channels.png", "stipples.png", "preview.png", "sim.png"]
     assert 'href="animation.html"' in page
-    assert "data:image" not in page and 'src="input.png"' in page  # files are referenced
+    # files are referenced
+    assert "data:image" not in page
+    assert 'src="input.png"' in page
     out = write_report_html(tmp_path / "report.html", run_dir=tmp_path)
     assert out.read_text() == page
     with pytest.raises(InputError):
@@ -116,12 +121,18 @@ def test_stage_images_and_report_with_art_dir(two_pen_drawing, tmp_path):
     assert list(imgs) == ["input", "channels", "stipples", "tours"]
     assert imgs["input"].shape == (60, 90, 3)
     ch = imgs["channels"].astype(int)
-    assert list(ch[30, 20]) == [0, 255, 255] and list(ch[30, 60]) == [255, 255, 255]  # tile 1: cyan
+    # tile 1: cyan
+    assert list(ch[30, 20]) == [0, 255, 255]
+    assert list(ch[30, 60]) == [255, 255, 255]
     st = imgs["stipples"].astype(int)
     mid = st.shape[1] // 2  # dots near the middle may spill a pixel over it
     left, right = st[:, : mid - 2], st[:, mid + 2 :]
-    assert (left[..., 0] < 128).sum() > 50 and (left[..., 2] < 128).sum() == 0  # cyan dots only
-    assert (right[..., 2] < 128).sum() > 50 and (right[..., 0] < 128).sum() == 0  # yellow dots only
+    # cyan dots only
+    # yellow dots only
+    assert (left[..., 0] < 128).sum() > 50
+    assert (left[..., 2] < 128).sum() == 0
+    assert (right[..., 2] < 128).sum() > 50
+    assert (right[..., 0] < 128).sum() == 0
     assert imgs["tours"].shape == (120, 180, 3)
     # a plan directory's report also shows the art directory's pictures, in stage order
     art, plan = tmp_path / "art", tmp_path / "plan"
@@ -133,4 +144,6 @@ def test_stage_images_and_report_with_art_dir(two_pen_drawing, tmp_path):
     page = report_from_dir(plan, also=[art])
     order = re.findall(r"<code>([^<]+)</code></figcaption>", page)
     assert order == ["art/input.png", "art/channels.png", "art/preview.png", "sim.png"]
-    assert "data:image" not in page and 'src="../art/preview.png"' in page  # not embedded again
+    # not embedded again
+    assert "data:image" not in page
+    assert 'src="../art/preview.png"' in page

@@ -23,8 +23,10 @@ def cross(width=1.0):
 
 def test_shape_and_paper():
     im = render_drawing(cross(), dpi=254)  # 10 px/mm
-    assert im.shape == (500, 1000, 3) and im.dtype == np.uint8
-    assert (im[5, 5] == 255).all() and (im[-3, -3] == 255).all()
+    assert im.shape == (500, 1000, 3)
+    assert im.dtype == np.uint8
+    assert (im[5, 5] == 255).all()
+    assert (im[-3, -3] == 255).all()
 
 
 def test_colours_and_subtractive_overlap():
@@ -35,13 +37,16 @@ def test_colours_and_subtractive_overlap():
     # ink only within the pen width (1 mm = 10 px): rows 245..255 for the cyan line
     col = im[:, 200, 0]
     dark = np.flatnonzero(col < 128)
-    assert dark.min() >= 243 and dark.max() <= 256 and 8 <= len(dark) <= 12
+    assert dark.min() >= 243
+    assert dark.max() <= 256
+    assert 8 <= len(dark) <= 12
 
 
 def test_width_scales_ink_and_round_caps():
     thin = render_drawing(cross(0.5), px_per_mm=8)
     thick = render_drawing(cross(2.0), px_per_mm=8)
-    ink = lambda im: float((255 - im.astype(float)).sum())
+    def ink(im):
+        return float((255 - im.astype(float)).sum())
     assert 3.0 < ink(thick) / ink(thin) < 4.5
     # a single-point stroke draws a round dot of the pen width
     d = Drawing(20, 20, [Layer(Pen("k", "#000000", 4.0), [Stroke([[10, 10]])])])
@@ -88,6 +93,7 @@ def test_render_dispatch():
     np.testing.assert_array_equal(render(d, px_per_mm=3), render_drawing(d, px_per_mm=3))
     traces = {"cyan": [np.array([[10.0, 25.0], [90.0, 25.0]])]}
     im = render(traces, drawing=d, px_per_mm=3)
-    assert list(im[75, 150]) == [0, 255, 255] and list(im[30, 150]) == [255, 255, 255]
+    assert list(im[75, 150]) == [0, 255, 255]
+    assert list(im[30, 150]) == [255, 255, 255]
     with pytest.raises(ParameterError, match="orange"):
         render({"orange": []}, drawing=d)

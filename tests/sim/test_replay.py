@@ -22,7 +22,8 @@ def test_replay_reproduces_the_drawing(two_pen_drawing, cell, scara):
     assert set(sim.replay.traces) == {"cyan", "yellow"}
     assert len(sim.replay.traces["yellow"]) == 2  # the triangle and the dot
     arm = sim.stats["arms"]["arm"]
-    assert arm["lifted_pen_down_samples"] == 0 and arm["max_abs_z_pen_down_mm"] < 1e-9
+    assert arm["lifted_pen_down_samples"] == 0
+    assert arm["max_abs_z_pen_down_mm"] < 1e-9
     # sim.png looks like the preview
     ref = render_drawing(two_pen_drawing, px_per_mm=6).astype(float)
     assert sim.image.shape == ref.shape
@@ -162,4 +163,5 @@ def test_real_robot_replay(name):
     res = replay(traj, cell)
     assert set(res.traces) == {"k"}
     dev = compare(res, d)
-    assert dev["max_deviation_mm"] < 0.05 and dev["coverage"] > 0.99
+    assert dev["max_deviation_mm"] < 0.05
+    assert dev["coverage"] > 0.99

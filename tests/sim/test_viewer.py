@@ -54,7 +54,8 @@ def test_the_page_chain_reproduces_the_collision_capsules(data):
     robots = {r.name: robot_mod.load(r.model, tcp=r.tcp_m) for r in cell.robots}
     cm = collision_model(cell, robots)
     n, dt = data["frames"], data["dt"]
-    assert dt >= 1 / 30 - 1e-12 and (n - 1) * dt == pytest.approx(plan.duration, rel=1e-6)
+    assert dt >= 1 / 30 - 1e-12
+    assert (n - 1) * dt == pytest.approx(plan.duration, rel=1e-6)
     for A in data["arms"]:
         tr = plan.arms[A["name"]]
         q = _arr(A["q"]).astype(float).reshape(n, -1) * A["q"]["scale"]
@@ -96,7 +97,9 @@ def test_the_ink_is_the_drawing_and_appears_in_time(data):
         if not len(t):
             continue
         assert nearest_distance(xy, planned).max() < 0.15  # 0.1 mm quantisation
-        assert np.all(np.diff(t) >= 0) and t[0] >= 0 and t[-1] <= plan.duration + 1e-3
+        assert np.all(np.diff(t) >= 0)
+        assert t[0] >= 0
+        assert t[-1] <= plan.duration + 1e-3
         inked |= {data["pens"][c]["name"] for c in flags & 127}
         # drawn while that arm's stage is "draw"
         st = A["stages"]
@@ -120,15 +123,21 @@ def test_the_cell_and_the_gripper_states(data):
     for A in data["arms"]:
         tr = plan.arms[A["name"]]
         states = {c["state"] for c in A["capsules"]}
-        assert {"always", "pen"} <= states and {"open", "closed"} <= states  # a Robotiq gripper
+        # a Robotiq gripper
+        assert {"always", "pen"} <= states
+        assert {"open", "closed"} <= states
         hold = A["holding"]
         draws = [s for s in tr.segments if s.kind == "draw"]
         for s in draws:  # while drawing the arm holds that pen, fingers closed, from its dock
             h = [x for x in hold if x[0] <= s.t0 + 1e-6][-1]
-            assert names[h[2]] == s.layer and h[3] == 1 and h[4] == tr.docks[s.layer]
+            assert names[h[2]] == s.layer
+            assert h[3] == 1
+            assert h[4] == tr.docks[s.layer]
     lo, hi = np.array(data["scene"]["lo"]), np.array(data["scene"]["hi"])
     c = data["canvas"]
-    assert np.all(hi - lo > 0.3) and c["w"] > 0 and c["h"] > 0
+    assert np.all(hi - lo > 0.3)
+    assert c["w"] > 0
+    assert c["h"] > 0
 
 
 def test_the_page_is_standalone_and_safe():
@@ -137,10 +146,12 @@ def test_the_page_is_standalone_and_safe():
     assert "<title>run &lt;&quot;1&quot;&gt;</title>" in page
     assert not re.search(r"<script[^>]*\bsrc=|<link\b|\bhref=\"https?:", page)
     scripts = re.findall(r"<script>(.*?)</script>", page, re.DOTALL)
-    assert len(scripts) == 1 and not re.search(
+    assert len(scripts) == 1
+    assert not re.search(
         r"^\s*(import|export)\s*\{", scripts[0], re.MULTILINE
     )
-    assert "OrbitControls" in scripts[0] and "WebGLRenderer" in scripts[0]
+    assert "OrbitControls" in scripts[0]
+    assert "WebGLRenderer" in scripts[0]
     m = re.search(r'<script type="application/json" id="tsp-data">(.*?)</script>', page, re.DOTALL)
     assert json.loads(m.group(1))["frames"] == 300
     assert len(page) < 2.5e6
@@ -194,7 +205,9 @@ def test_the_table_stands_on_legs_down_to_the_floor(data):
         assert all(_inside(p, tp, ts) for p in top_face)  # under the table, not beside it
         xy.append(_m(s["pose"])[:2, 3])
     xy = np.array(xy)
-    assert np.ptp(xy[:, 0]) > 0.8 * ts[0] and np.ptp(xy[:, 1]) > 0.6 * ts[1]  # at its corners
+    # at its corners
+    assert np.ptp(xy[:, 0]) > 0.8 * ts[0]
+    assert np.ptp(xy[:, 1]) > 0.6 * ts[1]
     assert not any(s["kind"] in ("wheel", "chassis") for s in data["solids"])
 
 
@@ -208,7 +221,8 @@ def test_the_mobile_base_has_wheels_inside_its_collision_box():
     bp, bs = _m(body["pose"]), body["size"]
     wheels = [s for s in data["solids"] if s["kind"] == "wheel"]
     (chassis,) = [s for s in data["solids"] if s["kind"] == "chassis"]
-    assert len(wheels) == 4 and {s["arm"] for s in wheels + [chassis]} == {body["arm"]}
+    assert len(wheels) == 4
+    assert {s["arm"] for s in [*wheels, chassis]} == {body["arm"]}
     assert all(_inside(p, bp, bs) for p in _corners(_m(chassis["pose"]), chassis["size"]))
     long_axis = bp[:3, int(np.argmax(bs[:2]))]
     centres = []
@@ -223,7 +237,7 @@ def test_the_mobile_base_has_wheels_inside_its_collision_box():
     assert signs == {(-1, -1), (-1, 1), (1, -1), (1, 1)}  # one at each corner
     # the wheels are below the chassis' underside by their radius: half of each shows
     under = ((_corners(_m(chassis["pose"]), chassis["size"]) - bp[:3, 3]) @ bp[:3, :3])[:, 2].min()
-    for w, c in zip(wheels, centres):
+    for c in centres:
         assert c[2] == pytest.approx(under, abs=1e-6)
 
 
@@ -238,7 +252,8 @@ def test_the_page_is_built_in_steps_and_its_data_read_back():
     assert page_data(page) == data
     other = page_html(data, viewer_js="window.tspViewer = 1;")
     swapped = "window.tspViewer = 1;" in other and "function mergedRects" not in other
-    assert swapped and "function mergedRects" in page
+    assert swapped
+    assert "function mergedRects" in page
     with pytest.raises(InputError, match="script end tag"):
         page_html(data, viewer_js="x = '</script>';")
     with pytest.raises(InputError, match="not a TSP-Bot viewer page"):
@@ -306,17 +321,21 @@ def test_the_pipeline_reports():
     run = pipeline_run()
     art, plan = run / "art", run / "plan"
     for f in ("pens.png", "tone.png"):
-        assert Image.open(art / f).size[0] >= 500, f
+        with Image.open(art / f) as im:  # closed here, not whenever it is collected
+            assert im.size[0] >= 500, f
     for f in ("reach.png", "timeline.png", "joints.png"):
-        assert Image.open(plan / f).size[0] >= 800, f
+        with Image.open(plan / f) as im:
+            assert im.size[0] >= 800, f
     page = (plan / "report.html").read_text()
     title = re.search(r"<title>(.*?)</title>", page).group(1)
-    assert title == "starry-run · plan" and ".part" not in page.split("<details>")[0]
+    assert title == "starry-run · plan"
+    assert ".part" not in page.split("<details>")[0]
     assert "starry-run · art" in (art / "report.html").read_text()
     # the art pictures are referenced, not embedded again; each link resolves
     assert "data:image" not in page
     srcs = re.findall(r'<img [^>]*src="([^"]+)"', page)
-    assert "../art/preview.png" in srcs and "sim.png" in srcs
+    assert "../art/preview.png" in srcs
+    assert "sim.png" in srcs
     assert all((plan / s).is_file() for s in srcs)
     # outputs listed with sizes; every link resolves
     hrefs = set(re.findall(r'href="([^"]+)"', page))
@@ -324,7 +343,8 @@ def test_the_pipeline_reports():
     assert any(h.startswith("trajectories/") for h in hrefs)
     assert all((plan / h).exists() for h in hrefs)
     # the Table I block: a canvas is a size in mm, and report.json in full, pretty-printed
-    assert "mm²" not in page and re.search(r"\d × \d+ mm</td>", page)
+    assert "mm²" not in page
+    assert re.search(r"\d × \d+ mm</td>", page)
     report = json.loads((plan / "report.json").read_text())
     pre = re.search(r"<pre>(.*?)</pre>", page, re.DOTALL).group(1)
     assert json.loads(html_mod.unescape(pre)) == report

@@ -76,7 +76,8 @@ def test_viewer_plays_pauses_and_frames_the_canvas(browser, run):
             "(() => { const b = document.getElementById('view')"
             ".getBoundingClientRect(); return [b.left, b.top, b.right, b.bottom]; })()"
         )
-        assert view[0] <= r["x0"] < r["x1"] <= view[2] and view[1] <= r["y0"] < r["y1"] <= view[3]
+        assert view[0] <= r["x0"] < r["x1"] <= view[2]
+        assert view[1] <= r["y0"] < r["y1"] <= view[3]
         area = (r["x1"] - r["x0"]) * (r["y1"] - r["y0"])
         assert area > 0.005 * (view[2] - view[0]) * (view[3] - view[1])
         cx, cy = (r["x0"] + r["x1"]) / 2, (r["y0"] + r["y1"]) / 2
@@ -170,7 +171,9 @@ def test_the_mobile_base_rolls_on_wheels(browser, tmp_path):
         body = "clearpath-ridgeback body"
         for w in ("front left", "front right", "rear left", "rear right"):
             assert solids[f"{body} wheel {w}"]["visible"]
-        assert solids[f"{body} chassis"]["visible"] and body not in solids  # the chassis instead
+        # the chassis instead
+        assert solids[f"{body} chassis"]["visible"]
+        assert body not in solids
         p.page.evaluate("tspViewer.seek(tspViewer.state.t + 5)")
         p.page.wait_for_timeout(300)
         assert p.errors == []

@@ -27,7 +27,8 @@ def test_simulated_dual_ur5e_draws_the_plan(real_plan):
     d, cell, pl, plan = real_plan
     sim = simulate(plan, cell, d, placement=pl, px_per_mm=3)
     dev = sim.stats["deviation"]
-    assert dev["max_deviation_mm"] < 0.5 and dev["coverage"] > 0.99
+    assert dev["max_deviation_mm"] < 0.5
+    assert dev["coverage"] > 0.99
     assert set(sim.replay.traces) == {"cyan", "yellow"}
     assert sim.image.shape == (240, 360, 3)
     # sim.png shows the canvas from the pen's side, the same way round as the preview (not mirrored)
@@ -42,7 +43,8 @@ def test_simulated_dual_ur5e_draws_the_plan(real_plan):
     same = np.corrcoef(ink(sim.image), ink(ref))[0, 1]
     for flipped in (ref[:, ::-1], ref[::-1]):
         mirrored = np.corrcoef(ink(sim.image), ink(flipped))[0, 1]
-        assert same > 0.8 and same > mirrored + 0.3, (same, mirrored)
+        assert same > 0.8, (same, mirrored)
+        assert same > mirrored + 0.3, (same, mirrored)
     assert sim.stats["placement"]["mirror"] == cell.canvas.mirror_axis
 
 
@@ -72,7 +74,8 @@ def test_robot_files_from_a_real_plan(real_plan, tmp_path):
                if p.suffix == ".script"]
     assert sorted(p.name for p in scripts)[:2] == ["left_p001.script", "right_p001.script"]
     text = (tmp_path / "left_p001.script").read_text()
-    assert text.startswith("def tspbot_left") and text.count("tspbot_s([") > 100
+    assert text.startswith("def tspbot_left")
+    assert text.count("tspbot_s([") > 100
     assert "popup(" in text  # the Robotiq stages of the pen pick-up
     assert "left_p001.script" in (tmp_path / "RUN.txt").read_text()
     back = read_rosbag(write_rosbag(plan, tmp_path / "bag"))

@@ -50,14 +50,14 @@ def test_worker_processes_give_the_serial_tours(tmp_path):
     got = np.load(out)
     ref = _serial(jobs)
     np.testing.assert_array_equal(got, np.concatenate(ref))
-    assert all(_is_tour(o, len(j.points)) for o, j in zip(ref, jobs))
+    assert all(_is_tour(o, len(j.points)) for o, j in zip(ref, jobs, strict=True))
 
 
 def test_a_local_dask_cluster_gives_the_serial_tours():
     pytest.importorskip("distributed", reason="Dask is in the test extra; install tspbot[test]")
     jobs = _jobs()
     got = solve_tours(jobs, workers=2, scheduler="local")
-    for (order, _), ref in zip(got, _serial(jobs)):
+    for (order, _), ref in zip(got, _serial(jobs), strict=True):
         np.testing.assert_array_equal(order, ref)
 
 

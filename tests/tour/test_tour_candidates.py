@@ -28,7 +28,7 @@ def _missing(neigh: np.ndarray, order: np.ndarray) -> int:
     have = {(i, int(c)) for i in range(neigh.shape[0]) for c in neigh[i] if c >= 0}
     return sum(
         (int(a), int(b)) not in have and (int(b), int(a)) not in have
-        for a, b in zip(order, np.roll(order, -1))
+        for a, b in zip(order, np.roll(order, -1), strict=True)
     )
 
 
@@ -76,7 +76,9 @@ def test_alpha_lists_are_valid(pts, ascent):
     np.fill_diagonal(d, np.inf)
     for i in range(pts.shape[0]):
         row = neigh[i][neigh[i] >= 0]
-        assert len(row) >= 3 and i not in row and len(set(row)) == len(row)
+        assert len(row) >= 3
+        assert i not in row
+        assert len(set(row)) == len(row)
         dr = d[i, row]
         assert np.all(np.diff(dr) >= -1e-12)  # sorted by distance, like candidate_lists
         # the three nearest are always kept
@@ -116,7 +118,8 @@ def test_clustered_sets_get_alpha_candidates():
     centres = rng.random((30, 2)) * 1e6
     blobs = centres[rng.integers(0, 30, 3000)] + rng.normal(scale=2e3, size=(3000, 2))
     _, info = _construct.auto_candidate_lists(blobs, 8)
-    assert info["kind"] == "alpha" and info["long_edge_share"] > 0.05
+    assert info["kind"] == "alpha"
+    assert info["long_edge_share"] > 0.05
     for pts in (random_points(3000, 2), grid_points(40, 40), duplicate_points(500, 1)):
         neigh, info = _construct.auto_candidate_lists(pts, 8)
         assert info["kind"] == "delaunay"

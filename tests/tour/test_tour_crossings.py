@@ -67,7 +67,8 @@ def test_untangle_removes_all_and_shortens():
         assert count_crossings(pts, order, closed=closed) > 100
         o = order.astype(np.int64).copy()
         fixes, remaining = untangle(pts[:, 0].copy(), pts[:, 1].copy(), o, closed, 10_000)
-        assert remaining == 0 and fixes > 0
+        assert remaining == 0
+        assert fixes > 0
         assert np.array_equal(np.sort(o), np.arange(300))
         assert count_crossings(pts, o, closed=closed) == 0
         assert path_length(pts, o, closed) < before
@@ -86,5 +87,6 @@ def test_untangle_removes_shortening_overlaps():
     order = np.array([0, 1, 2, 3, 4, 5], np.int64)
     before = path_length(pts, order, True)
     fixes, remaining = untangle(pts[:, 0].copy(), pts[:, 1].copy(), order, True, 10)
-    assert fixes == 1 and remaining == 0
+    assert fixes == 1
+    assert remaining == 0
     assert path_length(pts, order, True) == pytest.approx(before - 2.0)

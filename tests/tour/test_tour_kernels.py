@@ -30,7 +30,8 @@ def test_candidates_contain_nearest(pts):
     np.fill_diagonal(d, np.inf)
     for i in range(pts.shape[0]):
         row = neigh[i][neigh[i] >= 0]
-        assert i not in row and len(set(row)) == len(row)
+        assert i not in row
+        assert len(set(row)) == len(row)
         # sorted by distance and at least as close as the 5th nearest neighbour for the first five
         dr = d[i, row]
         assert np.all(np.diff(dr) >= -1e-12)
@@ -161,11 +162,13 @@ def test_deeper_sequential_moves_are_exact_and_improve_a_3opt_optimum(pts, bread
     maxrev = 200
     gain = _converge(x, y, neigh, maxrev, tour, pos, q, inq, journal, state)
     after = tour_length_float(x, y, tour)
-    assert state[ls._J_OVERFLOW] == 0 and state[ls._J_COUNT] > 0
+    assert state[ls._J_OVERFLOW] == 0
+    assert state[ls._J_COUNT] > 0
     assert np.all(journal[: state[ls._J_COUNT], 1] <= maxrev)
     assert gain > 1e-5 * before  # depth 6 finds what depth 3 could not
     assert gain == pytest.approx(before - after, rel=1e-9)
-    assert np.array_equal(np.sort(tour), np.arange(n)) and np.array_equal(pos[tour], np.arange(n))
+    assert np.array_equal(np.sort(tour), np.arange(n))
+    assert np.array_equal(pos[tour], np.arange(n))
 
 
 def test_kick_and_undo_restore_the_tour():
@@ -194,14 +197,15 @@ def test_kick_and_undo_restore_the_tour():
         down = ls.local_search(x, y, neigh, 5, 400, tour, pos, q, inq, journal, state)
         assert down == pytest.approx(before + up - tour_length_float(x, y, tour), abs=1e-9)
         ls.undo_journal(tour, pos, journal, state)
-        assert np.array_equal(tour, ref) and np.array_equal(pos[tour], np.arange(400))
+        assert np.array_equal(tour, ref)
+        assert np.array_equal(pos[tour], np.arange(400))
 
 
 def _edges(tour):
-    return {frozenset((int(a), int(b))) for a, b in zip(tour, np.roll(tour, -1))}
+    return {frozenset((int(a), int(b))) for a, b in zip(tour, np.roll(tour, -1), strict=True)}
 
 
-@pytest.mark.parametrize(("depth", "accept"), [(3, 0.0), (6, 0.0), (3, 1e18)])
+@pytest.mark.parametrize("depth, accept", [(3, 0.0), (6, 0.0), (3, 1e18)])
 def test_ils_bookkeeping_at_depth_3_and_6(depth, accept):
     # kicks + repairs: the returned total equals the numpy length change; tour stays a permutation;
     # with no threshold the tour never gets longer; with an unbounded one (relative to the kick's
@@ -250,8 +254,10 @@ def test_ils_bookkeeping_at_depth_3_and_6(depth, accept):
         assert counters[3] > 0
     else:
         assert counters[3] == 0
-    assert counters[0] == 3000 and counters[1] + counters[3] == 3000
-    assert np.array_equal(np.sort(tour), np.arange(600)) and np.array_equal(
+    assert counters[0] == 3000
+    assert counters[1] + counters[3] == 3000
+    assert np.array_equal(np.sort(tour), np.arange(600))
+    assert np.array_equal(
         pos[tour], np.arange(600)
     )
 

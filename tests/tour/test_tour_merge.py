@@ -34,12 +34,13 @@ def test_child_is_a_tour_never_longer_than_its_base(pts):
         child, gain, parts = _merge.partition_crossover(x, y, base, other)
         assert np.array_equal(np.sort(child), np.arange(pts.shape[0]))
         lc = path_length(pts, child, True)
-        assert gain >= 0.0 and parts >= 0
+        assert gain >= 0.0
+        assert parts >= 0
         assert lc == pytest.approx(lbase - gain, rel=1e-9, abs=1e-6)
         assert lc <= lbase + 1e-6
         # every edge of the child is an edge of one parent
-        edges = {frozenset(e) for t in (a, b) for e in zip(t.tolist(), np.roll(t, -1).tolist())}
-        assert all(frozenset(e) in edges for e in zip(child.tolist(), np.roll(child, -1).tolist()))
+        edges = {frozenset(e) for t in (a, b) for e in zip(t.tolist(), np.roll(t, -1).tolist(), strict=True)}
+        assert all(frozenset(e) in edges for e in zip(child.tolist(), np.roll(child, -1).tolist(), strict=True))
 
 
 def test_child_takes_the_better_part_of_each_parent():
@@ -61,7 +62,8 @@ def test_child_takes_the_better_part_of_each_parent():
     child, gain, parts = _merge.partition_crossover(x, y, a, b)
     lr = path_length(pts, ring, True)
     assert path_length(pts, child, True) == pytest.approx(lr)
-    assert parts == 1 and gain > 0.0
+    assert parts == 1
+    assert gain > 0.0
     assert path_length(pts, child, True) < min(path_length(pts, a, True), path_length(pts, b, True))
 
 
@@ -70,10 +72,13 @@ def test_identical_and_tiny_tours():
     x, y = _xy(pts)
     a = solve_tour(pts, time_limit=None, max_kicks=50, seed=0).order
     child, gain, parts = _merge.partition_crossover(x, y, a, a[::-1].copy())
-    assert np.array_equal(child, a) and gain == 0.0 and parts == 0
+    assert np.array_equal(child, a)
+    assert gain == 0.0
+    assert parts == 0
     small = np.arange(3)
     child, gain, parts = _merge.partition_crossover(x[:3], y[:3], small, small)
-    assert np.array_equal(child, small) and gain == 0.0
+    assert np.array_equal(child, small)
+    assert gain == 0.0
 
 
 def test_merged_runs_reproduce_and_stay_crossing_free(monkeypatch):
@@ -90,7 +95,8 @@ def test_merged_runs_reproduce_and_stay_crossing_free(monkeypatch):
     # never longer than the better of the two runs (the merge, then only improving moves)
     assert r1.stats["ils_length"] <= min(r1.stats["merge_run_lengths"]) + 1e-6
     timed = solve_tour(pts, time_limit=1.5, seed=5)
-    assert timed.stats["merge_runs"] == 2 and timed.seconds < 1.5 + 0.5
+    assert timed.stats["merge_runs"] == 2
+    assert timed.seconds < 1.5 + 0.5
 
 
 def test_mismatched_inputs_are_refused():
@@ -121,7 +127,8 @@ def test_runs_are_merged_on_sets_given_alpha_lists_when_asked(monkeypatch):
     centres = rng.random((12, 2)) * 1e5
     pts = centres[rng.integers(0, 12, 1500)] + rng.normal(scale=300.0, size=(1500, 2))
     res = solve_tour(pts, time_limit=None, max_kicks=3000, seed=7)
-    assert res.stats["candidate_kind"] == "alpha" and res.stats["merge_runs"] == 2
+    assert res.stats["candidate_kind"] == "alpha"
+    assert res.stats["merge_runs"] == 2
     assert res.length <= min(res.stats["merge_run_lengths"]) + 1e-6
     assert count_crossings(pts, res.order) == 0
     uni = solve_tour(random_points(1500, 2), time_limit=None, max_kicks=300, seed=7)

@@ -107,8 +107,10 @@ def test_threshold_accepting_keeps_the_shortest_tour(monkeypatch):
     monkeypatch.setattr(_solver, "_ACCEPT_END", 1e9)
     pts = random_points(400, 6)
     res = solve_tour(pts, max_kicks=10000, seed=3)
-    assert res.stats["accept_max"] > 0.0 and res.stats["kicks_restored"]
-    assert _is_perm(res.order, 400) and res.crossings == 0
+    assert res.stats["accept_max"] > 0.0
+    assert res.stats["kicks_restored"]
+    assert _is_perm(res.order, 400)
+    assert res.crossings == 0
     assert res.length <= res.stats["local_search_length"] + 1e-9
     assert res.length == pytest.approx(path_length(pts, res.order, True))
 
@@ -133,11 +135,13 @@ def test_threshold_top_follows_the_instance():
     grid = np.stack(np.meshgrid(np.arange(40.0), np.arange(25.0)), -1).reshape(-1, 2)
     g = solve_tour(grid, max_kicks=20 * grid.shape[0], seed=0)
     r = solve_tour(random_points(1000, 4), max_kicks=20000, seed=0)
-    assert g.stats["accept_schedule"] == "plateau" and r.stats["accept_schedule"] == "small"
+    assert g.stats["accept_schedule"] == "plateau"
+    assert r.stats["accept_schedule"] == "small"
     assert g.stats["accept_top"] == _solver._SCHEDULES["plateau"][1]
     assert r.stats["accept_top"] == _solver._SCHEDULES["small"][1]
     assert 0.0 < r.stats["accept_max"] <= r.stats["accept_top"]
-    assert g.crossings == 0 and _is_perm(g.order, grid.shape[0])
+    assert g.crossings == 0
+    assert _is_perm(g.order, grid.shape[0])
     short = solve_tour(random_points(1000, 4), max_kicks=2000, seed=0)  # 2 kicks per point
     assert short.stats["accept_max"] == _solver._SCHEDULES["small"][0] > 0.0
 
@@ -175,7 +179,8 @@ def test_open_path_not_longer_than_cut_tour():
         closed = solve_tour(pts, max_kicks=2000, seed=seed)
         path = solve_tour(pts, max_kicks=2000, seed=seed, closed=False)
         assert _is_perm(path.order, pts.shape[0])
-        assert not path.closed and path.crossings == 0
+        assert not path.closed
+        assert path.crossings == 0
         edges = np.hypot(*(pts[closed.order] - pts[np.roll(closed.order, -1)]).T)
         assert path.length <= closed.length - edges.max() + 1e-9
         assert path.length == pytest.approx(path_length(pts, path.order, False))
@@ -193,7 +198,8 @@ def test_time_limit_is_kept():
 def test_progress_callback():
     seen = []
     solve_tour(random_points(300, 1), max_kicks=5000, progress=seen.append)
-    assert seen and {"kicks", "length", "elapsed_s"} <= set(seen[-1])
+    assert seen
+    assert {"kicks", "length", "elapsed_s"} <= set(seen[-1])
     assert seen[-1]["kicks"] == 5000
 
 
@@ -223,7 +229,8 @@ def test_elkai_backend_when_installed():
     pytest.importorskip("elkai")
     pts = random_points(200, 4)
     res = solve_tour(pts, backend="elkai")
-    assert _is_perm(res.order, 200) and res.crossings == 0
+    assert _is_perm(res.order, 200)
+    assert res.crossings == 0
 
 
 def test_elkai_backend_missing_is_a_clear_error():
@@ -248,6 +255,7 @@ def test_parallel_ranges_are_deterministic(monkeypatch):
     assert a.stats["parallel_ranges"] == 2
     assert a.stats["kicks"] == 6000
     assert np.array_equal(a.order, b.order)
-    assert _is_perm(a.order, 3000) and a.crossings == 0
+    assert _is_perm(a.order, 3000)
+    assert a.crossings == 0
     assert a.length < a.stats["local_search_length"]
     assert a.length == pytest.approx(path_length(pts, a.order, True))

@@ -17,7 +17,8 @@ def test_round_trip(tmp_path):
         tmp_path / "sq.tsp", coords, name="sq", edge_weight_type="CEIL_2D", comment="x"
     )
     inst = tsplib.read_tsplib(p)
-    assert inst.name == "sq" and inst.edge_weight_type == "CEIL_2D"
+    assert inst.name == "sq"
+    assert inst.edge_weight_type == "CEIL_2D"
     np.testing.assert_array_equal(inst.coords, coords)
     order = np.array([2, 0, 3, 1])
     t = tsplib.write_tour(tmp_path / "sq.tour", order, name="sq", comment="test")
@@ -54,7 +55,8 @@ def test_unsupported_and_broken_files(tmp_path):
 
 def test_shared_instances(tsp_data):
     inst = tsplib.read_tsplib(tsp_data / "ml1k.tsp")
-    assert inst.coords.shape == (1000, 2) and inst.edge_weight_type == "EUC_2D"
+    assert inst.coords.shape == (1000, 2)
+    assert inst.edge_weight_type == "EUC_2D"
     best = tsplib.read_tour(tsp_data / "ml1k.measured-best.tour")
     assert tsplib.tour_length(inst.coords, best, "EUC_2D") == 432_553
     assert tsplib.read_tsplib(tsp_data / "pla33810.tsp").edge_weight_type == "CEIL_2D"

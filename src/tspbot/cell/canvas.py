@@ -408,5 +408,5 @@ def clip_strokes_to_regions(polylines: Sequence[np.ndarray], regions: Sequence[R
         cuts = np.flatnonzero(reg[1:] != reg[:-1]) + 1  # segment index where the region changes
         starts = np.concatenate([[0], cuts])
         ends = np.concatenate([cuts, [len(reg)]])
-        out.append([(int(reg[s0]), q[s0:e0 + 1].copy()) for s0, e0 in zip(starts, ends)])
+        out.append([(int(reg[s0]), q[s0:e0 + 1].copy()) for s0, e0 in zip(starts, ends, strict=True)])
     return out

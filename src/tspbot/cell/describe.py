@@ -60,7 +60,7 @@ def describe_cell(cell: Cell, *, drawable: bool = True, resolution_m: float = 0.
             lines.append(f"  drawable canvas ({mode}): {r.w:.0f} x {r.h:.0f} mm at ({r.x:.0f}, {r.y:.0f}) "
                          f"mm {where}; reachable area {info['reachable_area_m2']:.3f} m^2")
         if cell.is_mobile:
-            axes = [a for a, f in zip("xy", movable_axes(cell)) if f]
+            axes = [a for a, f in zip("xy", movable_axes(cell), strict=True) if f]
             lines.append("  larger canvases: split into regions, the base moving along canvas "
                          + " and ".join(axes) if axes else "  the base cannot shift along the canvas")
     return "\n".join(lines)

@@ -650,8 +650,8 @@ def _zone_order(strokes: list[PlacedStroke], split_x: float, *, near_first: bool
     way round: an arm near the line then always has the other arm at least the band's width away.
     """
     is_near = [abs(float(s.canvas_mm[:, 0].mean()) - split_x) < CONCURRENT_NEAR_MM for s in strokes]
-    near = [s for s, n in zip(strokes, is_near) if n]
-    far = [s for s, n in zip(strokes, is_near) if not n]
+    near = [s for s, n in zip(strokes, is_near, strict=True) if n]
+    far = [s for s, n in zip(strokes, is_near, strict=True) if not n]
     return near + far if near_first else far + near
 
 

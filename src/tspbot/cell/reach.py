@@ -226,7 +226,7 @@ class ReachMap:
         if scale < 1:
             raise ParameterError("scale must be a positive integer")
         ms = list(self.masks.values())
-        img = np.full(self.shape + (3,), 235, np.uint8)
+        img = np.full((*self.shape, 3), 235, np.uint8)
         count = np.sum(ms, axis=0)
         palette = [(40, 170, 60), (40, 90, 220), (150, 60, 200), (230, 140, 20)]
         for k, m in enumerate(ms):

@@ -148,7 +148,7 @@ def motion_bound(points, q, radius, n_joints, lever_max, cushion):
     n = q.shape[0]
     nl = radius.shape[0]
     out = np.zeros((1, n, nl))
-    P = points.reshape((1,) + points.shape)
+    P = points.reshape((1, *points.shape))
     for i in range(n - 1):
         bound_sample(P, 0, i, i + 1, q, i, i + 1, radius, n_joints, lever_max, cushion, nl, out, i)
     if n > 1:

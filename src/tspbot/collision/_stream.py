@@ -93,7 +93,7 @@ def _better(dd, q, best, bk):
 
 # ------------------------------------------------------------------------------------ one block
 @numba.njit(cache=True, nogil=True)
-def _group_boxes(P, I, m0, m1, ncap, rad, out):
+def _group_boxes(P, pad, m0, m1, ncap, rad, out):
     """Per arm and capsule over rows [m0, m1): core segment box (out[..., :6]) and radius plus the
     largest inflation (out[..., 6])."""
     for i in range(ncap.shape[0]):
@@ -103,7 +103,7 @@ def _group_boxes(P, I, m0, m1, ncap, rad, out):
                 out[i, a, 3 + c] = -np.inf
             fmax = -np.inf
             for u in range(m0, m1):
-                fmax = max(fmax, I[i, u, a])
+                fmax = max(fmax, pad[i, u, a])
                 for e in range(2):
                     for c in range(3):
                         v = P[i, u, a, e, c]
@@ -113,16 +113,16 @@ def _group_boxes(P, I, m0, m1, ncap, rad, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _block(P, PL, I, m, s0, ncap, rad, tool, has_local, ctx, spairs, nsp, epairs, nep, C, R, H,
+def _block(P, PL, pad, m, s0, ncap, rad, tool, has_local, ctx, spairs, nsp, epairs, nep, C, R, H,
            blo, bhi, riding, bdock, dockish, apairs, margin, bsf_s, bsf_e, bsf_a,
            ds, ks, de, ke, da, ka, gb, gl, hot):
     """Distances of scratch rows [0, m) (samples s0 + u) for every class; updates the running minima."""
     N = ncap.shape[0]
     for g0 in range(0, m, GROUP):
         g1 = min(m, g0 + GROUP)
-        _group_boxes(P, I, g0, g1, ncap, rad, gb)
+        _group_boxes(P, pad, g0, g1, ncap, rad, gb)
         if PL.shape[0] > 0:
-            _group_boxes(PL, I, g0, g1, ncap, rad, gl)
+            _group_boxes(PL, pad, g0, g1, ncap, rad, gl)
         for i in range(N):
             # ---- self: pairs of one arm
             th = max(margin, bsf_s[i])
@@ -141,7 +141,7 @@ def _block(P, PL, I, m, s0, ncap, rad, tool, has_local, ctx, spairs, nsp, epairs
                     for h in range(nh):
                         p = hot[h]
                         a, b = spairs[i, p, 0], spairs[i, p, 1]
-                        r_ = (rad[i, a] + I[i, u, a]) + (rad[i, b] + I[i, u, b])
+                        r_ = (rad[i, a] + pad[i, u, a]) + (rad[i, b] + pad[i, u, b])
                         thr = best + r_ + EPS
                         if thr <= 0.0 or _pair_gap2(P, i, u, a, i, b) >= thr * thr:
                             continue
@@ -176,7 +176,7 @@ def _block(P, PL, I, m, s0, ncap, rad, tool, has_local, ctx, spairs, nsp, epairs
                         a, mb = epairs[i, p, 0], epairs[i, p, 1]
                         if cx >= 0 and tool[i, a] and dockish[mb] and bdock[mb] == cx:
                             continue  # the tool at the dock it is changing at: an allowed contact
-                        r_ = rad[i, a] + I[i, u, a]
+                        r_ = rad[i, a] + pad[i, u, a]
                         thr = best + r_ + EPS
                         if thr <= 0.0:
                             continue
@@ -223,7 +223,7 @@ def _block(P, PL, I, m, s0, ncap, rad, tool, has_local, ctx, spairs, nsp, epairs
                 for h in range(nh):
                     p = hot[h]
                     a, b = p // ncap[j], p % ncap[j]
-                    r_ = (rad[i, a] + I[i, u, a]) + (rad[j, b] + I[j, u, b])
+                    r_ = (rad[i, a] + pad[i, u, a]) + (rad[j, b] + pad[j, u, b])
                     thr = best + r_ + EPS
                     if thr <= 0.0 or _pair_gap2(P, i, u, a, j, b) >= thr * thr:
                         continue
@@ -246,11 +246,11 @@ def _outputs(N, NP, T):
 def _scratch(N, L, P_max, any_local):
     P = np.zeros((N, BLOCK + 2, L, 2, 3))
     PL = np.zeros((N if any_local else 0, BLOCK + 2, L, 2, 3))
-    I = np.zeros((N, BLOCK, L))
+    pad = np.zeros((N, BLOCK, L))
     gb = np.empty((N, L, 7))
     gl = np.empty((N, L, 7))
     hot = np.empty(max(P_max, 1), np.int64)
-    return P, PL, I, gb, gl, hot
+    return P, PL, pad, gb, gl, hot
 
 
 # ------------------------------------------------------------------------------------ drivers
@@ -293,7 +293,7 @@ def check_joints(q, dof, pre, axes, tip, bases, bidx, fingers, pen, has_local, f
         any_local = any_local or has_local[i]
     n_out = (T + OUTER - 1) // OUTER
     for oc in numba.prange(n_out):
-        P, PL, I, gb, gl, hot = _scratch(N, L, pmax, any_local)
+        P, PL, pad, gb, gl, hot = _scratch(N, L, pmax, any_local)
         F = np.zeros((pre.shape[1] + 2, 4, 4))
         eye = np.eye(4).reshape((1, 4, 4))
         bsf_s = np.full(N, np.inf)
@@ -317,20 +317,20 @@ def check_joints(q, dof, pre, axes, tip, bases, bidx, fingers, pen, has_local, f
                 for u in range(m):
                     t = s0 + u
                     if t < T - 1:
-                        _fk.bound_sample(P, i, u, u + 1, qi, t, t + 1, ri, ji, vi, ci, n_l, I, u)
+                        _fk.bound_sample(P, i, u, u + 1, qi, t, t + 1, ri, ji, vi, ci, n_l, pad, u)
                     elif T > 1:  # the last sample keeps the bound of the step before it
                         _fk.fk_sample(qi, t - 1, d_i, pi, ai, ti, bi, xi[t - 1], fi, li_, n_l, F, P,
                                       i, BLOCK + 1)
-                        _fk.bound_sample(P, i, BLOCK + 1, u, qi, t - 1, t, ri, ji, vi, ci, n_l, I, u)
+                        _fk.bound_sample(P, i, BLOCK + 1, u, qi, t - 1, t, ri, ji, vi, ci, n_l, pad, u)
                     else:
                         for li in range(n_l):
-                            I[i, u, li] = ci[li]
+                            pad[i, u, li] = ci[li]
                     f, hp = fingers[i, t], pen[i, t]
                     for li in range(n_l):
                         st = capstate[i, li]
                         if (st == 1 and f != 0) or (st == 2 and f != 1) or (st == 3 and not hp):
-                            I[i, u, li] = OFF
-            _block(P, PL, I, m, s0, ncap, rad, tool, has_local, ctx, spairs, nsp, epairs, nep, C, R,
+                            pad[i, u, li] = OFF
+            _block(P, PL, pad, m, s0, ncap, rad, tool, has_local, ctx, spairs, nsp, epairs, nep, C, R,
                    H, blo, bhi, riding, bdock, dockish, apairs, margin, bsf_s, bsf_e, bsf_a,
                    ds, ks, de, ke, da, ka, gb, gl, hot)
     return ds, ks, de, ke, da, ka
@@ -352,7 +352,7 @@ def check_points(pts, infl, locs, has_local, ncap, rad, tool, ctx, spairs, nsp, 
         any_local = any_local or has_local[i]
     n_out = (T + OUTER - 1) // OUTER
     for oc in numba.prange(n_out):
-        P, PL, I, gb, gl, hot = _scratch(N, L, pmax, any_local)
+        P, PL, pad, gb, gl, hot = _scratch(N, L, pmax, any_local)
         bsf_s = np.full(N, np.inf)
         bsf_e = np.full(N, np.inf)
         bsf_a = np.full(max(NP, 1), np.inf)
@@ -363,13 +363,13 @@ def check_points(pts, infl, locs, has_local, ncap, rad, tool, ctx, spairs, nsp, 
                 A, IA, AL = pts[i], infl[i], locs[i]
                 for u in range(m):
                     for li in range(ncap[i]):
-                        I[i, u, li] = IA[s0 + u, li]
+                        pad[i, u, li] = IA[s0 + u, li]
                         for e in range(2):
                             for c in range(3):
                                 P[i, u, li, e, c] = A[s0 + u, li, e, c]
                                 if has_local[i]:
                                     PL[i, u, li, e, c] = AL[s0 + u, li, e, c]
-            _block(P, PL, I, m, s0, ncap, rad, tool, has_local, ctx, spairs, nsp, epairs, nep, C, R,
+            _block(P, PL, pad, m, s0, ncap, rad, tool, has_local, ctx, spairs, nsp, epairs, nep, C, R,
                    H, blo, bhi, riding, bdock, dockish, apairs, margin, bsf_s, bsf_e, bsf_a,
                    ds, ks, de, ke, da, ka, gb, gl, hot)
     return ds, ks, de, ke, da, ka

@@ -480,7 +480,7 @@ def _report(
                 f"(safety margin {margin * 1000:g} mm)"
             )
 
-    for i, (arm, b) in enumerate(zip(pr.arms, pr.bodies)):
+    for i, (arm, b) in enumerate(zip(pr.arms, pr.bodies, strict=True)):
         if pr.nsp[i]:
             sp = pr.spairs[i]
             record("self", ds[i], f"arm {arm}",
@@ -538,7 +538,7 @@ def _point_distances(
     pts = tuple(f(tl.points, dtype=float) for tl in timelines)
     infl = tuple(f(tl.inflation, dtype=float) for tl in timelines)
     locs = tuple(f(tl.local_points, dtype=float) if r else p
-                 for tl, r, p in zip(timelines, riding, pts))
+                 for tl, r, p in zip(timelines, riding, pts, strict=True))
     ctx = np.stack([np.asarray(tl.context, np.int64) for tl in timelines])
     return pr, _stream.check_points(pts, infl, locs, np.array(riding, bool), pr.ncap, pr.rad, pr.tool,
                                     ctx, pr.spairs, pr.nsp, pr.epairs, pr.nep, *pr.box_arrays,
@@ -717,7 +717,7 @@ def _joint_distances(
     cushion = np.zeros((N, L))
     capstate = np.zeros((N, L), np.int8)
     codes = {"open": 1, "closed": 2, "pen": 3}
-    for i, (rob, b, s) in enumerate(zip(robots, bodies, samples)):
+    for i, (rob, b, s) in enumerate(zip(robots, bodies, samples, strict=True)):
         n, dof = len(b.capsules), int(rob.dof)
         q[i, :, :dof] = s.q
         p_, a_, t_ = chain_arrays(rob)

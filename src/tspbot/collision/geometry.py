@@ -146,7 +146,7 @@ def load_arm_bodies(
         )
     links = list(robot.link_names)
     caps: list[Capsule] = []
-    for c, j in zip(rd["capsules"], rd["joints"]):
+    for c, j in zip(rd["capsules"], rd["joints"], strict=True):
         caps.append(
             Capsule(
                 c["name"],

@@ -129,7 +129,7 @@ def pen_index(n: int, spans: Any) -> tuple[np.ndarray, list[str]]:
 def sample_pen_index(traj: ArmTrajectory, n: int) -> tuple[np.ndarray, list[str]]:
     """Per sample of ``traj`` (``n`` of them), the pen its segments work for, as an index into the
     returned names (:func:`pen_index`): a mural's millions of samples as one small array."""
-    return pen_index(n, (segment_span(seg) + (seg.layer,) for seg in traj.segments
+    return pen_index(n, ((*segment_span(seg), seg.layer) for seg in traj.segments
                          if seg.layer is not None))
 
 

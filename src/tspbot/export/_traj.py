@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -198,8 +201,84 @@ def require_limits(tr: Track) -> None:
             raise ValidationError(f"arm {tr.arm}: {n} {k} joint limits for {dof} joints")
 
 
+# What shared_streams() keeps: (kind, id(traj), key) -> (traj, Track), the trajectory held so that
+# its id stays its own while the entry lives.
+_shared: dict[tuple[Any, ...], tuple[Any, Track]] | None = None
+_shared_depth = 0
+_shared_lock = threading.Lock()
+
+
+@contextmanager
+def shared_streams() -> Iterator[None]:
+    """Within the block, each arm's resampled stream is made once and shared by the exporters.
+
+    ``tspbot plan`` writes the CSV, the ROS bag, the goals and the URScript programs from the same
+    8 ms stream of each arm; without this every writer resamples (and checks) it again. Only
+    :class:`~tspbot.motion.ArmTrajectory` inputs are shared, by identity (the trajectory is held
+    while the block runs, so it is not changed under the cache: treat the plan as read-only inside
+    it). Each caller gets its own :class:`Track` (its lists copied) over the same arrays, which are
+    made read-only so that no writer can change another's stream. The streams are dropped when the
+    outermost block ends; they cost about one stream per arm and kind (~50 MB per hour of 8 ms
+    6-joint stream).
+    """
+    global _shared, _shared_depth
+    with _shared_lock:
+        if _shared_depth == 0:
+            _shared = {}
+        _shared_depth += 1
+    try:
+        yield
+    finally:
+        with _shared_lock:
+            _shared_depth -= 1
+            if _shared_depth == 0:
+                _shared = None
+
+
+def drop_shared(kind: str) -> None:
+    """Inside :func:`shared_streams`, forget the streams of ``kind`` (``"prepare"``: the resampled
+    tracks before rounding; ``"stream"``: the rounded, checked ones) once no writer needs them."""
+    with _shared_lock:
+        if _shared is not None:
+            for k in [k for k in _shared if k[0] == kind]:
+                del _shared[k]
+
+
+def _copy(tr: Track) -> Track:
+    """A Track of its own over the same (read-only) arrays."""
+    return replace(tr, joint_names=list(tr.joint_names), segments=[dict(s) for s in tr.segments],
+                   events=[dict(e) for e in tr.events], syncs=[dict(sp) for sp in tr.syncs],
+                   base=[dict(b) for b in tr.base])
+
+
+def shared(kind: str, traj: Any, key: Any, make: Callable[[], Track]) -> Track:
+    """``make()``, or inside :func:`shared_streams` the Track it made before for the same
+    trajectory object, ``kind`` and ``key`` (a copy: :func:`_copy`)."""
+    cache = _shared
+    if cache is None or not isinstance(traj, ArmTrajectory):
+        return make()
+    k = (kind, id(traj), key)
+    hit = cache.get(k)
+    if hit is None or hit[0] is not traj:
+        tr = make()
+        for name in ("t", "q", "pen", "qd"):
+            a = getattr(tr, name)
+            if isinstance(a, np.ndarray):  # a read-only view: the plan's own arrays stay as they are
+                a = a.view()
+                a.flags.writeable = False
+                setattr(tr, name, a)
+        hit = (traj, tr)
+        cache[k] = hit
+    return _copy(hit[1])
+
+
 def prepare(traj: Any, dt: float | None) -> Track:
-    """The track of ``traj``, on the uniform ``dt`` grid of :func:`resample` when ``dt`` is given."""
+    """The track of ``traj``, on the uniform ``dt`` grid of :func:`resample` when ``dt`` is given
+    (shared inside :func:`shared_streams`)."""
+    return shared("prepare", traj, dt, lambda: _prepare(traj, dt))
+
+
+def _prepare(traj: Any, dt: float | None) -> Track:
     tr = track(traj)
     if dt is None:
         return tr
@@ -272,17 +351,28 @@ def default_dt(model_name: str) -> float:
 def stream_dt(tr: Track, dt: Any) -> float | None:
     """The sample period an exporter uses: ``dt`` if a number, a per-arm mapping's entry,
     the model's default for ``None``, or ``None`` (the plan's own samples) for ``"plan"``."""
+    return _resolve_dt(str(tr.arm), tr.model_name, dt)
+
+
+def traj_stream_dt(traj: ArmTrajectory | Track, dt: Any) -> float | None:
+    """:func:`stream_dt` of a trajectory or track, without building its :class:`Track`."""
+    if isinstance(traj, ArmTrajectory):
+        return _resolve_dt(str(traj.arm), _model_name(traj), dt)
+    return stream_dt(track(traj), dt)  # a Track, or an InputError naming what it is
+
+
+def _resolve_dt(arm: str, model_name: str, dt: Any) -> float | None:
     if isinstance(dt, str):
         if dt != "plan":
             raise ParameterError(f"dt must be seconds, a mapping arm -> seconds, None or 'plan', got {dt!r}")
         return None
     if isinstance(dt, dict):
-        dt = dt.get(tr.arm)
+        dt = dt.get(arm)
     if dt is None:
-        return default_dt(tr.model_name)
+        return default_dt(model_name)
     step = float(dt)
     if not (np.isfinite(step) and 0.0005 <= step <= 1.0):
-        raise ParameterError(f"arm {tr.arm}: dt must be in [0.0005, 1] s, got {dt!r}")
+        raise ParameterError(f"arm {arm}: dt must be in [0.0005, 1] s, got {dt!r}")
     return step
 
 
@@ -446,7 +536,8 @@ def ur_servo_stream(traj: ArmTrajectory | Track, dt: float | None, *, what: str,
         step = own if own is not None and 0.002 <= own <= 0.2 else DEFAULT_DT["ur"]
     if not 0.002 <= step <= 0.2:
         raise ParameterError(f"servo period dt must be in [0.002, 0.2] s, got {step!r}")
-    tr = reorder_ur(prepare(tr, step))
+    # prepare(traj, ...), not of tr: shared with the other exporters inside shared_streams()
+    tr = reorder_ur(prepare(traj, step))
     if decimals is not None:
         tr.q = np.round(tr.q, decimals) + 0.0  # what the program says, checked as such
     if check:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -32,8 +33,12 @@ CHECKPOINT_NAME = "run-checkpoint.json"
 _FORMAT = "tspbot-run-checkpoint"
 
 
-def drawn_index(plan: Any, cell: Any, placement: Any, drawing: Drawing) -> dict[str, Any]:
+def drawn_index(plan: Any, cell: Any, placement: Any, drawing: Drawing, *,
+                tips: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
     """Pen-down tip samples of every arm of ``plan`` in drawing mm, with times and pens.
+
+    ``tips``: a replay's pen tips of this plan per arm (:attr:`tspbot.sim.ReplayResult.tips`), used
+    instead of running FK again.
 
     Returns
     -------
@@ -56,7 +61,7 @@ def drawn_index(plan: Any, cell: Any, placement: Any, drawing: Drawing) -> dict[
         idx, names = sample_pen_index(traj, len(t))
         to_drawing = np.array([lut.get(n, -1) for n in names] + [-1], np.int16)  # [-1]: no pen
         pid = to_drawing[idx[down]]
-        tip = tip_in_canvas(traj, cell, rows=down)[:, :2]
+        tip = tip_in_canvas(traj, cell, rows=down, tips=tips)[:, :2]
         start = np.ones(len(down), bool)
         if len(down) > 1:
             start[1:] = (np.diff(down) != 1) | (pid[1:] != pid[:-1])
@@ -105,13 +110,13 @@ def write_drawn_index(path: str | Path, index: dict[str, Any]) -> Path:
 
 def _read_index(path: Path) -> dict[str, Any]:
     try:
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            out = dict(meta)
-            for a in meta["arms"]:
-                for k in ("t", "xy", "pen", "start"):
-                    out[f"{a}/{k}"] = z[f"{a}__{k}"]
-    except (OSError, ValueError, KeyError) as exc:
+        z = fsutil.read_npz(path)
+        meta = json.loads(str(z["meta"]))
+        out = dict(meta)
+        for a in meta["arms"]:
+            for k in ("t", "xy", "pen", "start"):
+                out[f"{a}/{k}"] = z[f"{a}__{k}"]
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise InputError(f"{path} cannot be read ({exc}); plan again and resume from a stroke or "
                          "share (--from 120 or --from 40%)") from None
     return out

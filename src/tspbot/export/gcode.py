@@ -425,7 +425,7 @@ def vertex_offsets(stroke: Stroke, tolerance_mm: float) -> np.ndarray:
     tail = [csum[len(bz)]]
     if len(geom) > len(bz):  # the closing edge of a closed stroke
         tail.append(csum[-1])
-    return np.concatenate(parts + [np.asarray(tail)])
+    return np.concatenate([*parts, np.asarray(tail)])
 
 
 def resume_position(drawing: Drawing, spec: str, *, profile: str | Path | GcodeProfile = "generic-z",

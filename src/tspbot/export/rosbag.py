@@ -52,6 +52,7 @@ import numpy as np
 
 from tspbot import fsutil, names
 from tspbot.errors import InputError, ParameterError
+from tspbot.export._numfmt import fixed_rows
 from tspbot.export._traj import Track, family, plan_arms, stream_dt
 from tspbot.export.trajectories import arm_stream
 from tspbot.motion.trajectory import ArmTrajectory
@@ -216,7 +217,7 @@ def _specs(plan: Any, topics: dict[str, str] | None,
     models = [m if isinstance(m, str) else str(getattr(m, "name", "") or "") for _, m in arms]
     fams = [family(m) for m in models]
     out = []
-    for traj, (arm, _), model, fam in zip(trajs, arms, models, fams):
+    for traj, (arm, _), model, fam in zip(trajs, arms, models, fams, strict=True):
         topic = (topics or {}).get(arm) or default_topic(arm, model, fams.count(fam))
         if not re.fullmatch(r"(/[A-Za-z_][A-Za-z0-9_]*)+", topic):
             raise ParameterError(f"arm {arm}: {topic!r} is not a ROS topic name such as /a/b")
@@ -447,6 +448,19 @@ def _points_json(q: np.ndarray, v: np.ndarray, ns: np.ndarray) -> str:
            + '], "accelerations": [], "effort": [], "time_from_start": {"sec": %d, "nanosec": %d}}')
     if not len(q):
         return ""
+    # the same text as the % below, formatted by numpy (the stream is rounded to 9 decimals)
+    fields: list[Any] = ['{"positions": [']
+    for name, a in (("positions", q), ("velocities", v)):
+        if name == "velocities":
+            fields.append('], "velocities": [')
+        for j in range(d):
+            fields += [", "] if j else []
+            fields.append((a[:, j], 9))
+    fields += ['], "accelerations": [], "effort": [], "time_from_start": {"sec": ',
+               (ns // 1_000_000_000, None), ', "nanosec": ', (ns % 1_000_000_000, None), "}}, "]
+    fast = fixed_rows(fields, len(q))
+    if fast is not None:
+        return fast[:-2].decode("utf-8")  # rows joined by ", ": not after the last
     cols = np.empty((len(q), 2 * d + 2), dtype=object)  # floats, then two ints: one flat tuple for %
     cols[:, :d], cols[:, d : 2 * d] = q.tolist(), v.tolist()
     cols[:, 2 * d], cols[:, 2 * d + 1] = (ns // 1_000_000_000).tolist(), (ns % 1_000_000_000).tolist()
@@ -539,7 +553,7 @@ def write_goals(
     specs = _specs(plan, topics, joint_names)
     stems = names.unique_slugs([s.arm for s in specs], "arm")
     out = []
-    for spec, stem in zip(specs, stems):
+    for spec, stem in zip(specs, stems, strict=True):
         a = _arm_out(spec, dt, max_points, check)
         path = Path(out_dir) / (f"{stem}.json.gz" if compress else f"{stem}.json")
         with fsutil.atomic_open(path, "wb") as fh:

@@ -126,7 +126,7 @@ def stream_trajectory(
     ev_idx = [
         int(np.clip(np.searchsorted(tr.t, e["t"] - 1e-9), 0, len(tr.t) - 1)) for e in tr.events
     ]
-    pending = sorted(zip(ev_idx, range(len(ev_idx))))
+    pending = sorted(zip(ev_idx, range(len(ev_idx)), strict=True))
     k = 0
     handled = 0
     speed, accel = 0.5, 0.5  # ignored by servoJ in current controllers, required by the API
@@ -436,7 +436,7 @@ def run_plan(
     held = dict.fromkeys(chosen, False)  # the arm sent the same target as the tick before
     unsaved: OSError | None = None
     try:
-        for a, iface in zip(chosen, ifaces):
+        for a, iface in zip(chosen, ifaces, strict=True):
             iface.moveJ(trs[a].q[0].tolist(), move_speed, move_accel)
         tick = 0
         next_report = 0.0
@@ -463,7 +463,7 @@ def run_plan(
             for a in chosen:
                 pend = syncs_at.get(a, {}).get(idx[a] - 1, [])
                 blocked[a] = any(sp["index"] > passed[a] for sp in pend)
-            for a, iface in zip(chosen, ifaces):
+            for a, iface in zip(chosen, ifaces, strict=True):
                 tr = trs[a]
                 if idx[a] >= n[a]:  # done: keep commanding the last pose until every arm is
                     k = n[a] - 1

@@ -40,8 +40,17 @@ import numpy as np
 
 from tspbot import fsutil, names
 from tspbot.errors import InputError, ParameterError
+from tspbot.export._numfmt import fixed_rows
 from tspbot.export._plan import pen_index
-from tspbot.export._traj import Track, check_stream, plan_arms, prepare, stream_dt, track
+from tspbot.export._traj import (
+    Track,
+    check_stream,
+    plan_arms,
+    prepare,
+    shared,
+    stream_dt,
+    traj_stream_dt,
+)
 
 __all__ = [
     "FORMAT_VERSION",
@@ -83,9 +92,13 @@ def arm_stream(traj: Any, dt: Any = None, *, check: bool = True) -> Track:
         Check positions, speeds and accelerations of the rounded stream
         (:func:`tspbot.export._traj.check_stream`; raises :class:`~tspbot.errors.ValidationError`).
     """
-    base = track(traj)  # checked once; prepare() then takes the arrays as they are
-    step = stream_dt(base, dt)
-    tr = prepare(base, step)
+    step = traj_stream_dt(traj, dt)
+    # one stream per arm for all of a plan's writers inside shared_streams() (CSV, bag, goals)
+    return shared("stream", traj, (step, bool(check)), lambda: _arm_stream(traj, step, check))
+
+
+def _arm_stream(traj: Any, step: float | None, check: bool) -> Track:
+    tr = prepare(traj, step)
     tr.t = np.round(tr.t, _DECIMALS_T)
     tr.q = np.round(tr.q, _DECIMALS_Q) + 0.0
     if check:
@@ -163,7 +176,16 @@ def _csv_blocks(tr: Track) -> Iterator[str]:
     ends = ["," + _quote(p) + "\n" for p in pens]
     for s0 in range(0, len(tr.t), _ROWS):
         s1 = min(s0 + _ROWS, len(tr.t))
-        num = np.column_stack([tr.t[s0:s1], tr.q[s0:s1] + 0.0, tr.pen[s0:s1].astype(np.float64)])
+        q = tr.q[s0:s1] + 0.0
+        # the same text as the % below, formatted by numpy (the stream is rounded to its decimals)
+        fields: list[Any] = [(tr.t[s0:s1], _DECIMALS_T)]
+        for j in range(dof):
+            fields += [",", (q[:, j], _DECIMALS_Q)]
+        fast = fixed_rows([*fields, ",", (tr.pen[s0:s1], None), (code[s0:s1], ends)], s1 - s0)
+        if fast is not None:
+            yield fast.decode("utf-8")
+            continue
+        num = np.column_stack([tr.t[s0:s1], q, tr.pen[s0:s1].astype(np.float64)])
         rows = ("\n".join([fmt] * len(num)) % tuple(num.ravel())).split("\n")
         yield "".join(map(str.__add__, rows, [ends[c] for c in code[s0:s1].tolist()]))
 
@@ -318,7 +340,7 @@ def write_trajectories(
     trajs = plan_arms(plan)
     stems = names.unique_slugs([str(tr.arm) for tr in trajs], "arm")
     out = []
-    for traj, stem in zip(trajs, stems):
+    for traj, stem in zip(trajs, stems, strict=True):
         tr = arm_stream(traj, dt, check=check)
         step = stream_dt(tr, dt)
         for fmt in ("csv", "csv.gz"):

@@ -157,7 +157,8 @@ def _stream(traj: Any, dt: float | None, decimals: int, check: bool,
             'interlocks): it needs interlock="io"; interlock="none" would drop them'
         )
     _check_syncs(tr)
-    return ur_servo_stream(tr, dt, what="servoj stream", decimals=decimals, check=check)
+    # the trajectory itself, so that its resampled stream is shared (tspbot.export._traj.shared_streams)
+    return ur_servo_stream(traj, dt, what="servoj stream", decimals=decimals, check=check)
 
 
 def _split(tr: Track, max_commands: int | None) -> list[tuple[int, int]]:
@@ -224,7 +225,7 @@ def _slice(tr: Track, a: int, b: int, t_lo: float, t_hi: float) -> Track:
         tr.arm, tr.model_name, tr.joint_names, tr.t[a : b + 1], tr.q[a : b + 1],
         tr.pen[a : b + 1], tr.lower, tr.upper, tr.vmax,
         None if tr.qd is None else tr.qd[a : b + 1], segs,
-        [e for e in tr.events if t_lo < e["t"] + eps and e["t"] <= t_hi + eps
+        [e for e in tr.events if (t_lo < e["t"] + eps and e["t"] <= t_hi + eps)
          or (t_lo == -np.inf and e["t"] <= t_hi + eps)],
         [sp for sp in tr.syncs if t_lo + eps < sp["t"] <= t_hi + eps
          or (t_lo == -np.inf and sp["t"] <= t_hi + eps)],
@@ -695,7 +696,7 @@ def _line(s: Any) -> str:
 def _interlock_table(syncs: dict[str, list[dict[str, Any]]], arms: list[str]) -> str:
     rows = sorted(
         ((sp["t"], arms.index(arm), arm, sp) for arm, ss in syncs.items() for sp in ss),
-        key=lambda r: r[:2] + (r[3]["index"],),
+        key=lambda r: (*r[:2], r[3]["index"]),
     )
     pairs = sorted({tuple(sorted((arm, ss[0]["other"]))) for arm, ss in syncs.items()})
     out = [
@@ -806,7 +807,7 @@ def write_urscript(
     texts: list[tuple[str, str]] = []
     files: dict[str, list[str]] = {}
     skipped: dict[str, str] = {}
-    for traj, tr, stem in zip(trajs, tracks, stems):
+    for traj, tr, stem in zip(trajs, tracks, stems, strict=True):
         tr_model = tr.model_name.lower()
         if tr_model and not tr_model.startswith("ur"):
             continue
@@ -819,7 +820,7 @@ def write_urscript(
             continue
         fs = [f"{stem}_p{k:03d}.script" for k in range(1, len(parts) + 1)]
         files[tr.arm] = fs
-        texts += list(zip(fs, parts))
+        texts += list(zip(fs, parts, strict=True))
     if skipped and syncs:  # the interlocked peer would wait for an arm that never runs
         for arm in list(files):
             skipped[arm] = "its interlocked peer has no programs (see below)"

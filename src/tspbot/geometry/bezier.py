@@ -85,7 +85,7 @@ def flatten_chain_reference(beziers: np.ndarray, tolerance_mm: float = 0.02) -> 
         return np.empty((0, 2))
     n = pieces_per_segment(b, tolerance_mm)
     parts = [b[:1, 0]]
-    for seg, ni in zip(b, n):
+    for seg, ni in zip(b, n, strict=True):
         t = np.arange(1, ni + 1)[:, None] / ni
         u = 1 - t
         parts.append(

@@ -28,8 +28,15 @@ from pathlib import Path
 
 from tspbot.errors import InputError, TspBotError
 
-__all__ = ["GuiUnavailable", "require", "serve", "listen", "page_url", "DEFAULT_PORT",
-           "LOCAL_HOSTS"]
+__all__ = [
+    "DEFAULT_PORT",
+    "LOCAL_HOSTS",
+    "GuiUnavailable",
+    "listen",
+    "page_url",
+    "require",
+    "serve",
+]
 
 DEFAULT_PORT = 8765
 #: The loopback addresses and name: binding to one of them needs no warning.

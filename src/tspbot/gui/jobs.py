@@ -52,8 +52,17 @@ from tspbot.errors import InputError, ParameterError, TspBotError, os_error_mess
 from tspbot.names import check_name, slug
 from tspbot.progress import ArtEstimate, Rates, drawn_pens
 
-__all__ = ["JobCancelled", "Job", "JobQueue", "Run", "RunStore", "check_upload", "error_line",
-           "UPLOAD_FORMATS", "DEFAULT_MAX_UPLOAD_BYTES"]
+__all__ = [
+    "DEFAULT_MAX_UPLOAD_BYTES",
+    "UPLOAD_FORMATS",
+    "Job",
+    "JobCancelled",
+    "JobQueue",
+    "Run",
+    "RunStore",
+    "check_upload",
+    "error_line",
+]
 
 #: Image formats accepted from the page (Pillow's format names) and the suffix each is stored under.
 UPLOAD_FORMATS = {"PNG": ".png", "JPEG": ".jpg", "TIFF": ".tif", "BMP": ".bmp", "GIF": ".gif",
@@ -462,7 +471,7 @@ class JobQueue:
             state = "cancelled"
         except KeyboardInterrupt:
             state = "cancelled"
-        except BaseException as exc:  # noqa: BLE001 - every failure becomes the job's one line
+        except BaseException as exc:  # every failure becomes the job's one line
             state, job.error = "failed", error_line(exc)
             if not isinstance(exc, TspBotError):
                 traceback.print_exc(file=sys.stderr)
@@ -478,7 +487,7 @@ class JobQueue:
             return
         try:
             job.finish(job)
-        except Exception:  # noqa: BLE001 - bookkeeping must not hide the job's own end
+        except Exception:  # bookkeeping must not hide the job's own end
             traceback.print_exc(file=sys.stderr)
 
 
@@ -534,7 +543,7 @@ class ArtProgress:
         """``art()``'s stage hook: paint the stage's picture (never a reason to fail the job)."""
         try:
             self._capture(ev)
-        except Exception:  # noqa: BLE001 - a picture is never a reason to fail the job
+        except Exception:  # a picture is never a reason to fail the job
             traceback.print_exc(file=sys.stderr)
 
     def _capture(self, ev: Any) -> None:

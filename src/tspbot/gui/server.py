@@ -63,7 +63,7 @@ from tspbot.gui.jobs import (
 from tspbot.names import slug
 from tspbot.progress import Rates
 
-__all__ = ["create_app", "Settings", "host_name"]
+__all__ = ["Settings", "create_app", "host_name"]
 
 _IMAGE_TOKEN = re.compile(r"^[0-9a-f]{24}\.(png|jpg|tif|bmp|gif|webp)$")
 _CSP_PAGE = ("default-src 'self'; img-src 'self' blob: data:; style-src 'self'; script-src 'self'; "
@@ -206,9 +206,8 @@ def art_options(raw: dict[str, Any], palette_path: Path | None) -> tuple[Any, di
         if palette_path is None:
             raise ParameterError("the custom palette has no pens")
         pal = str(palette_path)
-    elif palette == "cmyk" or palette in preset_names():
-        pal = palette
-    elif re.fullmatch(r"kmeans:\d{1,2}", palette) and 2 <= int(palette[7:]) <= 16:
+    elif (palette == "cmyk" or palette in preset_names()
+          or (re.fullmatch(r"kmeans:\d{1,2}", palette) and 2 <= int(palette[7:]) <= 16)):
         pal = palette
     else:
         raise ParameterError(f"unknown palette {palette[:40]!r}; choose a preset, kmeans:K "

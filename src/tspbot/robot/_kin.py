@@ -281,11 +281,8 @@ def ur_branch(T, branch, q6_free, a, d, q):
         R[2, j] = s1 * T[0, j] - c1 * T[1, j]
     p16x = c1 * px + s1 * py
     p16y = pz - d1
-    if abs(s5) < _EPS_SING:
-        q6 = q6_free
-    else:
-        # third row of R16 = (s5 c6, -s5 s6, c5)
-        q6 = math.atan2(-R[2, 1] / s5, R[2, 0] / s5)
+    # third row of R16 = (s5 c6, -s5 s6, c5); at a wrist singularity q6 is free
+    q6 = q6_free if abs(s5) < _EPS_SING else math.atan2(-R[2, 1] / s5, R[2, 0] / s5)
     c6 = math.cos(q6)
     s6 = math.sin(q6)
     # R46 = Rz5 Rx(-pi/2) Rz6, whose first row is (c5 c6, -c5 s6, -s5); R14 = R16 R46^T and only
@@ -478,14 +475,14 @@ def iiwa_setup_sign(T, d, sign4, M):
     R34[2, 0] = 0.0
     R34[2, 1] = -1.0
     R34[2, 2] = 0.0
-    # R47 = R34^T R03^T R07, term by term: (R34^T X^T R07)[i, j] = sum_k sum_l R34[k, i] X[l, k] R07[l, j]
+    # R47 = R34^T R03^T R07, term by term: (R34^T X^T R07)[i, j] = sum_k sum_r R34[k, i] X[r, k] R07[r, j]
     tmp = np.empty((3, 3))
     for t in range(3):
         for k in range(3):
             for j in range(3):
                 acc = 0.0
-                for l in range(3):
-                    acc += M[t, l, k] * T[l, j]
+                for r in range(3):
+                    acc += M[t, r, k] * T[r, j]
                 tmp[k, j] = acc  # (X^T R07)[k, j]
         for i in range(3):
             for j in range(3):

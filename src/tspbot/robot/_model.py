@@ -147,7 +147,7 @@ class RobotModel:
         T = _kin.dh_fk_framed(flat, self.dh_a, self.dh_d, self.dh_alpha,
                               np.ascontiguousarray(self.base_T_dh, dtype=float),
                               np.ascontiguousarray(post, dtype=float))
-        return T.reshape(q.shape[:-1] + (4, 4))
+        return T.reshape((*q.shape[:-1], 4, 4))
 
     def fk_links(self, q: Any) -> np.ndarray:
         """URDF link frames ``(..., dof + 1, 4, 4)`` (``link_names``: base link, then one per joint).
@@ -288,10 +288,7 @@ class RobotModel:
         if not sols:
             return np.empty((0, self.dof))
         Q = np.array(sols)
-        if s is not None:
-            key = np.linalg.norm(Q - s, axis=1)
-        else:
-            key = np.array(scores)
+        key = np.linalg.norm(Q - s, axis=1) if s is not None else np.array(scores)
         Q = Q[np.argsort(key, kind="stable")]
         # exact duplicates happen at singular poses (several branches coincide)
         d = np.abs(Q[:, None, :] - Q[None, :, :]).max(axis=2)

@@ -11,7 +11,7 @@ import numpy as np
 
 def _rz(t: np.ndarray) -> np.ndarray:
     c, s = np.cos(t), np.sin(t)
-    R = np.zeros(np.shape(t) + (3, 3))
+    R = np.zeros((*np.shape(t), 3, 3))
     R[..., 0, 0] = c
     R[..., 0, 1] = -s
     R[..., 1, 0] = s
@@ -28,9 +28,9 @@ def _rx(t: float) -> np.ndarray:
 def dh_fk(q: np.ndarray, a: np.ndarray, d: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """Flange poses ``(..., 4, 4)`` in DH frame 0 for ``q (..., dof)`` (standard DH)."""
     q = np.asarray(q, dtype=float)
-    T = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4)).copy()
+    T = np.broadcast_to(np.eye(4), (*q.shape[:-1], 4, 4)).copy()
     for k in range(q.shape[-1]):
-        A = np.zeros(q.shape[:-1] + (4, 4))
+        A = np.zeros((*q.shape[:-1], 4, 4))
         A[..., :3, :3] = _rz(q[..., k]) @ _rx(alpha[k])
         A[..., 0, 3] = a[k] * np.cos(q[..., k])
         A[..., 1, 3] = a[k] * np.sin(q[..., k])

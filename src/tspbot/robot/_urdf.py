@@ -93,7 +93,7 @@ def axis_angle(axis: np.ndarray, q: np.ndarray) -> np.ndarray:
     x, y, z = axis
     K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     R = np.eye(3) + s * K + (1.0 - c) * (K @ K)
-    out = np.zeros(q.shape + (4, 4))
+    out = np.zeros((*q.shape, 4, 4))
     out[..., :3, :3] = R
     out[..., 3, 3] = 1.0
     return out
@@ -107,7 +107,7 @@ def chain_frames(chain: list[ChainJoint], q: np.ndarray) -> tuple[np.ndarray, np
     """
     q = np.asarray(q, dtype=float)
     batch = q.shape[:-1]
-    T = np.broadcast_to(np.eye(4), batch + (4, 4)).copy()
+    T = np.broadcast_to(np.eye(4), (*batch, 4, 4)).copy()
     links = [T.copy()]
     k = 0
     for cj in chain:

@@ -47,7 +47,7 @@ def fidelity(reference: np.ndarray, result: np.ndarray, *, sigma_px: float) -> d
     res = _as_float_rgb(result)
     ref = _as_float_rgb(reference)
     if ref.shape[:2] != res.shape[:2]:
-        ref = np.clip(resize(ref, res.shape[:2] + (3,), order=1, anti_aliasing=True), 0, 1)
+        ref = np.clip(resize(ref, (*res.shape[:2], 3), order=1, anti_aliasing=True), 0, 1)
     out = _fidelity(ref, res, sigma_px=sigma_px)
     out["psnr_tone"] = out["psnr_grey"]
     out["ssim_tone"] = out["ssim_grey"]

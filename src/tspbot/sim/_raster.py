@@ -32,8 +32,8 @@ def lines_to_coverage(
     lines = [np.asarray(p, dtype=np.float64) for p in polylines if len(p)]
     # Agg draws nothing for zero-length lines: dots (a point, or all points equal) become discs
     is_dot = [len(p) == 1 or not np.ptp(p, axis=0).any() for p in lines]
-    dots = np.array([p[0] for p, d in zip(lines, is_dot) if d]).reshape(-1, 2)
-    lines = [p for p, d in zip(lines, is_dot) if not d]
+    dots = np.array([p[0] for p, d in zip(lines, is_dot, strict=True) if d]).reshape(-1, 2)
+    lines = [p for p, d in zip(lines, is_dot, strict=True) if not d]
     if len(dots):
         ax.scatter(
             dots[:, 0], dots[:, 1], s=max(width_px, 0.5) ** 2, c="k", marker="o", linewidths=0
@@ -70,9 +70,9 @@ def multiply_layers(
         raise ParameterError("one colour per coverage layer is needed")
     if not coverages:
         raise ParameterError("no layers to composite")
-    out = np.empty(coverages[0].shape + (3,), dtype=np.float32)
+    out = np.empty((*coverages[0].shape, 3), dtype=np.float32)
     out[:] = np.asarray(background, dtype=np.float32)
-    for a, c in zip(coverages, colors):
+    for a, c in zip(coverages, colors, strict=True):
         multiply_layer(out, a, c)
     return out
 

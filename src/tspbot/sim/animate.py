@@ -148,7 +148,7 @@ def animation_html(
     title : str
         Page title and heading (the run's name).
     **options
-        ``max_frames``, ``fps``, ``max_trace_points``, ``contact_tol_mm`` of
+        ``max_frames``, ``fps``, ``max_trace_points``, ``contact_tol_mm``, ``tips`` of
         :func:`tspbot.sim.viewer.viewer_data`.
 
     Returns

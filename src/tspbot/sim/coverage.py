@@ -117,7 +117,7 @@ def fit_coverage_model(samples: Sequence[CoverageSample], *,
 
     def resid(p: np.ndarray) -> np.ndarray:
         m = model_of(p)
-        return np.array([m.coverage(r, s.width_mm, s.d_eps, s.kappa_eps) for r, s in zip(rho, samples)]) - cov
+        return np.array([m.coverage(r, s.width_mm, s.d_eps, s.kappa_eps) for r, s in zip(rho, samples, strict=True)]) - cov
 
     p0 = [start.gain, start.turn_length, start.simplify_length, start.retention_exponent,
           start.overlap_exponent]

@@ -353,13 +353,13 @@ def pens_figure(report: Mapping[str, Any], *, title: str | None = None) -> Any |
         for p in (report.get("palette") or {}).get("pens", [])
         if isinstance(p, Mapping)
     }
-    colours = [pens.get(n) or c for n, c in zip(names, colours)]
+    colours = [pens.get(n) or c for n, c in zip(names, colours, strict=True)]
     x = np.arange(len(names))
     fig = _figure(8.5, 3.2)
     a1, a2 = fig.subplots(1, 2)
     pts = [int(la.get("points", 0)) for la in layers]
     a1.bar(x, pts, color=colours, edgecolor="k", lw=0.6, label="stipple points")
-    for xi, v in zip(x, pts):
+    for xi, v in zip(x, pts, strict=True):
         a1.annotate(f"{v:,}", (xi, v), ha="center", va="bottom", fontsize=8)
     a1.set_xticks(x, names)
     a1.set_ylabel("points")

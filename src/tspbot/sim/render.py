@@ -81,7 +81,7 @@ def render_traces(
         if isinstance(background, str)
         else tuple(map(float, background))
     )
-    out = np.empty(shape + (3,), dtype=np.float32)
+    out = np.empty((*shape, 3), dtype=np.float32)
     out[:] = bg
     for pen, lines in items:  # one layer's coverage at a time: a mural's layers are large
         multiply_layer(out, lines_to_coverage(lines, pen.width_mm * ppm, shape, ppm), pen.rgb)

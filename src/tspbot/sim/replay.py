@@ -53,11 +53,15 @@ class ReplayResult:
         ``max_abs_z_pen_down_mm`` (tip height over the plane while drawing), ``duration_s``.
     contact_tol_mm : float
         The tolerance used.
+    tips : dict of str to ndarray (T, 3)
+        Per arm, the pen tip of every sample in canvas mm (:func:`tip_in_canvas`), kept so that the
+        plan's later outputs (``drawn.npz``, the 3D viewer) reuse it instead of running FK again.
     """
 
     traces: dict[str, list[np.ndarray]] = field(default_factory=dict)
     arms: dict[str, dict[str, Any]] = field(default_factory=dict)
     contact_tol_mm: float = 0.5
+    tips: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass
@@ -69,13 +73,19 @@ class SimResult:
     stats: dict[str, Any]
 
 
-def tip_in_canvas(traj: Any, cell: Any, *, model: Any = None, rows: np.ndarray | None = None) -> np.ndarray:
+def tip_in_canvas(traj: Any, cell: Any, *, model: Any = None, rows: np.ndarray | None = None,
+                  tips: dict[str, np.ndarray] | None = None) -> np.ndarray:
     """Pen-tip positions of a trajectory in the canvas frame, shape (T, 3), mm (z: height over surface);
     with ``rows``, of those samples only (shape (len(rows), 3)).
 
     FK runs block by block: a mural's millions of samples would need gigabytes of 4 x 4 poses.
+    ``tips``: a replay's :attr:`ReplayResult.tips` of the same plan and cell; the arm's entry is used
+    as it is (FK is row by row, so it holds the same numbers) when it has one row per sample.
     """
     t, q, _ = _plan.trajectory_arrays(traj)
+    known = (tips or {}).get(str(getattr(traj, "arm", "")))
+    if known is not None and known.shape == (len(t), 3):
+        return known if rows is None else known[np.asarray(rows, np.int64)]
     model = model if model is not None else _plan.arm_model(traj, cell)
     poses, pose_idx = _plan.base_pose_table(traj, cell, len(t))
     c = _plan.canvas_pose(cell)
@@ -174,6 +184,7 @@ def replay(
         t, _q, pen = _plan.trajectory_arrays(traj)
         model = (models or {}).get(arm)
         p = tip_in_canvas(traj, cell, model=model)
+        out.tips[arm] = p
         touching = np.abs(p[:, 2]) <= contact_tol_mm
         down = pen == 1
         ink = down & touching
@@ -186,7 +197,7 @@ def replay(
         starts = np.flatnonzero(brk[:-1] & ink)
         cuts = np.flatnonzero(brk)  # brk[len(t)] is set, so every run has an end
         ends = cuts[np.searchsorted(cuts, starts, side="right")]
-        for s, e in zip(starts, ends):
+        for s, e in zip(starts, ends, strict=True):
             out.traces.setdefault(keys[idx[s]], []).append(p[s:e, :2].copy())
         zd = np.abs(p[down, 2])
         out.arms[arm] = {
@@ -296,7 +307,7 @@ def block_mean(image: np.ndarray, k: int) -> np.ndarray:
     if k == 1:
         return np.asarray(image, dtype=np.float64) * scale
     h, w = (image.shape[0] // k) * k, (image.shape[1] // k) * k
-    out = np.empty((h // k, w // k) + image.shape[2:], dtype=np.float64)
+    out = np.empty((h // k, w // k, *image.shape[2:]), dtype=np.float64)
     rows = max(1, (1 << 22) // max(1, w * k))  # block rows at a time: no float copy of a mural's image
     for r0 in range(0, h // k, rows):
         r1 = min(h // k, r0 + rows)

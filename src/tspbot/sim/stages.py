@@ -57,7 +57,7 @@ def channel_tiles(
     s = _fit(c.shape[1:], max_px)
     h, w = max(1, round(c.shape[1] * s)), max(1, round(c.shape[2] * s))
     tiles = []
-    for ch, pen in zip(c, pens):
+    for ch, pen in zip(c, pens, strict=True):
         rgb = np.asarray(pen.rgb if hasattr(pen, "rgb") else Pen("p", pen.color).rgb)
         cov = np.clip(resize(ch, (h, w), order=1, anti_aliasing=True), 0, 1)
         tiles.append(1.0 - cov[..., None] * (1.0 - rgb))
@@ -120,7 +120,7 @@ def stage_images(
         dot = max(1.5 / ppu, 0.25 * float(np.sqrt(h * w / n)))
         items = [
             (Pen(p.name, p.color, dot), [q[None] for q in np.asarray(pts).reshape(-1, 2)])
-            for p, pts in zip(pens, stipples_px)
+            for p, pts in zip(pens, stipples_px, strict=True)
         ]
         out.append(("stipples", render_traces(items, float(w), float(h), px_per_mm=ppu)))
     if tours_mm is not None:
@@ -129,7 +129,7 @@ def stage_images(
         ppm = max_px / max(drawing.height_mm, drawing.width_mm)  # output px per mm
         items = [
             (Pen(layer.pen.name, layer.pen.color, max(0.8 / ppm, 0.05)), [np.asarray(t)])
-            for layer, t in zip(drawing.layers, tours_mm)
+            for layer, t in zip(drawing.layers, tours_mm, strict=True)
             if len(t)
         ]
         out.append(

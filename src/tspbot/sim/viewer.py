@@ -319,6 +319,7 @@ def viewer_data(
     max_trace_points: int = 150_000,
     contact_tol_mm: float = 0.5,
     title: str = "TSP-Bot viewer",
+    tips: dict[str, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """Everything the viewer page shows, as JSON-ready data (see the module docstring).
 
@@ -340,6 +341,9 @@ def viewer_data(
         Ink points kept over all arms (the pen path decimated by distance to fit).
     contact_tol_mm : float
         Tip-to-plane distance under which a pen-down sample inks (mm).
+    tips : dict of str to ndarray (T, 3), optional
+        A replay's pen tips of this plan per arm (:attr:`tspbot.sim.ReplayResult.tips`), used
+        instead of running FK again (see :func:`tspbot.sim.tip_in_canvas`).
     """
     from tspbot import robot as robot_mod
     from tspbot.collision import collision_model
@@ -393,13 +397,13 @@ def viewer_data(
     # ink first: its budget is shared by the arms in proportion to their inked samples
     inks = []
     for tr in trajs:
-        p = tip_in_canvas(tr, cell, model=robots[tr.arm])
+        p = tip_in_canvas(tr, cell, model=robots[tr.arm], tips=tips)
         ink = (np.asarray(tr.pen) == 1) & (np.abs(p[:, 2]) <= contact_tol_mm)
         inks.append((p, ink))
     total_ink = max(sum(int(k.sum()) for _, k in inks), 1)
 
     arms_out: list[dict[str, Any]] = []
-    for k, (tr, (p, ink)) in enumerate(zip(trajs, inks)):
+    for k, (tr, (p, ink)) in enumerate(zip(trajs, inks, strict=True)):
         rob, bodies = robots[tr.arm], cmodel.arms[tr.arm]
         pre, axes, tip = chain_arrays(rob)
         qf = _interp_rows(np.asarray(tr.t, float), np.asarray(tr.q, float), tf)

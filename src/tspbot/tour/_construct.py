@@ -613,10 +613,8 @@ def _alpha_rank(x, y, ea, eb, pi, k, n_nearest_keep, knn):
                     heavy = max(heavy, mx[j, a], mx[j, b])
                     a = up[j, a]
                     b = up[j, b]
-            if up[0, a] != up[0, b]:
-                heavy = np.inf  # different trees of a forest: alpha undefined, rank last
-            else:
-                heavy = max(heavy, mx[0, a], mx[0, b])
+            # different trees of a forest: alpha undefined, rank last
+            heavy = np.inf if up[0, a] != up[0, b] else max(heavy, mx[0, a], mx[0, b])
         alpha[e] = w[e] - heavy if heavy < np.inf else np.inf
     # incident edge lists (CSR)
     cnt = np.zeros(n + 1, np.int64)

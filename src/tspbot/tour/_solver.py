@@ -719,7 +719,7 @@ class _Batch:
             seeds = np.random.default_rng(int(rng[0] % np.uint64(2**63))).integers(1, 2**63 - 1, t)
             self.rngs = seeds.astype(np.uint64).reshape(t, 1)
             self.qs = np.empty((t, n), np.int64)
-            self.journals = np.empty((t,) + journal.shape, np.int64)
+            self.journals = np.empty((t, *journal.shape), np.int64)
             self.states = np.tile(state, (t, 1))
             self.states[:, ls._EVALS] = 0  # per-range counts, added to ``state`` at the end
             self.states[:, ls._REVERSED] = 0
