@@ -4,6 +4,8 @@
     python -m benchmarks fidelity           # Starry Night, cmyk, 10k / 80k / auto points (~15 min here)
     python -m benchmarks fidelity --full    # + astronaut, coffee, chelsea and every palette preset (hours)
     python -m benchmarks fidelity --fit     # refit the coverage model from patch renders (~3 min)
+    python -m benchmarks fidelity --planned --points 80000,400000,auto --kappa-eps 8 --d-eps 0.1
+                                            # what the plan alone predicts, no tours (~10 s a row)
 
 Methods: ``legacy`` (stipple density proportional to the separation's channel, the pipeline before issue
 25) and ``drawn`` (line density from the coverage model, a drawable-gamut separation, ``--points auto``
@@ -81,6 +83,40 @@ def run_one(rgb: np.ndarray, *, palette: str, points: Any, tone: str, d_eps: flo
     }
 
 
+def planned(rgb: np.ndarray, *, palette: str, points: Any, d_eps: float, kappa_eps: float,
+            seed: int = 0) -> dict[str, Any]:
+    """The fidelity the plan alone predicts: the planned area coverages laid as overlapping inks
+    (:func:`tspbot.colour.tone.reconstruct_area`), measured like a drawing at the stipple spacing of
+    the planned points. No stipples, tours or render, so a sweep over budgets takes seconds; it
+    matched the rendered drawings of Starry Night within 0.2-1 ΔE00 (docs/tone.md)."""
+    from tspbot.colour import separate
+    from tspbot.colour.fidelity import fidelity, stipple_spacing, tone_curve_error
+    from tspbot.colour.tone import drawable_plan, reconstruct_area
+    from tspbot.pipeline import ArtOptions, _work_image, fit_image_to_canvas
+
+    opts = ArtOptions(palette=palette, points=points, d_eps=d_eps, kappa_eps=kappa_eps, seed=seed)
+    work = _work_image(rgb, opts.max_work_pixels)
+    sep = separate(work, palette, rng=seed)
+    _, scale, _ = fit_image_to_canvas(work.shape[:2], opts.canvas_mm)
+    c0 = time.process_time()
+    sep2, plan = drawable_plan(sep, work, mm_per_px=scale, d_eps=d_eps, kappa_eps=kappa_eps,
+                               n_points=None if points == "auto" else int(points),
+                               max_points=opts.max_auto_points, white=opts.white)
+    cpu = time.process_time() - c0
+    n = max(1, sum(plan.counts))
+    f = fidelity(work, reconstruct_area(sep2.pens, plan.targets, paper=sep2.paper),
+                 sigma_px=stipple_spacing(work.shape, n))
+    err = tone_curve_error(f["tone_curve"])
+    return {"palette": palette, "points_asked": points, "tone": "planned", "d_eps": d_eps,
+            "kappa_eps": kappa_eps, "points": n, "pen_points": dict(zip([p.name for p in sep2.pens],
+                                                                          plan.counts, strict=True)),
+            "points_full_tone": plan.stats["points_full_tone"], "plan_cpu_s": cpu,
+            "delta_e_mean": f["delta_e_mean"], "delta_e_p95": f["delta_e_p95"],
+            "psnr_grey": f["psnr_grey"], "ssim_grey": f["ssim_grey"], "darkness_mean": f["darkness_mean"],
+            "darkness_mean_input": f["darkness_mean_reference"], "tone_curve": f["tone_curve"],
+            "tone_max_abs_0.2_0.9": err["max_abs"], "tone_monotonic": err["monotonic"]}
+
+
 def fit(quick: bool) -> dict[str, Any]:
     """Refit :class:`tspbot.colour.tone.CoverageModel` to flat-patch renders over a settings grid."""
     from tspbot.sim.coverage import fit_coverage_model, measure_patch_coverage
@@ -109,6 +145,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--full", action="store_true", help="every image and palette preset")
     ap.add_argument("--fit", action="store_true", help="refit the coverage model instead")
+    ap.add_argument("--planned", action="store_true",
+                    help="the fidelity the plan predicts (coverage model, no tours), drawn method only")
     ap.add_argument("--images", default=None, help="comma-separated: starry_night,astronaut,coffee,chelsea")
     ap.add_argument("--palettes", default=None, help="comma-separated palettes")
     ap.add_argument("--points", default=None, help="comma-separated budgets, e.g. 10000,80000,auto")
@@ -128,6 +166,25 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                           ["10000"] if args.quick else ["10000", "80000", "auto"])
     budgets = [b if b == "auto" else int(b) for b in budgets]
     methods = args.methods.split(",")
+    if args.planned:
+        rows = []
+        print(f"planned (coverage model, no tours): d_eps {args.d_eps} mm, kappa_eps {args.kappa_eps}/mm")
+        for name, rgb in images(names).items():
+            for pal in palettes:
+                for b in budgets:
+                    r = planned(rgb, palette=pal, points=b, d_eps=args.d_eps, kappa_eps=args.kappa_eps)
+                    r["image"] = name
+                    rows.append(r)
+                    print(f"{name:13s} {pal:10s} {b!s:>8s} N {r['points']:8d} (full tone "
+                          f"{r['points_full_tone']:,}) dE {r['delta_e_mean']:6.2f} / {r['delta_e_p95']:5.1f} "
+                          f"SSIM {r['ssim_grey']:.3f} dark {r['darkness_mean']:.3f} "
+                          f"({r['darkness_mean_input']:.3f}) tone err {r['tone_max_abs_0.2_0.9']:.3f} "
+                          f"rises {'yes' if r['tone_monotonic'] else 'no'} pens {r['pen_points']} "
+                          f"plan CPU {r['plan_cpu_s']:.1f} s", flush=True)
+        out = {"benchmark": "fidelity-planned", "d_eps": args.d_eps, "kappa_eps": args.kappa_eps,
+               "rows": rows}
+        fsutil.write_json(RESULTS / "fidelity_planned.json", out)
+        return out
     rows = []
     hdr = (f"{'image':13s} {'palette':10s} {'points':>8s} {'method':7s} {'N':>8s} {'dE mean':>7s} "
            f"{'dE p95':>6s} {'PSNR':>5s} {'SSIM':>5s} {'dark':>5s} {'input':>5s} {'tone err':>8s} "

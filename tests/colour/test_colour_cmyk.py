@@ -33,7 +33,8 @@ def test_no_gcr_is_plain_cmy():
 def test_gcr_keeps_the_colour(seed, gcr):
     rgb = np.random.default_rng(seed).random((3, 4, 3))
     c = rgb_to_cmyk(rgb, gcr=gcr)
-    assert c.min() >= 0.0 and c.max() <= 1.0
+    assert c.min() >= 0.0
+    assert c.max() <= 1.0
     # (1 - C)(1 - K) = R, and likewise for M, Y
     np.testing.assert_allclose((1 - c[:3]) * (1 - c[3]), np.moveaxis(rgb, 2, 0), atol=1e-9)
     # more GCR, more black

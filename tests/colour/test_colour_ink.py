@@ -88,7 +88,8 @@ def test_coverages_in_unit_interval_and_in_gamut_roundtrip(seed, name):
     img = rng.random((5, 6, 3))
     ch = ink_coverages(img, pens)
     assert ch.shape == (len(pens), 5, 6)
-    assert ch.min() >= 0.0 and ch.max() <= 1.0
+    assert ch.min() >= 0.0
+    assert ch.max() <= 1.0
     # an image the model makes from some coverages is matched again (not darker than the darkest pen:
     # deeper targets are clipped there, so that black is not piled up from every ink)
     truth = np.zeros((len(pens), 8, 8))
@@ -99,7 +100,8 @@ def test_coverages_in_unit_interval_and_in_gamut_roundtrip(seed, name):
     back = reconstruct(pens, ink_coverages(made, pens))
     ok = _ink.srgb_to_linear(made).min(axis=2) >= _ink.T_MIN
     de = deltaE_ciede2000(rgb2lab(made), rgb2lab(back))
-    assert ok.sum() >= 10 and de[ok].max() < 0.5
+    assert ok.sum() >= 10
+    assert de[ok].max() < 0.5
 
 
 def test_reconstruct_model():

@@ -43,7 +43,8 @@ def test_colour_spellings():
         {"name": "d", "color": "1f4e9e", "width_mm": 0.5},
     ]})
     assert [p.color for p in pal.pens] == ["#aabbcc", "#00a0e0", "#0080ff", "#1f4e9e"]
-    assert pal.pens[3].width_mm == 0.5 and pal.pens[0].width_mm == 0.3
+    assert pal.pens[3].width_mm == 0.5
+    assert pal.pens[0].width_mm == 0.3
 
 
 def _write(tmp_path, text):
@@ -79,7 +80,7 @@ def test_bad_palette_files_name_file_and_pen(tmp_path, text, match):
 def test_missing_and_unknown():
     with pytest.raises(InputError, match="does not exist"):
         load_palette("/nonexistent/pens.toml")
-    with pytest.raises(ParameterError, match="unknown palette preset 'nosuch'.*cmy\\+k"):
+    with pytest.raises(ParameterError, match=r"unknown palette preset 'nosuch'.*cmy\+k"):
         load_palette("nosuch")
 
 

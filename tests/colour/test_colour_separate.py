@@ -45,17 +45,23 @@ def blobs():
 def test_separation_fields(blobs):
     sep = separate(blobs, "cmy+k")
     assert isinstance(sep, Separation)
-    assert sep.mode == "ink" and sep.palette_toml is None
-    assert sep.channels.shape == (4, *blobs.shape[:2]) and sep.channels.dtype == np.float64
-    assert sep.channels.min() >= 0 and sep.channels.max() <= 1
-    assert sep.stats["seconds"] >= 0 and set(sep.stats["ink"]) == {p.name for p in sep.pens}
+    assert sep.mode == "ink"
+    assert sep.palette_toml is None
+    assert sep.channels.shape == (4, *blobs.shape[:2])
+    assert sep.channels.dtype == np.float64
+    assert sep.channels.min() >= 0
+    assert sep.channels.max() <= 1
+    assert sep.stats["seconds"] >= 0
+    assert set(sep.stats["ink"]) == {p.name for p in sep.pens}
 
 
 def test_kmeans_is_seeded_and_writes_a_loadable_palette(blobs, tmp_path):
     a = separate(blobs, "kmeans:4", rng=5)
     b = separate(blobs, "kmeans:4", rng=5)
-    assert a.pens == b.pens and np.array_equal(a.channels, b.channels)
-    assert a.mode == "kmeans" and len(a.pens) == 4
+    assert a.pens == b.pens
+    assert np.array_equal(a.channels, b.channels)
+    assert a.mode == "kmeans"
+    assert len(a.pens) == 4
     p = tmp_path / "palette.toml"
     p.write_text(a.palette_toml)
     assert load_palette(p).pens == a.pens
@@ -92,7 +98,8 @@ def test_palette_file_overrides_reach_the_separation(tmp_path):
     p.write_text('[[pen]]\nname = "k"\ncolor = "#000000"\npoints = 321\n'
                  '[[pen]]\nname = "r"\ncolor = "#cc2222"\n')
     sep = separate(np.full((6, 6, 3), 0.4), p)
-    assert sep.overrides == {"k": 321} and sep.mode == "ink"
+    assert sep.overrides == {"k": 321}
+    assert sep.mode == "ink"
     assert allocate_points(sep, 1000)[0] == 321
 
 
@@ -159,7 +166,7 @@ def test_allocation_sums_and_is_proportional(masses, n):
         w = np.array(masses)[kept]
         np.testing.assert_allclose(np.array(counts)[kept], w / w.sum() * n, atol=1.0)
     assert all(sep.pens[i].name not in dropped for i in kept)
-    assert all(c == 0 for p, c in zip(sep.pens, counts) if p.name in dropped)
+    assert all(c == 0 for p, c in zip(sep.pens, counts, strict=True) if p.name in dropped)
 
 
 def test_light_pen_is_reported_not_given_points():
@@ -183,7 +190,8 @@ def test_light_pen_is_reported_not_given_points():
 def test_overrides_are_honoured(tmp_path):
     sep = _sep([10, 30, 60], overrides={"p0": 777})
     counts = allocate_points(sep, 10000)
-    assert counts[0] == 777 and sum(counts) == 10000
+    assert counts[0] == 777
+    assert sum(counts) == 10000
     assert abs(counts[2] / counts[1] - 2.0) < 0.01
     with pytest.raises(ParameterError, match="add up to 777"):
         allocate_points(sep, 500)
@@ -222,4 +230,5 @@ def test_gcr_cmyk_fidelity_is_measured_with_the_ink_model(blobs):
     sep = separate(blobs, "cmyk")
     f = separation_fidelity(blobs, sep, sigma_px=1.0)
     expect = color_fidelity(blobs, reconstruct(sep.pens, sep.channels), sigma_px=1.0)
-    assert f == expect and f["delta_e_mean"] > 0
+    assert f == expect
+    assert f["delta_e_mean"] > 0

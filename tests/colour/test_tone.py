@@ -16,8 +16,11 @@ from tspbot.colour.tone import (
     black_point,
     darkest_reflectance,
     drawable_coverages,
+    drawable_plan,
     drawable_separation,
     plan_tone,
+    priced_coverages,
+    reconstruct_area,
 )
 from tspbot.drawing import Pen
 from tspbot.errors import ParameterError
@@ -25,6 +28,7 @@ from tspbot.pipeline import ArtOptions, art
 from tspbot.sim._fidelity import art_fidelity
 
 BLACK = Pen("black", "#000000", 0.3)
+CMYK = [Pen("cyan", "#00ffff", 0.3), Pen("magenta", "#ff00ff", 0.3), Pen("yellow", "#ffff00", 0.3), BLACK]
 # settings with a wide drawable gamut (the tests of tone need tones to reach)
 WIDE = {"d_eps": 0.1, "kappa_eps": 8.0}
 
@@ -108,7 +112,9 @@ def test_drawable_separation_keeps_white_and_maps_into_the_gamut():
     assert 0 < r < 1
     y = np.linspace(0, 1, 101)
     f = black_point(y, r)
-    assert f[0] == pytest.approx(r) and f[-1] == pytest.approx(1.0) and np.all(np.diff(f) > 0)
+    assert f[0] == pytest.approx(r)
+    assert f[-1] == pytest.approx(1.0)
+    assert np.all(np.diff(f) > 0)
 
 
 def test_plan_tone_budget():
@@ -178,7 +184,8 @@ def test_fidelity_definition():
     rng = np.random.default_rng(0)
     img = rng.uniform(0, 1, (32, 32, 3))
     f = fidelity(img, img, sigma_px=2.0)
-    assert f["delta_e_mean"] == 0.0 and f["ssim_grey"] == pytest.approx(1.0)
+    assert f["delta_e_mean"] == 0.0
+    assert f["ssim_grey"] == pytest.approx(1.0)
     assert f["psnr_grey"] == float("inf")
     assert sum(b["share"] for b in f["tone_curve"]) == pytest.approx(1.0)
     lighter = np.clip(img + 0.2, 0, 1)
@@ -186,7 +193,8 @@ def test_fidelity_definition():
     assert g["darkness_mean"] < g["darkness_mean_reference"]
     assert all(b["drawn"] <= b["input"] + 1e-9 for b in g["tone_curve"])
     e = tone_curve_error(g["tone_curve"])
-    assert e["monotonic"] and e["max_abs"] > 0.05
+    assert e["monotonic"]
+    assert e["max_abs"] > 0.05
     assert grey_darkness(np.zeros((1, 1, 3)))[0, 0] == 1.0
 
 
@@ -237,7 +245,9 @@ def test_tone_curve_plot():
 
     img = np.random.default_rng(1).uniform(0, 1, (24, 24, 3))
     pic = tone_curve_image(fidelity(img, np.clip(img + 0.1, 0, 1), sigma_px=1.0))
-    assert pic.dtype == np.uint8 and pic.ndim == 3 and pic.shape[2] == 3
+    assert pic.dtype == np.uint8
+    assert pic.ndim == 3
+    assert pic.shape[2] == 3
     assert pic.min() < 50  # something is drawn
 
 
@@ -257,16 +267,79 @@ def test_stage_cache_follows_tone_settings(tmp_path):
 
 
 def test_all_black_is_drawn_as_dark_as_the_pens_reach():
-    res = art(np.zeros((16, 16, 3)), ArtOptions(points=300, canvas_mm=(30.0, 30.0), seed=1,
-                                                tsp_kicks_per_point=1.0))
+    opts = {"canvas_mm": (30.0, 30.0), "seed": 1, "tsp_kicks_per_point": 1.0}
+    # a budget far below the full tone goes to black alone: one black line darkens all three
+    # channels, a coloured line one
+    few = art(np.zeros((16, 16, 3)), ArtOptions(points=300, **opts))
+    pts = {la["pen"]: la["points"] for la in few.report["layers"]}
+    assert pts["black"] >= 290
+    assert pts["cyan"] == pts["magenta"] == pts["yellow"] == 0
+    res = art(np.zeros((16, 16, 3)), ArtOptions(points="auto", **opts))
     pts = {la["pen"]: la["points"] for la in res.report["layers"]}
     assert pts["black"] == max(pts.values()) > 0  # black first ...
     t = res.report["tone"]
-    # ... and C, M, Y stacked under it, since black's lines alone stop short of black
+    # ... and with the full tone, C, M, Y stacked under it, since black's lines alone stop short of black
     assert all(pts[p] > 0 for p in ("cyan", "magenta", "yellow")), pts
     from tspbot.colour._inkmodel import linear_to_srgb
 
     black_alone = 1 - float(linear_to_srgb(np.array(1 - 0.99 * t["pen_coverage_max"]["black"])))
     dark = art_fidelity(res)["darkness_mean"]
-    assert dark > 1.5 * black_alone  # stacking reaches darker than black alone (measured 0.090 / 0.046)
+    assert dark > 1.5 * black_alone  # stacking reaches darker than black alone (measured 0.283 / 0.159)
     assert dark == pytest.approx(t["darkest_darkness"], abs=0.03)  # and what the plan said it would
+
+
+def test_priced_separation_draws_greys_in_black_and_keeps_hue():
+    grey = np.linspace(1.0, 0.45, 12)  # all within what black's lines reach at WIDE
+    img = np.repeat(grey[None, :, None], 3, axis=2)
+    cov = priced_coverages(img, CMYK, price=1e-3, **WIDE)
+    assert cov[:3].max() == 0.0  # no colour mixed into a grey (it would show as coloured lines)
+    assert np.all(np.diff(cov[3, 0]) > 0)  # a darker grey, more black
+    np.testing.assert_allclose(reconstruct_area(CMYK, cov)[0, :, 0], grey, atol=0.02)
+    blue = np.array([[[0.3, 0.4, 0.7]]])  # within what the lines reach
+    c = priced_coverages(blue, CMYK, price=1e-3, **WIDE)[:, 0, 0]
+    assert c[0] > c[2]  # blue is cyan + magenta, not yellow
+    assert c[1] > c[2]
+    np.testing.assert_allclose(reconstruct_area(CMYK, c[:, None, None])[0, 0], blue[0, 0], atol=0.03)
+    # a red is magenta + yellow even when points are dear: black lines would be darker and grey
+    red = np.array([[[1.0, 0.0, 0.0]]])
+    r = priced_coverages(red, CMYK, price=1e-3, **WIDE)[:, 0, 0]
+    assert r[0] == r[3] == 0.0, r  # measured M = Y = 0.89, no C, no K
+    assert min(r[1], r[2]) > 0.8, r
+    r = priced_coverages(red, CMYK, price=1.0, **WIDE)[:, 0, 0]  # dear points: still mostly hue
+    assert min(r[1], r[2]) > 2 * r[3], r  # measured 0.149, 0.149 against 0.062 (without the
+    # chroma weight: 0.038 against 0.079, a red drawn darker in black than in red)
+    with pytest.raises(ParameterError, match="price"):
+        priced_coverages(img, CMYK, price=0.0, **WIDE)
+
+
+def test_a_budget_goes_where_it_darkens_most():
+    """Points spent on the black pen's lines darken a grey more than the same points shared by the
+    four pens (coverage grows with sqrt(density), and a black line darkens every channel)."""
+    img = np.full((20, 20, 3), 0.25)
+    sep = separate(img, "cmyk")
+    _, auto = drawable_plan(sep, img, mm_per_px=0.5, **WIDE)
+    n = sum(auto.counts) // 3  # a third of what the full tone takes
+    _, plan = drawable_plan(sep, img, mm_per_px=0.5, n_points=n, **WIDE)
+    assert abs(sum(plan.counts) - n) <= len(CMYK)
+    assert plan.counts[3] == n  # all on black
+    planned = grey_darkness(reconstruct_area(sep.pens, plan.targets)).mean()
+    a = DEFAULT_MODEL.coverage(n / 4 / (20 * 20 * 0.25), 0.3, **WIDE)  # n / 4 points per pen
+    shared = grey_darkness(reconstruct_area(sep.pens, np.full((4, 20, 20), a))).mean()
+    assert planned > shared + 0.03, (planned, shared)  # measured 0.421 against 0.375
+
+
+def test_plans_keep_the_tone_order_and_darken_with_points():
+    ramp = np.repeat(np.tile(np.linspace(1.0, 0.1, 40), (10, 1))[..., None], 3, axis=2)
+    sep = separate(ramp, "cmyk")
+    last = 0.0
+    for n in (200, 500, None):  # the full tone takes ~850
+        _, plan = drawable_plan(sep, ramp, mm_per_px=0.5, n_points=n, **WIDE)
+        if n is not None:
+            assert abs(sum(plan.counts) - n) <= len(CMYK)
+        d = grey_darkness(reconstruct_area(sep.pens, plan.targets))[0]
+        assert np.all(np.diff(d) >= -1e-9), d  # a darker input is never drawn lighter
+        assert plan.targets[:, :, 0].max() == 0.0  # paper stays paper
+        assert d.mean() > last + 0.02  # more points, a darker drawing
+        last = d.mean()
+    # auto draws the full tone (counted on a coarser quantisation of the colours)
+    assert plan.stats["points_full_tone"] == pytest.approx(sum(plan.counts), rel=0.02)

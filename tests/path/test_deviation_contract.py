@@ -34,7 +34,8 @@ def test_reported_figures_match_independent_measurement(closed):
     tour = stipple_tour(300, 17, 14, seed=11)  # the dense case: about 1 mm spacing
     r = optimize_path(tour, closed=closed)
     st_ = r.stats
-    assert st_["simplified_limit_mm"] == 0.5 and st_["tour_limit_mm"] == 0.5 + 0.5
+    assert st_["simplified_limit_mm"] == 0.5
+    assert st_["tour_limit_mm"] == 0.5 + 0.5
     simp = tour[r.kept_indices]
     # the stage samples the curve every 0.2 mm (simplified) / 0.1 mm (tour): a curve maximum may fall
     # between samples (up to half a step); so may this check's, 0.02 mm apart (the distance is
@@ -73,7 +74,8 @@ def test_feasible_scale_meets_the_contract_both_ways():
     dc, dv = _both_ways(r.beziers, tour[r.kept_indices], False)
     assert st_["corners_beyond_deviation"] == int((dv > 0.5 + 0.02).sum()) == 0
     assert dc.max() <= 0.5 + 0.02
-    assert st_["tour_vertices_beyond"] == 0 and st_["tour_curve_beyond_share"] == 0.0
+    assert st_["tour_vertices_beyond"] == 0
+    assert st_["tour_curve_beyond_share"] == 0.0
     assert st_["max_curvature_per_mm"] <= KAPPA
 
 

@@ -65,7 +65,8 @@ def check_inside_and_bounded(r, tour: np.ndarray, box, closed: bool, *, measure:
     assert len(bz)
     assert _beyond(bz.reshape(-1, 2), box) <= TOL  # every control point
     assert _beyond(sample_chain(bz, 0.05), box) <= TOL  # the flattened curve
-    assert r.stats["segments_outside_bounds"] == 0 and r.stats["outside_bounds_mm"] <= TOL
+    assert r.stats["segments_outside_bounds"] == 0
+    assert r.stats["outside_bounds_mm"] <= TOL
     # the hard curvature bound, along the whole curve (numpy closed form, not the compiled kernel)
     assert float(bezier_curvature(bz, np.linspace(0.0, 1.0, 513)).max()) <= KAPPA * (1 + 1e-9)
     assert r.stats["max_curvature_per_mm"] <= KAPPA
@@ -194,5 +195,6 @@ def test_points_on_the_edge_within_rounding_are_accepted():
     p = np.array([[-1e-7, 0.0], [4.0, 1.0], [2.0, 2.0 + 1e-7]])
     r = optimize_path(p, bounds=(0.0, 0.0, 4.0, 2.0), closed=True)
     lo = r.stats["bounds_mm"]
-    assert lo[0] == -1e-7 and lo[3] == 2.0 + 1e-7
+    assert lo[0] == -1e-7
+    assert lo[3] == 2.0 + 1e-7
     assert _beyond(r.beziers.reshape(-1, 2), lo) <= TOL

@@ -85,7 +85,8 @@ def test_sample_chain_edge_cases():
     assert sample_chain(np.zeros((0, 4, 2)), 0.5).shape == (0, 2)
     line = np.array([[[0, 0], [1, 0], [2, 0], [3, 0]]], float)
     s = sample_chain(line, 1.0)
-    assert len(s) >= 4 and np.allclose(s[:, 1], 0)
+    assert len(s) >= 4
+    assert np.allclose(s[:, 1], 0)
     with pytest.raises(ParameterError):
         sample_chain(line, 0.0)
 
@@ -96,7 +97,7 @@ def test_bezier_curvature_of_a_circle_arc():
     h = 4 / 3 * np.tan(phi / 4) * r
     p0 = np.array([r, 0.0])
     p3 = r * np.array([np.cos(phi), np.sin(phi)])
-    bz = np.array([[p0, p0 + [0, h], p3 - h * np.array([-np.sin(phi), np.cos(phi)]), p3]])
+    bz = np.array([[p0, p0 + np.array([0.0, h]), p3 - h * np.array([-np.sin(phi), np.cos(phi)]), p3]])
     k = bezier_curvature(bz, np.linspace(0, 1, 101))
     np.testing.assert_allclose(k, 1 / r, rtol=5e-3)  # a cubic arc is within 0.5 %
     straight = np.array([[[0, 0], [1, 1], [2, 2], [3, 3]]], float)

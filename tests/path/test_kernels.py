@@ -52,7 +52,9 @@ def test_max_curvature_matches_the_numpy_closed_form(seed, spread, samples):
     fin = np.isfinite(ref)
     np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-7, atol=1e-12)
     assert np.all(np.isinf(got[~fin]))
-    assert got[0] < 1e-9 and got[1] == 0.0  # the straight and the point
+    # the straight and the point
+    assert got[0] < 1e-9
+    assert got[1] == 0.0
 
 
 @settings(max_examples=40, deadline=None)

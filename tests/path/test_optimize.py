@@ -29,7 +29,7 @@ def _two_sided(curve: np.ndarray, poly: np.ndarray, closed: bool) -> float:
 def test_stipple_tour_figures(closed):
     tour = stipple_tour(250, 16, 13, seed=7)
     r = optimize_path(tour, closed=closed)
-    assert KEYS <= set(r.stats)
+    assert set(r.stats) >= KEYS
     assert r.stats["points_before"] == len(tour)
     assert r.stats["points_after"] == len(r.kept_indices) < len(tour)
     assert np.all(np.diff(r.kept_indices) > 0)
@@ -56,7 +56,8 @@ def test_feasible_scale_meets_both_bounds_along_the_whole_curve():
 
 def test_two_point_and_degenerate_tours():
     r = optimize_path(np.array([[0.0, 0.0], [10.0, 0.0]]))
-    assert r.beziers.shape == (1, 4, 2) and r.stats["max_curvature_per_mm"] == 0.0
+    assert r.beziers.shape == (1, 4, 2)
+    assert r.stats["max_curvature_per_mm"] == 0.0
     r = optimize_path(np.array([[0.0, 0.0], [0.0, 0.0], [10.0, 0.0], [10.0, 0.0]]))
     assert r.kept_indices.tolist() == [0, 2]
     r = optimize_path(np.array([[1.0, 1.0]]))

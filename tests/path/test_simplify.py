@@ -43,7 +43,8 @@ coords = arrays(np.float64, st.tuples(st.integers(3, 60), st.just(2)),
 def test_removed_vertices_within_d_eps(p, eps, closed):
     kept = simplify(p, eps, closed=closed)
     assert kept.dtype == np.int64
-    assert np.all(np.diff(kept) > 0) and kept[0] == 0
+    assert np.all(np.diff(kept) > 0)
+    assert kept[0] == 0
     if not closed:
         assert kept[-1] == len(p) - 1
     assert _max_removed_distance(p, kept, closed) <= eps + 1e-9

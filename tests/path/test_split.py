@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -26,12 +28,13 @@ def _length(s: Stroke) -> float:
 def test_runs_are_bounded_and_redraw_the_same_curve():
     s = _tour_stroke()
     runs = split_stroke(s, 100.0)
-    assert len(runs) > 3 and all(not r.closed for r in runs)
+    assert len(runs) > 3
+    assert all(not r.closed for r in runs)
     seg_max = max(_length(Stroke(b[[0, 3]], b[None])) for b in s.beziers)  # one segment may not split
     assert all(_length(r) <= 100.0 + seg_max for r in runs)
     assert all(_length(r) <= 100.0 * 1.001 or len(r.beziers) == 1 for r in runs)
     # consecutive runs meet, the first starts and the last ends where the closed stroke does
-    for a, b in zip(runs, runs[1:]):
+    for a, b in itertools.pairwise(runs):
         np.testing.assert_array_equal(a.beziers[-1, 3], b.beziers[0, 0])
     np.testing.assert_array_equal(runs[0].beziers[0, 0], s.beziers[0, 0])
     np.testing.assert_array_equal(runs[-1].beziers[-1, 3], s.beziers[-1, 3])
@@ -56,8 +59,9 @@ def test_short_strokes_and_whole_drawings():
     assert split_stroke(s, 1e6) == [s]
     d = Drawing(200, 160, [Layer(Pen("k", "#000000"), [s]), Layer(Pen("c", "#00a0e0"), [_tour_stroke()])])
     out = split_drawing(d, 80.0)
-    assert [la.pen.name for la in out.layers] == ["k", "c"] and out.metadata["max_run_mm"] == 80.0
-    for a, b in zip(d.layers, out.layers):
+    assert [la.pen.name for la in out.layers] == ["k", "c"]
+    assert out.metadata["max_run_mm"] == 80.0
+    for a, b in zip(d.layers, out.layers, strict=True):
         assert sum(_length(r) for r in b.strokes) == pytest.approx(sum(_length(r) for r in a.strokes))
     with pytest.raises(ParameterError):
         split_stroke(s, 0.0)

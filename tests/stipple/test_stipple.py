@@ -36,7 +36,8 @@ def blobs() -> np.ndarray:
 def test_count_and_bounds(blobs: np.ndarray, method: str) -> None:
     res = stipple(blobs, 600, method=method, rng=3)
     assert res.method == method
-    assert res.points.shape[1] == 2 and res.points.dtype == np.float64
+    assert res.points.shape[1] == 2
+    assert res.points.dtype == np.float64
     assert _inside(res, blobs.shape)
     n = res.points.shape[0]
     assert res.stats["final_count"] == n
@@ -44,7 +45,8 @@ def test_count_and_bounds(blobs: np.ndarray, method: str) -> None:
         assert n == 600
     else:
         assert abs(n - 600) <= 0.05 * 600
-    assert res.iterations >= 1 and res.seconds >= 0
+    assert res.iterations >= 1
+    assert res.seconds >= 0
     # no point lands in the white strip (it has no mass, so no cell centroid can be there)
     assert np.all(res.points[:, 0] <= 120.0 + 1e-9)
 
@@ -164,7 +166,7 @@ def test_supersample_rule() -> None:
 
 
 @pytest.mark.parametrize(
-    ("darkness", "n", "kw"),
+    "darkness,n,kw",
     [
         (np.full((4, 4), 0.5), 0, {}),
         (np.full((4, 4), 0.5), -3, {}),
@@ -212,7 +214,8 @@ def test_channels_parallel_and_deterministic(blobs: np.ndarray) -> None:
 def test_channels_zero_count_and_errors(blobs: np.ndarray) -> None:
     ch = np.stack([blobs, blobs])
     res = stipple_channels(ch, [0, 50], method="wvs", rng=1)
-    assert res[0].points.shape == (0, 2) and res[1].points.shape == (50, 2)
+    assert res[0].points.shape == (0, 2)
+    assert res[1].points.shape == (50, 2)
     with pytest.raises(ParameterError):
         stipple_channels(ch, [10], rng=1)
     with pytest.raises(ParameterError):

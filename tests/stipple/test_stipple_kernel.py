@@ -82,7 +82,9 @@ def test_lbg_update_matches_reference_rule() -> None:
     new, ns, nr = _raster.lbg_update(s, acc, target, 0.3, 1, 60.0, 60.0)
     new_ref, ns_ref, nr_ref = ref._split_remove(s, acc, target, 0.3, 1, 60, 60)
     assert (ns, nr) == (ns_ref, nr_ref)
-    assert ns > 0 and nr > 0  # the case exercises both branches
+    # the case exercises both branches
+    assert ns > 0
+    assert nr > 0
     assert new.shape[0] == 90 - nr + ns
     # same multiset of points (split pairs may come out in either order)
 

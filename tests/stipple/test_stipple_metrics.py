@@ -16,7 +16,8 @@ def test_splat_conserves_mass_and_places_centres() -> None:
     one = metrics.splat_bilinear(np.array([[3.5, 2.5]]), (5, 6))
     assert one[2, 3] == pytest.approx(1.0)
     half = metrics.splat_bilinear(np.array([[4.0, 2.5]]), (5, 6))
-    assert half[2, 3] == pytest.approx(0.5) and half[2, 4] == pytest.approx(0.5)
+    assert half[2, 3] == pytest.approx(0.5)
+    assert half[2, 4] == pytest.approx(0.5)
 
 
 def test_tone_fidelity_ranks_grid_above_random() -> None:
@@ -48,7 +49,8 @@ def test_e_low_poisson_is_one() -> None:
 
 def test_tone_ramp_error() -> None:
     ramp = metrics.tone_ramp(32, 160)
-    assert ramp[0, 0] == 0.0 and ramp[0, -1] == 1.0
+    assert ramp[0, 0] == 0.0
+    assert ramp[0, -1] == 1.0
     # points placed exactly at the darkness share per band give zero error
     col = ramp.sum(axis=0)
     pts = []

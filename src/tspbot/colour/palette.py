@@ -79,7 +79,7 @@ def preset_names() -> list[str]:
 
 def list_palettes() -> list[str]:
     """The palettes ``separate`` accepts by name: ``cmyk`` (with GCR), the presets, and ``kmeans:K``."""
-    return sorted(set(preset_names()) | {"cmyk"}) + ["kmeans:K"]
+    return [*sorted(set(preset_names()) | {"cmyk"}), "kmeans:K"]
 
 
 def preset_path(name: str) -> Path:

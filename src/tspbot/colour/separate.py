@@ -137,7 +137,7 @@ def separate(rgb: np.ndarray, palette: str | Path | Sequence[Pen] = "cmyk", *,
             pens, paper=paper,
             comments=[f"palette clustered from the image (kmeans:{pal}); pick pens of these colours",
                       "and use this file with --palette palette.toml"],
-            pen_comments={p.name: f"{100 * s:.1f}% of the inked pixels" for p, s in zip(pens, shares)})
+            pen_comments={p.name: f"{100 * s:.1f}% of the inked pixels" for p, s in zip(pens, shares, strict=True)})
         channels = ink_coverages(rgb, pens, paper=paper)
     else:
         assert isinstance(pal, Palette)
@@ -148,13 +148,13 @@ def separate(rgb: np.ndarray, palette: str | Path | Sequence[Pen] = "cmyk", *,
                      palette_toml=palette_toml, mode=mode, paper=paper, pen_lengths=lengths)
     ink = sep.ink
     total = float(ink.sum())
-    for pen, m in zip(sep.pens, ink):
+    for pen, m in zip(sep.pens, ink, strict=True):
         share = float(m) / total if total > 0 else 0.0
         if share < _UNUSED_INK and pen.name not in sep.overrides:
             sep.dropped.append({"pen": pen.name, "reason": "the image needs (almost) none of this ink",
                                 "ink_share": share})
     sep.stats = {"seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0,
-                 "ink": {p.name: float(m) for p, m in zip(sep.pens, ink)}}
+                 "ink": {p.name: float(m) for p, m in zip(sep.pens, ink, strict=True)}}
     return sep
 
 
@@ -202,7 +202,7 @@ def allocate_points(separation: Separation, n_points: int | None = None, *,
     if spacing is not None:
         if not np.isfinite(spacing) or spacing <= 0:
             raise ParameterError(f"spacing must be a positive number of pixels, got {spacing!r}")
-        free_ink = sum(float(m) for p, m in zip(separation.pens, ink) if p.name not in separation.overrides)
+        free_ink = sum(float(m) for p, m in zip(separation.pens, ink, strict=True) if p.name not in separation.overrides)
         n_points = round(free_ink / spacing**2) + sum(separation.overrides.values())
     if isinstance(n_points, bool) or int(n_points) != n_points or n_points < 0:
         raise ParameterError(f"the number of points must be a non-negative integer, got {n_points!r}")

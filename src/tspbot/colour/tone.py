@@ -21,9 +21,12 @@ coverage, as a viewer averages light: a region whose share ``c`` is under black 
 :func:`drawable_separation` turns a separation into such area coverages: layers combine as overlapping
 inks (a pixel under pens ``k`` with area coverages ``a_k`` reflects ``paper * prod_k (1 - a_k (1 - T_k))``
 in linear light) and every pen stays within the coverage its lines can reach (the drawable gamut).
+:func:`priced_coverages` does the same with every point paid for (the pipeline's separation, through
+:func:`drawable_plan`): since a pen's coverage grows only with ``sqrt(density)`` and a black line darkens
+every channel, a budget is spent where it buys most tone (black in the darks, colours for hue), and a
+fixed number of points is met by the price of a point that takes just that many.
 :func:`plan_tone` then inverts the model: per pixel, the stipple density whose drawn coverage is the
-target, and the number of points that takes (``--points auto``), or, for a fixed number of points, a
-tone curve compressed just enough to fit them.
+target, and the number of points that takes.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from tspbot.drawing import Pen
 from tspbot.errors import ParameterError
 
 __all__ = [
+    "AUTO_PRICE",
     "DEFAULT_MODEL",
     "CoverageModel",
     "TonePlan",
@@ -50,6 +54,7 @@ __all__ = [
     "drawable_plan",
     "drawable_separation",
     "plan_tone",
+    "priced_coverages",
     "reconstruct_area",
 ]
 
@@ -146,6 +151,22 @@ class CoverageModel:
         :attr:`knee`; the path stage's losses bring it down at small ``kappa_eps`` or large ``d_eps``)."""
         rho, cov = self._table(width_mm, d_eps, kappa_eps)
         return float(rho[-1]), float(cov[-1])
+
+    def slope(self, root_density: np.ndarray | float, width_mm: float, d_eps: float,
+              kappa_eps: float) -> np.ndarray:
+        """Derivative of :meth:`coverage` with respect to ``sqrt(density)`` (mm), at ``root_density``
+        (the square root of points per mm²): what one more "unit of line" adds. Used by the priced
+        separation (:func:`priced_coverages`), whose variables are these roots."""
+        self._check(width_mm, d_eps, kappa_eps)
+        s = np.maximum(np.asarray(root_density, dtype=np.float64), 0.0)
+        ell = self.turn_length / kappa_eps + self.simplify_length * d_eps
+        u = (s * ell) ** self.retention_exponent
+        eta = 1.0 / (1.0 + u)
+        gw = self.gain * width_mm * self.tour_constant
+        x = gw * s * eta
+        p = self.overlap_exponent
+        # d(s eta)/ds = eta (1 - q u eta); d cov / dx = (1 + x^p)^(-1 - 1/p)
+        return (1.0 + x ** p) ** (-1.0 - 1.0 / p) * gw * eta * (1.0 - self.retention_exponent * u * eta)
 
     def density(self, coverage: np.ndarray | float, width_mm: float, d_eps: float,
                 kappa_eps: float) -> np.ndarray:
@@ -349,7 +370,7 @@ def drawable_separation(separation: Any, rgb: np.ndarray, caps: Sequence[float],
         cov[:, grey_darkness(a_rgb) < white] = 0.0
     out = replace(separation, channels=np.ascontiguousarray(cov), dropped=list(separation.dropped),
                   stats=dict(separation.stats))
-    out.stats["drawable"] = {"caps": {p.name: float(c) for p, c in zip(pens, caps)},
+    out.stats["drawable"] = {"caps": {p.name: float(c) for p, c in zip(pens, caps, strict=True)},
                              "darkest_reflectance": r_min, "colours_solved": len(uniq),
                              "white": float(white)}
     return out
@@ -460,7 +481,7 @@ def plan_tone(coverages: np.ndarray, pens: Sequence[Pen], *, mm_per_px: float, d
                     for k, p in enumerate(pens)])
     # pens too light to draw give their points to the others; the pen that needs most always draws
     keep = free & (raw >= MIN_PEN_POINTS)
-    if free.any() and not keep.any() and need[free].max() > 0:
+    if free.any() and not keep.any() and need[free].max() > 0 and raw[free].sum() >= MIN_PEN_POINTS:
         keep[int(np.argmax(np.where(free, need, -1.0)))] = True
     spare = float(raw[free & ~keep].sum())
     if spare > 0 and keep.any():
@@ -489,51 +510,256 @@ def plan_tone(coverages: np.ndarray, pens: Sequence[Pen], *, mm_per_px: float, d
     return TonePlan(channels, targets, counts, auto_counts, dmax, float(scale.max()), stats)
 
 
+#: Price of a point (per mm² of stipple density, in the priced separation's objective) for
+#: ``--points auto``: small enough that every tone the pens' lines reach is drawn (the full tone, at
+#: most ``max_points``), large enough to stop where the last points would buy almost nothing (at the
+#: knee, where the coverage model flattens). On Starry Night (cmyk, κ_eps 2/mm, d_eps 0.5 mm) it plans
+#: 315k points (planned ΔE00 37.3); prices of 1e-3 and 1e-2 planned about 250k and 120k points for a
+#: ΔE00 about 1 and 5 higher (docs/tone.md).
+AUTO_PRICE = 1e-5
+#: Weight of a coloured pen's hue in the priced separation (see :func:`priced_coverages`): at the
+#: stipple spacing its lines read as coloured lines, so a grey is drawn in black alone rather than
+#: with a little of every colour mixed in (which the point price alone would favour).
+HUE_COST = 0.005
+
+
+#: How much more a hue error counts than a lightness error of the same size in the priced
+#: separation (as CIELAB's a*, b* outweigh L*): without it a red drawn in black lines (darker, grey)
+#: would cost about as much as one drawn in magenta and yellow.
+CHROMA_WEIGHT = 3.0
+
+
+def _opponent(chroma: float) -> np.ndarray:
+    # orthonormal lightness / red-green / yellow-blue axes of cube-root RGB, the hue axes scaled
+    u = np.array([[1.0, 1.0, 1.0], [1.0, -1.0, 0.0], [1.0, 1.0, -2.0]])
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u * np.array([1.0, chroma, chroma])[:, None]
+
+
+_OPPONENT = _opponent(CHROMA_WEIGHT)
+
+
+def _priced_solve(colours: np.ndarray, pens: Sequence[Pen], *, paper: str, model: CoverageModel,
+                  d_eps: float, kappa_eps: float, price: float, init: np.ndarray | None = None,
+                  iterations: int = 20, hue_cost: float | None = None) -> np.ndarray:
+    """Square roots of the stipple densities (N, K) for target sRGB ``colours`` (N, 3); see
+    :func:`priced_coverages`."""
+    K = len(pens)
+    N = len(colours)
+    T = _pen_transmittance(pens, paper)
+    B = 1.0 - T                                              # (K, 3): light each pen's ink absorbs
+    # a coloured pen's lines are seen as coloured lines at the stipple spacing, not as a mixed tone:
+    # each costs its hue (the spread of its cube-root light over the channels; 0 for black or grey)
+    hue = float(HUE_COST if hue_cost is None else hue_cost) * np.ptp(np.cbrt(T), axis=1)  # (K,)
+    widths = [p.width_mm for p in pens]
+    smax = np.sqrt([model.peak(w, d_eps, kappa_eps)[0] for w in widths])
+    paper_lin = np.clip(_ink.srgb_to_linear(hex_to_rgb(paper)), _ink.T_MIN, 1.0)
+    floor = 1e-4  # reflectance below which the cube root's slope is not followed
+    t = np.cbrt(np.clip(_ink.srgb_to_linear(colours) / paper_lin, floor, 1.0)) @ _OPPONENT.T
+    s = np.zeros((N, K)) if init is None else np.clip(np.asarray(init, dtype=np.float64), 0.0, smax)
+    eye = np.eye(K)
+
+    def evaluate(x: np.ndarray, slopes: bool = True) -> tuple[np.ndarray, ...]:
+        a = np.empty_like(x)
+        da = np.empty_like(x)
+        for k, w in enumerate(widths):
+            a[:, k] = model.coverage(x[:, k] ** 2, w, d_eps, kappa_eps)
+            if slopes:  # the backtracking's trials need the objective only
+                da[:, k] = model.slope(x[:, k], w, d_eps, kappa_eps)
+        f = np.maximum(1.0 - a[:, :, None] * B[None], 1e-9)  # (N, K, 3)
+        R = np.maximum(np.prod(f, axis=1), floor)            # (N, 3)
+        e = np.cbrt(R) @ _OPPONENT.T - t
+        return (e * e).sum(axis=1) + price * (x * x).sum(axis=1) + a @ hue, da, f, R, e
+
+    obj, da, f, R, e = evaluate(s)
+    for _ in range(int(iterations)):
+        # d e_c / d s_k = (1/3) R_c^(-2/3) * dR_c/da_k * da_k/ds_k, with dR_c/da_k = -B_kc R_c / f_kc
+        J = (-B[None] * (R[:, None, :] / f)) * ((R ** (-2.0 / 3.0)) / 3.0)[:, None, :] * da[:, :, None]
+        J = J @ _OPPONENT.T
+        g = np.einsum("nkc,nc->nk", J, e) + price * s + 0.5 * hue[None] * da
+        fixed = ((s <= 0.0) & (g > 0)) | ((s >= smax) & (g < 0))
+        # Levenberg-Marquardt damping: more pens than colour channels leave directions (black against
+        # cyan + magenta + yellow) along which only the price and the hue pull
+        H = np.einsum("nkc,njc->nkj", J, J) + (price + 1e-3) * eye
+        free = ~fixed
+        H = H * (free[:, :, None] & free[:, None, :]) + eye * fixed[:, :, None]
+        g = np.where(fixed, 0.0, g)
+        step = np.linalg.solve(H, -g[..., None])[..., 0]
+        # backtracking per colour (Gauss-Newton overshoots where the layers saturate)
+        alpha = np.ones(N)
+        best, best_obj = s, obj
+        for _half in range(10):
+            trial = np.clip(s + alpha[:, None] * step, 0.0, smax)
+            t_obj = evaluate(trial, slopes=False)[0]
+            better = t_obj < best_obj
+            best = np.where(better[:, None], trial, best)
+            best_obj = np.where(better, t_obj, best_obj)
+            alpha = np.where(better | (best_obj < obj), 0.0, 0.5 * alpha)
+            if not alpha.any():
+                break
+        if np.all(obj - best_obj <= 1e-10 * (1.0 + obj)):
+            s = best
+            break
+        s = best
+        obj, da, f, R, e = evaluate(s)
+    return s
+
+
+def priced_coverages(rgb: np.ndarray, pens: Sequence[Pen], *, d_eps: float, kappa_eps: float,
+                     price: float, paper: str = "#ffffff", model: CoverageModel = DEFAULT_MODEL,
+                     iterations: int = 20) -> np.ndarray:
+    """Area coverages of ``pens`` that reproduce ``rgb`` as line layers, each point paid for.
+
+    Per pixel, over the square roots ``s_k`` of the pens' stipple densities (points per mm²), up to
+    each pen's knee (:meth:`CoverageModel.peak`), minimises ::
+
+        sum_c (R_c(a)^(1/3) - t_c^(1/3))^2 + price * sum_k s_k^2 + HUE_COST * sum_k hue_k a_k
+
+    with ``a_k = coverage_k(s_k^2)`` and ``hue_k`` the spread of pen ``k``'s cube-root light over the
+    channels (0 for black: greys are drawn in black alone, see :data:`HUE_COST`),
+
+    ``t`` the pixel's linear light over the paper's, ``R_c(a) = prod_k (1 - a_k (1 - T_kc))``
+    the light of overlapping layers of lines and the cube root (as in CIE L*) weighs a step in the
+    darks as the eye does. ``sum_k s_k^2`` is the pixel's points per mm², so ``price`` is what a point
+    must buy. Because a pen's coverage grows only with ``sqrt(density)``, the cheapest way to a dark
+    grey is the pen that absorbs every channel (black) with the colours only where they add hue, and
+    a point goes where it darkens most; for a fixed budget the price is the Lagrange multiplier
+    (:func:`drawable_plan` finds it). Solved by projected Gauss-Newton with backtracking.
+
+    Parameters
+    ----------
+    rgb : ndarray, shape (H, W, 3)
+        Target sRGB in [0, 1].
+    pens : sequence of Pen, length K
+    d_eps, kappa_eps : float
+        The path stage's settings (through the coverage model).
+    price : float
+        Weight of a point per mm², > 0.
+    paper : str
+    model : CoverageModel
+    iterations : int
+
+    Returns
+    -------
+    ndarray, shape (K, H, W)
+        Area coverages, each at most its pen's knee coverage.
+    """
+    a_rgb = check_rgb(rgb)
+    if not (np.isfinite(price) and price > 0):
+        raise ParameterError(f"price must be a positive number, got {price!r}")
+    if not pens:
+        raise ParameterError("need at least one pen")
+    H, W, _ = a_rgb.shape
+    s = _priced_solve(a_rgb.reshape(-1, 3), pens, paper=paper, model=model, d_eps=d_eps,
+                      kappa_eps=kappa_eps, price=float(price), iterations=iterations)
+    cov = np.stack([model.coverage(s[:, k] ** 2, p.width_mm, d_eps, kappa_eps)
+                    for k, p in enumerate(pens)])
+    return np.ascontiguousarray(cov.reshape(len(pens), H, W))
+
+
 def drawable_plan(separation: Any, rgb: np.ndarray, *, mm_per_px: float, d_eps: float, kappa_eps: float,
                   n_points: int | None = None, max_points: int = 400_000, white: float = 0.04,
-                  model: CoverageModel = DEFAULT_MODEL) -> tuple[Any, TonePlan]:
+                  model: CoverageModel = DEFAULT_MODEL, price: float = AUTO_PRICE,
+                  levels: int = 64) -> tuple[Any, TonePlan]:
     """The drawable separation and its stipple plan for a point budget (or ``auto``).
 
-    Each pen's darkest coverage is first its lines' knee (:meth:`CoverageModel.peak`). When the budget
-    (``n_points``, or ``max_points`` for ``auto``) is below what that takes, the pens' largest coverage
-    is lowered to the value whose drawing needs just the budget (bisection on a reduced copy),
-    so the image is mapped into a smaller gamut: light and mid tones stay, the darks meet a lower floor.
+    The image is first mapped into the pens' drawable gamut (:func:`black_point` at the darkest grey
+    their knees reach), then separated by :func:`priced_coverages`: ``auto`` at :data:`AUTO_PRICE`
+    (at most ``max_points`` points, the price raised until they suffice), a budget ``n_points`` at the
+    price whose plan takes just that many points (bisection on its logarithm). Each point is spent
+    where it buys the most tone, over the pens and over the image: the darks go to the black pen,
+    light and mid tones are kept, and the darkest tones meet the floor the budget allows. Solved once
+    per colour of the input quantised to ``levels`` steps per channel.
 
     Returns
     -------
     (Separation, TonePlan)
-        The separation's channels are the planned area coverages.
+        The separation's channels are the planned area coverages. ``plan.stats`` adds
+        ``points_full_tone`` (the points the plan at :data:`AUTO_PRICE` takes), ``price`` and
+        ``gamut_shrink`` (the largest planned coverage over the pen's knee, the most of its lines'
+        reach the plan uses).
     """
-    caps0 = np.array([model.peak(p.width_mm, d_eps, kappa_eps)[1] for p in separation.pens])
+    if not (np.isfinite(white) and 0.0 <= white < 1.0):
+        raise ParameterError(f"--white must be a darkness in [0, 1), got {white!r}")
+    if not (np.isfinite(price) and price > 0):
+        raise ParameterError(f"price must be a positive number, got {price!r}")
+    from tspbot.colour.fidelity import grey_darkness
+
     a_rgb = check_rgb(rgb)
+    pens = separation.pens
+    K = len(pens)
+    H, W, _ = a_rgb.shape
+    paper = separation.paper
+    caps0 = np.array([model.peak(p.width_mm, d_eps, kappa_eps)[1] for p in pens])
+    r_min = darkest_reflectance(pens, caps0, paper)
     ov = separation.overrides
-    # The point counts are estimated on a sixteenth of the pixels with colours quantised to 32 levels
-    # (the solve's cost is per distinct colour): a count is an area sum, and the bisection's 2^-8 of
-    # the largest coverage is finer than the model's own error. Only the result is solved in full.
-    small = replace(separation, channels=separation.channels[:, ::4, ::4])
-    px2 = (4.0 * mm_per_px) ** 2
+    free = np.array([p.name not in ov for p in pens])
+    fixed = sum(int(v) for v in ov.values())
 
-    def points_at(f: float) -> float:
-        s2 = drawable_separation(small, a_rgb[::4, ::4], caps0 * f, white=white, levels=32)
-        _, tot = _points(s2.channels, separation.pens, px2, model, d_eps, kappa_eps)
-        return float(sum(t for t, p in zip(tot, separation.pens) if p.name not in ov))
+    def quantised(n_levels: int) -> tuple[np.ndarray, ...]:
+        # the input's colours at n_levels steps per channel; those at least `white` dark, mapped into
+        # the gamut, with their canvas area (mm²)
+        q = np.rint(a_rgb.reshape(-1, 3) * (n_levels - 1)).astype(np.int64)
+        code = (q[:, 0] * n_levels + q[:, 1]) * n_levels + q[:, 2]
+        _, first, back, cnt = np.unique(code, return_index=True, return_inverse=True, return_counts=True)
+        cols = q[first] / (n_levels - 1.0)
+        inked = grey_darkness(cols) >= white  # lighter colours stay paper
+        target = _ink.linear_to_srgb(black_point(_ink.srgb_to_linear(cols[inked]), r_min))
+        return cols, back.ravel(), inked, target, cnt[inked].astype(np.float64) * float(mm_per_px) ** 2
 
-    need = points_at(1.0)
-    budget = (max_points if n_points is None else int(n_points)) - sum(ov.values())
-    shrink = 1.0
-    if need > budget > 0:
-        lo, hi = 0.0, 1.0
+    def solve(target: np.ndarray, lam: float, init: np.ndarray | None, iterations: int) -> np.ndarray:
+        return _priced_solve(target, pens, paper=paper, model=model, d_eps=d_eps, kappa_eps=kappa_eps,
+                             price=lam, init=init, iterations=iterations)
+
+    def points(x: np.ndarray, weight: np.ndarray) -> float:
+        return float((x[:, free] ** 2 * weight[:, None]).sum())
+
+    # The price is searched on a coarser quantisation (a point count is an area sum, and an eighth of
+    # the colours gives it within a fraction of a per cent); only the result is solved in full.
+    _, _, _, t_s, w_s = quantised(max(8, levels // 2))
+    s_c = solve(t_s, price, None, 20)
+    need = points(s_c, w_s)
+    budget = float((max_points if n_points is None else int(n_points)) - fixed)
+    lam = price
+    if budget > 0 and free.any() and (need > budget or (n_points is not None and need < budget)):
+        # the number of points falls as the price rises: bracket the budget by factors of 4, then
+        # bisect on log(price), each solve starting from the last
+        up = need > budget
+        # (more points than the full tone takes: a few steps down, then plan_tone spreads the rest)
+        for _ in range(30 if up else 6):
+            lam *= 4.0 if up else 0.25
+            s_c = solve(t_s, lam, s_c, 10)
+            if (points(s_c, w_s) <= budget) == up:
+                break
+        lo_l, hi_l = sorted((lam, lam * (0.25 if up else 4.0)))
         for _ in range(8):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if points_at(mid) < budget else (lo, mid)
-        shrink = max(lo, 1e-3)
-    sep = drawable_separation(separation, a_rgb, caps0 * shrink, white=white)
-    plan = plan_tone(sep.channels, sep.pens, mm_per_px=mm_per_px, d_eps=d_eps, kappa_eps=kappa_eps,
+            mid = float(np.sqrt(lo_l * hi_l))
+            s_c = solve(t_s, mid, s_c, 8)
+            lo_l, hi_l = (mid, hi_l) if points(s_c, w_s) > budget else (lo_l, mid)
+        lam = hi_l if up else lo_l
+    cols, back, inked, target, _w = quantised(levels)
+    s = solve(target, lam, None, 25)
+    cov_c = np.zeros((len(cols), K))
+    for k, p in enumerate(pens):
+        cov_c[inked, k] = model.coverage(s[:, k] ** 2, p.width_mm, d_eps, kappa_eps)
+    cov = np.ascontiguousarray(cov_c[back.ravel()].T.reshape(K, H, W))
+    plan = plan_tone(cov, pens, mm_per_px=mm_per_px, d_eps=d_eps, kappa_eps=kappa_eps,
                      n_points=n_points, max_points=max_points, model=model, overrides=ov)
-    plan.stats["points_full_tone"] = int(need)
-    plan.stats["gamut_shrink"] = float(shrink)
-    sep.channels = plan.targets
-    return sep, plan
+    for k, c in enumerate(plan.counts):
+        if c == 0:  # a pen left out (too few points) draws nothing: the plan says so
+            plan.targets[k] = 0.0
+    top = plan.targets.reshape(K, -1).max(axis=1)
+    plan.stats["points_full_tone"] = round(need + fixed)
+    plan.stats["price"] = float(lam)
+    plan.stats["gamut_shrink"] = float(np.max(top / np.maximum(caps0, 1e-12)))
+    out = replace(separation, channels=plan.targets, dropped=list(separation.dropped),
+                  stats=dict(separation.stats))
+    out.stats["drawable"] = {"caps": {p.name: float(c) for p, c in zip(pens, top, strict=True)},
+                             "knee": {p.name: float(c) for p, c in zip(pens, caps0, strict=True)},
+                             "darkest_reflectance": darkest_reflectance(pens, top, paper),
+                             "colours_solved": int(inked.sum()), "white": float(white),
+                             "price": float(lam)}
+    return out, plan
 
 
 def reconstruct_area(pens: Sequence[Pen], coverages: np.ndarray, *, paper: str = "#ffffff") -> np.ndarray:

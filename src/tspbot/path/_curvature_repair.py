@@ -476,7 +476,7 @@ def enforce_curvature(bz: np.ndarray, kappa: float, closed: bool, cell: float, p
         own_cross, _ = near.crossings(bz[rid], run_of, rid.astype(np.float64), inside)
         best_key, best, lvl_bad, lvl_choice = _word_rounds(
             runs, table, choice, near, inside, own_cross, kappa, dmax, r, rounds, best_key, best, info)
-        chosen.update({(int(s), int(e)): int(c) for (s, e), c in zip(runs, lvl_choice)})
+        chosen.update({(int(s), int(e)): int(c) for (s, e), c in zip(runs, lvl_choice, strict=True)})
         stalled = stalled + 1 if best_key >= level_start_key else 0
         if (best_key == (0, 0) or lvl_bad is None or not len(lvl_bad) or level == extensions
                 or stalled >= 2):

@@ -395,16 +395,20 @@ class _Spline:
         if len(li):
             sch = np.hypot(*(self.sb_w1 - self.sb_w0).T)
             pv = np.concatenate([self.p0[li], self.p0[li]])
-            w0 = np.vstack([w0, self.sb_w0]); t0 = np.vstack([t0, self.sb_t0])
-            w1 = np.vstack([w1, self.sb_w1]); t1 = np.vstack([t1, self.sb_t1])
-            a0 = np.concatenate([a0, sch / 3.0]); b0 = np.concatenate([b0, sch / 3.0])
+            w0 = np.vstack([w0, self.sb_w0])
+            t0 = np.vstack([t0, self.sb_t0])
+            w1 = np.vstack([w1, self.sb_w1])
+            t1 = np.vstack([t1, self.sb_t1])
+            a0 = np.concatenate([a0, sch / 3.0])
+            b0 = np.concatenate([b0, sch / 3.0])
             sa, sb = 1.5 * sch, 1.5 * sch
             if self.bounds is not None:
                 sa = np.minimum(sa, _handle_cap(self.sb_w0, self.sb_t0, self.bounds))
                 sb = np.minimum(sb, _handle_cap(self.sb_w1, -self.sb_t1, self.bounds))
                 a0[n_conn:] = np.minimum(a0[n_conn:], sa)
                 b0[n_conn:] = np.minimum(b0[n_conn:], sb)
-            amax = np.concatenate([amax, sa]); bmax = np.concatenate([bmax, sb])
+            amax = np.concatenate([amax, sa])
+            bmax = np.concatenate([bmax, sb])
             nl = len(li)
             # first S-bend: along the incoming leg up to the vertex; second: from the vertex outwards
             sref = np.stack([self.sb_w0, pv, pv], axis=1)
@@ -450,7 +454,7 @@ class _Spline:
         cpos = start[:nseg] + cnt[:nseg]
         out[cpos] = conn
         owner_seg[cpos] = np.arange(nseg)
-        for kind, first in ((_FILLET, 0), (_TIGHT, 0), (_LOOP, 0)):
+        for kind in (_FILLET, _TIGHT, _LOOP):
             vi = np.flatnonzero(self.kind == kind)
             if not len(vi):
                 continue

@@ -185,7 +185,7 @@ def _nearest(x, y, sites, start, cell, gw, gh):  # pragma: no cover - compiled
         x0 = bx - r
         x1 = bx + r
         for gy in range(max(y0, 0), min(y1, gh - 1) + 1):
-            full = gy == y0 or gy == y1
+            full = (gy == y0) | (gy == y1)  # a border row of the search window
             for gx in range(max(x0, 0), min(x1, gw - 1) + 1):
                 if not full and gx != x0 and gx != x1:
                     continue
