@@ -541,7 +541,7 @@ def _tour_jobs(cache: StageCache, opts: ArtOptions, counts: list[int],
             budget: float | None = tsp_total * len(pts_px) / n_total
             kicks = None
         else:
-            budget, kicks = None, round(opts.tsp_kicks_per_point * len(pts_px))
+            budget, kicks = None, round(float(opts.tsp_kicks_per_point) * len(pts_px))
         tkey = StageCache.key(skeys[k], budget, kicks, opts.closed, child_seeds[k])
         hit = cache.get("tour", tkey, check=_tour_ok(len(pts_mm))) if len(pts_px) else None
         prep[k] = {"px": pts_px, "mm": pts_mm, "key": tkey, "hit": hit, "job": -1}
@@ -966,10 +966,11 @@ def _canvas_reference(drawing: Drawing) -> np.ndarray | None:
     scale = float(meta.get("mm_per_px", drawing.width_mm / w_px))
     ox, oy = meta.get("offset_mm", [0.0, 0.0])
     ppm = 1.0 / scale  # keep the image's own resolution on the canvas
-    cw, ch = round(drawing.width_mm * ppm), round(drawing.height_mm * ppm)
+    # float(): under numpy 1.x round() of a numpy scalar stays a float
+    cw, ch = round(float(drawing.width_mm) * ppm), round(float(drawing.height_mm) * ppm)
     canvas = np.ones((max(1, ch), max(1, cw), 3))
     img = resize(img, (int(h_px), int(w_px)), order=1, anti_aliasing=True)
-    r0, c0 = round(oy * ppm), round(ox * ppm)
+    r0, c0 = round(float(oy) * ppm), round(float(ox) * ppm)
     r1, c1 = min(ch, r0 + img.shape[0]), min(cw, c0 + img.shape[1])
     canvas[r0:r1, c0:c1] = img[: r1 - r0, : c1 - c0]
     return canvas
