@@ -7,7 +7,6 @@ the drawing with its report (the paper's Table I fields and more). ``write_art``
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import io
 import os
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from tspbot import __version__, fsutil
+from tspbot._memory import release_memory
 from tspbot.drawing import MAX_CANVAS_MM, Drawing, Layer, Stroke
 from tspbot.errors import InputError, ParameterError, ValidationError
 
@@ -795,22 +795,6 @@ def preview_dpi(size_mm: tuple[float, float]) -> float:
     """150 dpi, or less for a canvas whose preview would exceed :data:`PREVIEW_MAX_PIXELS`."""
     area_in2 = size_mm[0] * size_mm[1] / 25.4**2
     return float(min(150.0, (PREVIEW_MAX_PIXELS / area_in2) ** 0.5))
-
-
-def release_memory() -> None:
-    """Give the memory a finished stage freed back to the system (a stage's temporaries are freed,
-    but the C allocator keeps the pages for the next request; the robot half of a mural would
-    otherwise hold each stage's high-water mark to the end)."""
-    import gc
-
-    gc.collect()
-    if sys.platform.startswith("linux"):
-        import ctypes
-        import ctypes.util
-
-        # another C library (musl) has no malloc_trim: nothing to trim
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim(0)
 
 
 def peak_rss_mb() -> float:

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from tspbot._memory import release_memory
 from tspbot.drawing import Drawing, Pen
 from tspbot.errors import ParameterError
 from tspbot.export import _plan
@@ -360,6 +361,7 @@ def simulate(
         ``fidelity`` (``psnr_tone``, ``ssim_tone``, ``delta_e_mean``, ``delta_e_p95``).
     """
     res = replay(plan, cell, contact_tol_mm=contact_tol_mm, drawing=drawing)
+    release_memory()  # the replay's temporaries, before the render's image (a mural's peak)
     ppm = resolution(dpi, px_per_mm)
     pens = {layer.pen.name: layer.pen for layer in drawing.layers}
     fallback = drawing.layers[0].pen if drawing.layers else Pen("ink", "#000000", 0.3)
@@ -377,6 +379,8 @@ def simulate(
             )
         )
     image = render_traces(items, drawing.width_mm, drawing.height_mm, px_per_mm=ppm)
+    del items
+    release_memory()  # and the render's, before the comparison's trees
     stats: dict[str, Any] = {
         "deviation": compare(res, drawing, placement=placement, step_mm=step_mm),
         "arms": res.arms,
