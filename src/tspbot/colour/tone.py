@@ -210,6 +210,38 @@ def _pen_transmittance(pens: Sequence[Pen], paper: str) -> np.ndarray:
     return np.clip(lin / paper_lin[None, :], _ink.T_MIN, 1.0)
 
 
+def _projected_step(x: np.ndarray, g: np.ndarray, H: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Gauss-Newton step per row for ``x`` (N, K) boxed in [0, ``upper``], from its gradient ``g``
+    (N, K) and damped normal matrix ``H`` (N, K, K): variables at a bound the gradient pushes
+    against stay where they are."""
+    K = x.shape[1]
+    eye = np.eye(K)
+    fixed = ((x <= 0.0) & (g > 0)) | ((x >= upper) & (g < 0))
+    free = ~fixed
+    H = H * (free[:, :, None] & free[:, None, :]) + eye * fixed[:, :, None]
+    g = np.where(fixed, 0.0, g)
+    return np.linalg.solve(H, -g[..., None])[..., 0]
+
+
+def _backtrack(x: np.ndarray, step: np.ndarray, obj: np.ndarray, objective: Any, upper: np.ndarray,
+               halvings: int) -> tuple[np.ndarray, np.ndarray]:
+    """Backtracking per row: the step halved until the row's ``objective`` falls (at most
+    ``halvings`` times; the full Gauss-Newton step overshoots where the layers saturate). Returns the
+    best rows and their objective values."""
+    alpha = np.ones(len(x))
+    best, best_obj = x, obj
+    for _half in range(halvings):
+        trial = np.clip(x + alpha[:, None] * step, 0.0, upper)
+        t_obj = objective(trial)
+        better = t_obj < best_obj
+        best = np.where(better[:, None], trial, best)
+        best_obj = np.where(better, t_obj, best_obj)
+        alpha = np.where(better | (best_obj < obj), 0.0, 0.5 * alpha)
+        if not alpha.any():
+            break
+    return best, best_obj
+
+
 def drawable_coverages(rgb: np.ndarray, pens: Sequence[Pen], *, paper: str = "#ffffff",
                        caps: Sequence[float] | None = None, init: np.ndarray | None = None,
                        iterations: int = 12, economy: float = _ink.ECONOMY) -> np.ndarray:
@@ -273,27 +305,10 @@ def drawable_coverages(rgb: np.ndarray, pens: Sequence[Pen], *, paper: str = "#f
     for _ in range(int(iterations)):
         J = B[None] / f                                      # (N, K, 3): dD_c / da_k
         g = np.einsum("nkc,nc->nk", J, r) + wk
-        fixed = ((a <= 0.0) & (g > 0)) | ((a >= u) & (g < 0))
         # Levenberg-Marquardt damping: more pens than colour channels leave directions along which only
         # the tiny economy term pulls, and an undamped step along them would be huge
-        Hm = np.einsum("nkc,njc->nkj", J, J) + 1e-2 * eye
-        free = ~fixed
-        Hm = Hm * (free[:, :, None] & free[:, None, :]) + eye * fixed[:, :, None]
-        g = np.where(fixed, 0.0, g)
-        step = np.linalg.solve(Hm, -g[..., None])[..., 0]
-        # backtracking per pixel: the full Gauss-Newton step can overshoot where the layers saturate
-        alpha = np.ones(len(a))
-        best, best_obj = a, obj
-        for _half in range(8):
-            trial = np.clip(a + alpha[:, None] * step, 0.0, u)
-            t_obj = objective(trial)[0]
-            better = t_obj < best_obj
-            best = np.where(better[:, None], trial, best)
-            best_obj = np.where(better, t_obj, best_obj)
-            alpha = np.where(better | (best_obj < obj), 0.0, 0.5 * alpha)
-            if not alpha.any():
-                break
-        a = best
+        step = _projected_step(a, g, np.einsum("nkc,njc->nkj", J, J) + 1e-2 * eye, u)
+        a, _ = _backtrack(a, step, obj, lambda x: objective(x)[0], u, 8)
         obj, f, r = objective(a)
     return np.ascontiguousarray(a.T.reshape(K, H, W))
 
@@ -577,26 +592,10 @@ def _priced_solve(colours: np.ndarray, pens: Sequence[Pen], *, paper: str, model
         J = (-B[None] * (R[:, None, :] / f)) * ((R ** (-2.0 / 3.0)) / 3.0)[:, None, :] * da[:, :, None]
         J = J @ _OPPONENT.T
         g = np.einsum("nkc,nc->nk", J, e) + price * s + 0.5 * hue[None] * da
-        fixed = ((s <= 0.0) & (g > 0)) | ((s >= smax) & (g < 0))
         # Levenberg-Marquardt damping: more pens than colour channels leave directions (black against
         # cyan + magenta + yellow) along which only the price and the hue pull
-        H = np.einsum("nkc,njc->nkj", J, J) + (price + 1e-3) * eye
-        free = ~fixed
-        H = H * (free[:, :, None] & free[:, None, :]) + eye * fixed[:, :, None]
-        g = np.where(fixed, 0.0, g)
-        step = np.linalg.solve(H, -g[..., None])[..., 0]
-        # backtracking per colour (Gauss-Newton overshoots where the layers saturate)
-        alpha = np.ones(N)
-        best, best_obj = s, obj
-        for _half in range(10):
-            trial = np.clip(s + alpha[:, None] * step, 0.0, smax)
-            t_obj = evaluate(trial, slopes=False)[0]
-            better = t_obj < best_obj
-            best = np.where(better[:, None], trial, best)
-            best_obj = np.where(better, t_obj, best_obj)
-            alpha = np.where(better | (best_obj < obj), 0.0, 0.5 * alpha)
-            if not alpha.any():
-                break
+        step = _projected_step(s, g, np.einsum("nkc,njc->nkj", J, J) + (price + 1e-3) * eye, smax)
+        best, best_obj = _backtrack(s, step, obj, lambda x: evaluate(x, slopes=False)[0], smax, 10)
         if np.all(obj - best_obj <= 1e-10 * (1.0 + obj)):
             s = best
             break
