@@ -1190,7 +1190,9 @@ def write_plan_outputs(res: PlanResult, tmp: Path, out: Path, *, formats: tuple[
 
     The exporters share each arm's resampled stream (:func:`tspbot.export._traj.shared_streams`)
     and ``drawn.npz`` and the viewer reuse the replay's pen tips (``res.sim.replay.tips``, emptied
-    once they are used): the files are those each writer makes on its own, computed once.
+    once they are used): the files are those each writer makes on its own, computed once. The
+    simulated image (``res.sim.image``) is written to ``sim.png`` first and then emptied too: on a
+    mural it is as large as a stream, and the writers after it need their memory.
     """
     from tspbot.cell import reachability_map
     from tspbot.export._traj import drop_shared, shared_streams
@@ -1201,7 +1203,14 @@ def write_plan_outputs(res: PlanResult, tmp: Path, out: Path, *, formats: tuple[
 
     drawing = res.drawing
     paths: dict[str, Path] = {}
-    # first what reads the replay's pen tips (then dropped: they are as large as a stream), then the
+    if res.sim is not None:
+        from tspbot.sim.figures import save_figure, sim_figure
+
+        save_figure(sim_figure(res.sim, drawing, placement=res.placement), tmp / "sim.png", dpi=200)
+        paths["sim"] = out / "sim.png"
+        res.sim.image = np.zeros((0, 0, 3), np.uint8)
+        release_memory()
+    # then what reads the replay's pen tips (then dropped: they are as large as a stream), then the
     # streams, shared by their four writers
     tips = res.sim.replay.tips if res.sim is not None else None
     # what each arm draws when, so that a run that stops can resume where it stopped
@@ -1231,11 +1240,6 @@ def write_plan_outputs(res: PlanResult, tmp: Path, out: Path, *, formats: tuple[
         write_goals(res.motion, tmp / "ros2_goals")
         paths["ros2_goals"] = out / "ros2_goals"
     release_memory()
-    if res.sim is not None:
-        from tspbot.sim.figures import save_figure, sim_figure
-
-        save_figure(sim_figure(res.sim, drawing, placement=res.placement), tmp / "sim.png", dpi=200)
-        paths["sim"] = out / "sim.png"
     try:
         from tspbot.sim.figures import write_plan_figures
 

@@ -569,3 +569,34 @@ def test_runs_cut_for_the_pendant_give_parts_that_end_at_rest():
     for p in tg[:-1]:  # the boundary is a stop: the plan's speed there is within one period's decel
         k = int(np.argmin(np.abs(tr.q - np.asarray(json.loads(p[-1]))).max(axis=1)))
         assert np.abs(tr.qd[k]).max() < 0.05 * vmax
+
+
+def test_chunk_masks_in_blocks_give_the_same_chunks(monkeypatch):
+    """arm_chunks computes its rest / hold masks block by block (a mural's whole-stream temporaries
+    would add to the writer's peak): tiny blocks, so that holds and rests straddle block edges, must
+    give exactly the chunks of one block."""
+    from dataclasses import fields
+
+    from tspbot.export import rosbag
+    from tspbot.export._traj import Track
+
+    rng = np.random.default_rng(7)
+    for trial in range(12):
+        n = int(rng.integers(50, 4000))
+        q = np.cumsum(rng.normal(size=(n, 6)) * (rng.random((n, 1)) < 0.8), axis=0) * 1e-3
+        for _ in range(int(rng.integers(1, 12))):  # holds: the arm at rest for a while
+            a = int(rng.integers(0, n))
+            q[a:a + int(rng.integers(2, 300))] = q[a]
+        t = np.arange(n) * 0.008
+        syncs = [{"t": float(x)} for x in np.sort(rng.uniform(0, t[-1], int(rng.integers(0, 4))))]
+        given = {"t": t, "q": q, "qd": np.gradient(q, t, axis=0), "syncs": syncs}
+        tr = Track(**{f.name: given.get(f.name, [] if f.name in ("joint_names", "segments", "events", "base")
+                                        else None) for f in fields(Track)})
+        max_points = int(rng.choice([2, 40, 500]))
+        monkeypatch.setattr(rosbag, "_MASK_BLOCK", 1 << 30)
+        whole = rosbag.arm_chunks(tr, max_points)
+        monkeypatch.setattr(rosbag, "_MASK_BLOCK", int(rng.integers(1, 9)))
+        blocks = rosbag.arm_chunks(tr, max_points)
+        assert len(whole) > 1, trial
+        assert [(c.i0, c.i1, c.t0, c.keep.tolist(), c.sync) for c in whole] == \
+            [(c.i0, c.i1, c.t0, c.keep.tolist(), c.sync) for c in blocks], trial

@@ -75,6 +75,7 @@ MSGTYPE = "trajectory_msgs/msg/JointTrajectory"
 POSE_MSGTYPE = "geometry_msgs/msg/PoseStamped"
 STORAGES = ("mcap", "sqlite3")
 _REST = 1e-6  # rad/s: a sample slower than this on every joint is at rest
+_MASK_BLOCK = 1 << 16  # samples per block of the rest / hold masks
 
 
 def _ros_name(arm: str) -> str:
@@ -145,10 +146,16 @@ def arm_chunks(tr: Track, max_points: int = 2000) -> list[Chunk]:
     if n == 0:
         return []
     v = _velocities(tr)
-    rest = np.all(np.abs(v) <= _REST, axis=1)
-    rest[-1] = True
+    rest = np.empty(n, bool)
     same = np.zeros(n, bool)
-    same[1:] = np.all(tr.q[1:] == tr.q[:-1], axis=1)
+    # in blocks: a mural's whole-stream |v| and q comparisons would be temporaries the size of the
+    # stream on top of the writer's peak
+    for b in range(0, n, _MASK_BLOCK):
+        e = min(n, b + _MASK_BLOCK)
+        rest[b:e] = np.all(np.abs(v[b:e]) <= _REST, axis=1)
+        lo = max(b, 1)
+        same[lo:e] = np.all(tr.q[lo:e] == tr.q[lo - 1:e - 1], axis=1)
+    rest[-1] = True
     # a sync point ends the chunk at the arm's rest there: the last sample at or before its
     # time, or the next one where that one is still arriving (the grid rarely hits the time)
     sync_at = {}
@@ -168,12 +175,12 @@ def arm_chunks(tr: Track, max_points: int = 2000) -> list[Chunk]:
         if nxt_hard <= lim:
             end = nxt_hard
         else:
-            cand = rest_idx[(rest_idx > i0) & (rest_idx <= lim)]
-            if len(cand):
-                end = int(cand[-1])
+            # the last rest sample in (i0, lim], else the first after lim (rest_idx is sorted)
+            j = int(np.searchsorted(rest_idx, lim, side="right"))
+            if j > 0 and rest_idx[j - 1] > i0:
+                end = int(rest_idx[j - 1])
             else:
-                later = rest_idx[rest_idx > lim]
-                end = min(int(later[0]) if len(later) else n - 1, nxt_hard)
+                end = min(int(rest_idx[j]) if j < len(rest_idx) else n - 1, nxt_hard)
         idx = np.arange(i0, end + 1)
         inner = same[idx] & np.concatenate([same[idx[1:]], [False]]) & rest[idx]
         inner[0] = False
@@ -196,7 +203,15 @@ class _ArmOut:
     topic: str
     joint_names: list[str]
     chunks: list[Chunk]
-    vel: np.ndarray
+    vel: np.ndarray  # joint velocities (rad/s) of every stream sample, as computed
+
+    def velocities(self, idx: Any) -> np.ndarray:
+        """The velocities of samples ``idx`` as written: rounded to nrad/s like the positions' nrad.
+
+        Rounded per chunk, not once for the whole stream: a mural's rounded copy (and numpy's
+        temporary) would add twice the stream's velocity array to the writer's peak memory.
+        """
+        return np.round(self.vel[idx], 9) + 0.0
 
 
 @dataclass
@@ -237,8 +252,7 @@ def _arm_out(spec: _ArmSpec, dt: Any, max_points: int, check: bool) -> _ArmOut:
     if len(tr.t) and float(tr.t[-1]) > 2**31 - 1:
         raise InputError(f"arm {tr.arm}: trajectory time {tr.t[-1]:.3g} s is beyond what a "
                          "ROS Duration holds; the motion plan's timing is broken")
-    vel = np.round(_velocities(tr), 9) + 0.0  # nrad/s, as the positions' nrad
-    return _ArmOut(tr, spec.topic, jn, arm_chunks(tr, max_points), vel)
+    return _ArmOut(tr, spec.topic, jn, arm_chunks(tr, max_points), _velocities(tr))
 
 
 def _prepare(plan: Any, dt: Any, topics: dict[str, str] | None,
@@ -408,7 +422,7 @@ def write_rosbag(
                 conn = writer.add_connection(a.topic, MSGTYPE, typestore=ts)
                 for c in a.chunks:
                     data = joint_trajectory_cdr(a.joint_names, a.tr.t[c.keep] - c.t0,
-                                                a.tr.q[c.keep], a.vel[c.keep])
+                                                a.tr.q[c.keep], a.velocities(c.keep))
                     writer.write(conn, t0_ns + int(round(c.t0 * 1e9)), data)  # noqa: RUF046
                 moves += [(b["t"], np.asarray(b["pose"], dtype=np.float64)) for b in a.tr.base]
                 del a
@@ -500,7 +514,7 @@ def goal_document(a: _ArmOut, dt: Any = None, goal_time_tolerance_s: float = 0.5
     the same text chunk by chunk)."""
     goals = []
     for c in a.chunks:
-        pts = [{"positions": a.tr.q[i].tolist(), "velocities": a.vel[i].tolist(),
+        pts = [{"positions": a.tr.q[i].tolist(), "velocities": a.velocities(i).tolist(),
                 "accelerations": [], "effort": [],
                 "time_from_start": _dur_dict(float(a.tr.t[i]) - c.t0)} for i in c.keep]
         goals.append(_goal(a, c, pts, goal_time_tolerance_s))
@@ -519,7 +533,7 @@ def _goal_blocks(a: _ArmOut, dt: Any, goal_time_tolerance_s: float) -> Any:
         for j0 in range(0, len(c.keep), _GOAL_BLOCK):
             keep = c.keep[j0:j0 + _GOAL_BLOCK]
             ns = np.round((a.tr.t[keep] - c.t0) * 1e9).astype(np.int64)
-            yield (", " if j0 else "") + _points_json(a.tr.q[keep], a.vel[keep], ns)
+            yield (", " if j0 else "") + _points_json(a.tr.q[keep], a.velocities(keep), ns)
         yield "]" + post
     yield "]}\n"
 
