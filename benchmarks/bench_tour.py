@@ -12,7 +12,8 @@ its preprocessing). Their lengths are Euclidean, unrounded. ``--compare-candidat
 with the candidate lists of the engine before issue 27 (Delaunay + 5 nearest on every set);
 ``--compare-schedule`` without the clustered threshold schedule (the "large" one, as before);
 ``--compare-merge`` as two half-budget kick runs merged by partition crossover, on the sets given
-alpha lists only and on every set (both off by default). See docs/tour-tuning.md for both.
+alpha lists only and on every set (both off by default); ``--compare-window`` with the kick window
+of 100 tour positions on every set (before the per-schedule windows). See docs/tour-tuning.md.
 
 For every instance and budget: TSPLIB length, gap to the best known length, crossings, wall and CPU
 time, ILS kicks; beside it the baseline measured in the same run (our greedy-edge tour improved by
@@ -208,6 +209,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         help="also run each case as two merged half runs (alpha-list sets only; every set)",
     )
     ap.add_argument(
+        "--compare-window",
+        action="store_true",
+        help="also run each case with the kick window of 100 positions on every set (as before)",
+    )
+    ap.add_argument(
         "--lkh",
         type=float,
         default=None,
@@ -272,6 +278,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 variants.append((" delaunay", {"_CANDIDATES": "delaunay"}))
             if args.compare_schedule:
                 variants.append((" large-schedule", {"_CLUSTERED_SCHEDULE": float("inf")}))
+            if args.compare_window:
+                variants.append((" window-100", {"_LOCAL": dict.fromkeys(_solver._LOCAL, 100)}))
             if args.compare_merge:
                 variants.append((" merged-alpha", {"_MERGE_RUNS_ALPHA": 2}))
                 variants.append((" merged", {"_MERGE_RUNS": dict.fromkeys(_solver._SCHEDULES, 2)}))

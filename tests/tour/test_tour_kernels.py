@@ -286,3 +286,73 @@ def test_hilbert_order_degenerate_inputs():
     line = np.c_[np.linspace(0, 1, 50), np.zeros(50)][::-1].copy()
     o = hilbert_order(line)
     assert np.all(np.diff(line[o, 0]) > 0) or np.all(np.diff(line[o, 0]) < 0)
+
+
+def test_kick_windows_stay_inside_their_window_and_fill_it():
+    # the double bridge's four cut edges lie within ``local`` positions of the tour (the kick
+    # window, issue 27: wider on clustered and plateau sets), and wide windows are really used
+    n, local = 2000, 600
+    pts = random_points(n, 13)
+    x, y = pts[:, 0].copy(), pts[:, 1].copy()
+    neigh = _construct.candidate_lists(pts, 8)
+    tour = _construct.greedy_tour(pts, neigh).astype(np.int64)
+    pos = np.empty(n, np.int64)
+    pos[tour] = np.arange(n)
+    q, inq, journal, state = _state(n)
+    rng = np.array([5], np.uint64)
+    spans = []
+    for _ in range(300):
+        ref = tour.copy()
+        ref_pos = pos.copy()
+        state[ls._J_ON] = 1
+        state[ls._J_COUNT] = 0
+        ls.segment_kick(x, y, neigh, tour, pos, rng, n, 0, 1, local, 1, q, inq, journal, state)
+        gone = _edges(ref) - _edges(tour)
+        assert len(gone) == 4
+        # the cut edges' first positions, read circularly from the first cut
+        first = sorted(
+            min(ref_pos[a], ref_pos[b]) if abs(ref_pos[a] - ref_pos[b]) == 1 else n - 1
+            for a, b in (tuple(e) for e in gone)
+        )
+        span = min(
+            (first[(i + 3) % 4] - first[i]) % n for i in range(4)
+        )  # the shortest circular arc holding all four
+        assert span <= local
+        spans.append(span)
+        ls.undo_journal(tour, pos, journal, state)
+        assert np.array_equal(tour, ref)
+        while state[ls._Q_COUNT] > 0:
+            ls._pop(q, inq, state)
+    spans = np.array(spans)
+    assert (spans > local // 2).mean() > 0.3
+
+
+def test_ils_bookkeeping_on_a_plateau_with_a_wide_window():
+    # a grid (ties everywhere) kicked with a wide window, as plateau sets are: the kernels' gain
+    # bookkeeping stays exact and pure descent never lengthens the tour
+    pts = np.stack(np.meshgrid(np.arange(30.0), np.arange(20.0)), -1).reshape(-1, 2)
+    n = pts.shape[0]
+    x, y = pts[:, 0].copy(), pts[:, 1].copy()
+    neigh = _construct.candidate_lists(pts, 8)
+    tour = _construct.greedy_tour(pts, neigh).astype(np.int64)
+    pos = np.empty(n, np.int64)
+    pos[tour] = np.arange(n)
+    q, inq, journal, state = _state(n)
+    state[ls._DEPTH] = 5
+    state[ls._K3], state[ls._K4], state[ls._K5] = 3, 2, 1
+    for v in tour:
+        ls._push(q, inq, state, v)
+    ls.local_search(x, y, neigh, 5, n, tour, pos, q, inq, journal, state)
+    before = tour_length_float(x, y, tour)
+    counters = np.zeros(4, np.int64)
+    rng = np.array([3], np.uint64)
+    total = ls.ils(
+        x, y, neigh, 5, n, tour, pos, rng, n, 0, 1, 400, 1, 2000, 0.0, q, inq, journal, state,
+        counters,
+    )  # fmt: skip
+    after = tour_length_float(x, y, tour)
+    assert total == pytest.approx(before - after, rel=1e-9, abs=1e-9)
+    assert after <= before + 1e-9
+    assert counters[0] == 2000
+    assert np.array_equal(np.sort(tour), np.arange(n))
+    assert np.array_equal(pos[tour], np.arange(n))

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
-from tour_fixtures import POINT_SETS, grid_points, random_points
+from tour_fixtures import POINT_SETS, clustered_points, grid_points, random_points
 
 from tspbot.errors import ParameterError
 from tspbot.tour import count_crossings, solve_tour
@@ -105,6 +105,9 @@ def test_threshold_accepting_keeps_the_shortest_tour(monkeypatch):
 
     monkeypatch.setattr(_solver, "_ACCEPT", 50.0)
     monkeypatch.setattr(_solver, "_ACCEPT_END", 1e9)
+    # the shortest tour is caught at batch boundaries: with the default window the last of the
+    # five batches happens to end shortest on this instance, so nothing needs restoring
+    monkeypatch.setattr(_solver, "_LOCAL", dict.fromkeys(_solver._LOCAL, 100))
     pts = random_points(400, 6)
     res = solve_tour(pts, max_kicks=10000, seed=3)
     assert res.stats["accept_max"] > 0.0
@@ -259,3 +262,34 @@ def test_parallel_ranges_are_deterministic(monkeypatch):
     assert a.crossings == 0
     assert a.length < a.stats["local_search_length"]
     assert a.length == pytest.approx(path_length(pts, a.order, True))
+
+
+def test_kick_window_follows_the_instance(monkeypatch):
+    # the kick window comes from the instance's schedule (issue 27: wider on small, clustered and
+    # grid-like sets); on a grid with parallel ranges the same seed still gives the same tour, and
+    # the kick phase never hands back a tour longer than its first local optimum
+    from tspbot.tour import _solver
+
+    monkeypatch.setattr(_solver, "_PARALLEL_MIN", 0)
+    grid = np.stack(np.meshgrid(np.arange(60.0), np.arange(50.0)), -1).reshape(-1, 2)
+    a = solve_tour(grid, max_kicks=6000, seed=4)
+    b = solve_tour(grid, max_kicks=6000, seed=4)
+    assert a.stats["accept_schedule"] == "plateau"
+    assert a.stats["kick_window"] == _solver._LOCAL["plateau"]
+    assert a.stats["parallel_ranges"] == 2
+    assert np.array_equal(a.order, b.order)
+    assert _is_perm(a.order, grid.shape[0])
+    assert a.crossings == 0
+    assert a.length <= a.stats["local_search_length"] + 1e-9
+    r = solve_tour(random_points(1000, 4), max_kicks=2000, seed=0)
+    assert r.stats["kick_window"] == _solver._LOCAL["small"]
+    # a small clustered set keeps the small schedule but gets the clustered window
+    blobs = solve_tour(clustered_points(1000, 5), max_kicks=2000, seed=0)
+    assert blobs.stats["accept_schedule"] == "small"
+    assert blobs.stats["long_edge_share"] >= _solver._CLUSTERED_SCHEDULE
+    assert blobs.stats["kick_window"] == _solver._LOCAL["clustered"]
+    with monkeypatch.context() as m:
+        m.setattr(_solver, "_LOCAL", dict.fromkeys(_solver._LOCAL, 40))
+        c = solve_tour(grid, max_kicks=6000, seed=4)
+    assert c.stats["kick_window"] == 40
+    assert not np.array_equal(a.order, c.order)

@@ -29,7 +29,12 @@ _SECOND_LEVEL = 5  # breadth of the second exchange of a sequential move
 _UNTANGLE_ROUNDS = 200
 _WALK = 0  # random-walk steps between kick cut points (0: window kicks only)
 _MINSEG = 1  # shortest segment a kick moves
-_LOCAL = 100  # tour-order window of a kick
+# tour-order window of a kick's cut points, by schedule: the double bridge's three segments lie
+# within this many positions after a random node. Wider kicks cost more to repair but move more:
+# at about the same CPU time, 300 beat 100 and 1000 on pla85900, 1000 beat 300 and 100 on
+# clustered sets (small ones too: _kick_window); 300 won on d18512 and ml10k; large stipple sets
+# keep 100 (docs/tour-tuning.md)
+_LOCAL = {"small": 300, "large": 100, "plateau": 300, "clustered": 1000}
 _TRIES = 1  # random kicks sampled per kick; the least lengthening one is applied
 _OR3_MIN = 5_000  # points from which the or-3opt move is used
 _THREADS = 2  # disjoint tour ranges kicked in parallel (fixed, for determinism)
@@ -117,7 +122,9 @@ class TourResult:
         ``accept_schedule`` is ``"small"``, ``"large"``, ``"plateau"`` (grid-like sets) or
         ``"clustered"`` (from ``_LARGE_MIN`` points, a ``long_edge_share`` of at least
         ``_CLUSTERED_SCHEDULE``);
-        ``kicks_restored`` (whether the shortest tour of the kick phase had to be put back),
+        ``kick_window`` (the tour-order window of the kicks' cut points, ``_LOCAL`` of the
+        schedule, the clustered one on every clustered set), ``kicks_restored`` (whether the shortest tour of the kick phase had to be put
+        back),
         ``candidate_kind`` (``"delaunay"`` or ``"alpha"``) and ``long_edge_share`` (the clustered-set
         test, see ``_construct.auto_candidate_lists``),
         ``merge_runs``, ``merge_run_lengths``, ``merge_gain``, ``merge_parts``, ``merge_s`` (only
@@ -411,6 +418,7 @@ def _solve(
         work,
         runs=runs,
         kind=kind,
+        local=_kick_window(kind, stats.get("long_edge_share")),
         rng=_seed_state(seed),
         maxrev=maxrev,
         start=t3,
@@ -502,6 +510,14 @@ def _instance_kind(x, y, neigh, n: int, long_edge_share: float | None) -> str:
     return "large"
 
 
+def _kick_window(kind: str, long_edge_share: float | None) -> int:
+    """The kicks' tour-order window: the schedule's, and the clustered one for every set that
+    passes the clustered-set test, small ones included (their schedule stays "small")."""
+    if kind == "small" and long_edge_share is not None and long_edge_share >= _CLUSTERED_SCHEDULE:
+        return _LOCAL["clustered"]
+    return _LOCAL[kind]
+
+
 def _merge_runs(kind: str, n: int, candidate_kind: str | None) -> int:
     """How many independent kick runs to merge (1: a single run, no merge)."""
     if n < _MERGE_MIN:
@@ -584,6 +600,7 @@ def _kick_phase(
     work: _Work,
     *,
     kind: str,
+    local: int,
     rng: np.ndarray,
     maxrev: int,
     start: float,
@@ -595,7 +612,8 @@ def _kick_phase(
     counted: np.ndarray | None = None,
 ) -> np.ndarray:
     """Iterated local search on ``work`` until ``max_kicks`` kicks are made or ``deadline``; the
-    shortest tour of the phase is left in ``work``. Returns [kicks, accepted, improved, undone];
+    shortest tour of the phase is left in ``work``; ``local``: the kicks' tour-order window.
+    Returns [kicks, accepted, improved, undone];
     ``counted``: the counters of earlier phases, added in progress reports."""
     n = work.tour.shape[0]
     state = work.state
@@ -604,7 +622,7 @@ def _kick_phase(
     window = int(min(1000, n - 2))
     batch = _Batch(
         work.x, work.y, work.neigh, work.k2, maxrev, work.tour, work.pos, rng, window, work.q,
-        work.inq, work.journal, state, np.zeros(4, np.int64),
+        work.inq, work.journal, state, np.zeros(4, np.int64), local,
     )  # fmt: skip
     keeper = _Best(work.tour, tour_length_float(work.x, work.y, work.tour))
     floor, top, lo, hi = _SCHEDULES[kind]
@@ -612,6 +630,7 @@ def _kick_phase(
     top *= _ACCEPT
     stats["accept_schedule"] = kind
     stats["accept_top"] = top
+    stats["kick_window"] = batch.local
     stats.setdefault("accept_max", 0.0)  # largest tau used (relative to the kick's removed edges)
 
     def threshold(frac: float, kicks_per_node: float) -> float:
@@ -706,9 +725,11 @@ class _Batch:
     machine's, so the result depends only on the seed and the number of kicks."""
 
     def __init__(
-        self, x, y, neigh, k2, maxrev, tour, pos, rng, window, q, inq, journal, state, counters
-    ):
+        self, x, y, neigh, k2, maxrev, tour, pos, rng, window, q, inq, journal, state, counters,
+        local,
+    ):  # fmt: skip
         self.args = (x, y, neigh, k2, maxrev, tour, pos)
+        self.local = int(local)  # tour-order window of a kick
         self.rng, self.window, self.q, self.inq = rng, window, q, inq
         self.journal, self.state, self.counters = journal, state, counters
         n = tour.shape[0]
@@ -736,7 +757,7 @@ class _Batch:
                 self.window,
                 _WALK,
                 _MINSEG,
-                _LOCAL,
+                self.local,
                 _TRIES,
                 kicks,
                 accept,
@@ -756,7 +777,7 @@ class _Batch:
             *self.args,
             self.rngs,
             offset,
-            _LOCAL,
+            self.local,
             _TRIES,
             per,
             accept,
