@@ -31,6 +31,7 @@ target, and the number of points that takes.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -137,14 +138,23 @@ class CoverageModel:
         return x / (1.0 + x ** p) ** (1.0 / p)
 
     def _table(self, width_mm: float, d_eps: float, kappa_eps: float) -> tuple[np.ndarray, np.ndarray]:
-        # the rising branch of coverage(density), on a log grid up to its knee
+        # the rising branch of coverage(density), on a log grid up to its knee (read-only arrays,
+        # computed once per pen and path settings: the priced solves and the plan ask for it often)
+        self._check(width_mm, d_eps, kappa_eps)
+        return _knee_table(self, float(width_mm), float(d_eps), float(kappa_eps))
+
+    def _compute_table(self, width_mm: float, d_eps: float, kappa_eps: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
         rho = np.geomspace(1e-5, 1e4, 3000)
         cov = self.coverage(rho, width_mm, d_eps, kappa_eps)
         slope = np.gradient(cov, np.sqrt(rho))
         flat = np.flatnonzero(slope < self.knee * slope[0])
         top = int(flat[0]) if len(flat) else int(np.argmax(cov))
         rho, cov = rho[: top + 1], cov[: top + 1]
-        return np.concatenate([[0.0], rho]), np.concatenate([[0.0], cov])
+        rho, cov = np.concatenate([[0.0], rho]), np.concatenate([[0.0], cov])
+        rho.setflags(write=False)
+        cov.setflags(write=False)
+        return rho, cov
 
     def peak(self, width_mm: float, d_eps: float, kappa_eps: float) -> tuple[float, float]:
         """``(density, coverage)`` of the darkest tone worth drawing with these lines (the knee, see
@@ -176,6 +186,12 @@ class CoverageModel:
         c = np.asarray(coverage, dtype=np.float64)
         # interpolate sqrt(density), which is close to linear in coverage below the knee
         return np.interp(c, cov, np.sqrt(rho)) ** 2
+
+
+@functools.lru_cache(maxsize=64)
+def _knee_table(model: CoverageModel, width_mm: float, d_eps: float, kappa_eps: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    return model._compute_table(width_mm, d_eps, kappa_eps)
 
 
 #: The model fitted to our renders (150 dpi previews, LBG stipples, the default tour effort).
@@ -423,12 +439,6 @@ class TonePlan:
     stats: dict[str, Any] = field(default_factory=dict)
 
 
-def _points(targets: np.ndarray, pens: Sequence[Pen], px_area_mm2: float, model: CoverageModel,
-            d_eps: float, kappa_eps: float) -> tuple[list[np.ndarray], np.ndarray]:
-    dens = [model.density(targets[k], p.width_mm, d_eps, kappa_eps) for k, p in enumerate(pens)]
-    return dens, np.array([float(r.sum()) * px_area_mm2 for r in dens])
-
-
 def plan_tone(coverages: np.ndarray, pens: Sequence[Pen], *, mm_per_px: float, d_eps: float,
               kappa_eps: float, n_points: int | None = None, max_points: int = 400_000,
               model: CoverageModel = DEFAULT_MODEL, overrides: dict[str, int] | None = None) -> TonePlan:
@@ -467,6 +477,23 @@ def plan_tone(coverages: np.ndarray, pens: Sequence[Pen], *, mm_per_px: float, d
     K = len(pens)
     if cov.ndim != 3 or cov.shape[0] != K:
         raise ParameterError(f"coverages must have shape (K, H, W) with K = {K} pens, got {cov.shape}")
+    return _plan_tone(cov, pens, mm_per_px=mm_per_px, d_eps=d_eps, kappa_eps=kappa_eps,
+                      n_points=n_points, max_points=max_points, model=model, overrides=overrides)
+
+
+def _plan_tone(cov: np.ndarray, pens: Sequence[Pen], *, mm_per_px: float, d_eps: float,
+               kappa_eps: float, n_points: int | None, max_points: int, model: CoverageModel,
+               overrides: dict[str, int] | None, index: np.ndarray | None = None,
+               shape: tuple[int, int] | None = None) -> TonePlan:
+    """:func:`plan_tone` of coverages in [0, 1]: ``cov`` (K, H, W), or with ``index`` (H * W,) and
+    ``shape`` (H, W) the coverages (K, M) of M colours and each pixel's colour (the per-pixel model
+    is then evaluated once per colour; the sums still run over the pixels, in the same order)."""
+    if index is None:
+        def px(v: np.ndarray) -> np.ndarray:
+            return v
+    else:
+        def px(v: np.ndarray) -> np.ndarray:
+            return v[index].reshape(shape)
     if not (np.isfinite(mm_per_px) and mm_per_px > 0):
         raise ParameterError(f"mm_per_px must be positive, got {mm_per_px!r}")
     if n_points is not None and (isinstance(n_points, bool) or int(n_points) != n_points or n_points <= 0):
@@ -474,7 +501,9 @@ def plan_tone(coverages: np.ndarray, pens: Sequence[Pen], *, mm_per_px: float, d
                              f"{n_points!r}")
     overrides = dict(overrides or {})
     area = float(mm_per_px) ** 2
-    dens, need = _points(cov, pens, area, model, d_eps, kappa_eps)
+    dens_c = [model.density(cov[k], p.width_mm, d_eps, kappa_eps) for k, p in enumerate(pens)]
+    dens = [px(r) for r in dens_c]
+    need = np.array([float(r.sum()) * area for r in dens])
     auto_counts = [round(v) for v in need]
     free = np.array([p.name not in overrides for p in pens])
     fixed = sum(int(overrides[p.name]) for p in pens if p.name in overrides)
@@ -485,12 +514,13 @@ def plan_tone(coverages: np.ndarray, pens: Sequence[Pen], *, mm_per_px: float, d
             raise ParameterError(f"the palette's per-pen points add up to {fixed}, more than the "
                                  f"{n_points} points asked for; raise --points or lower the overrides")
         budget = float(n_points - fixed)
+    cov = cov if index is None else np.stack([px(c) for c in cov])
     targets = cov
     have = float(need[free].sum())
     scale = np.where(free, budget / have if have > 0 else 1.0, 1.0)
     if have > 0 and abs(budget - have) > 1e-9 * have:
         # every density in proportion: the drawn coverage of each pixel follows the model at s * rho
-        targets = np.stack([model.coverage(dens[k] * scale[k], p.width_mm, d_eps, kappa_eps)
+        targets = np.stack([px(model.coverage(dens_c[k] * scale[k], p.width_mm, d_eps, kappa_eps))
                             for k, p in enumerate(pens)])
     raw = np.array([float(overrides[p.name]) if p.name in overrides else need[k] * scale[k]
                     for k, p in enumerate(pens)])
@@ -554,11 +584,16 @@ def _opponent(chroma: float) -> np.ndarray:
 _OPPONENT = _opponent(CHROMA_WEIGHT)
 
 
-def _priced_solve(colours: np.ndarray, pens: Sequence[Pen], *, paper: str, model: CoverageModel,
-                  d_eps: float, kappa_eps: float, price: float, init: np.ndarray | None = None,
-                  iterations: int = 20, hue_cost: float | None = None) -> np.ndarray:
-    """Square roots of the stipple densities (N, K) for target sRGB ``colours`` (N, 3); see
-    :func:`priced_coverages`."""
+#: Reflectance below which the priced objective's cube root is not followed (its slope grows without
+#: bound at 0).
+_PRICED_FLOOR = 1e-4
+
+
+def _priced_setup(colours: np.ndarray, pens: Sequence[Pen], *, paper: str, model: CoverageModel,
+                  d_eps: float, kappa_eps: float, hue_cost: float | None,
+                  init: np.ndarray | None) -> tuple[np.ndarray, ...]:
+    """The priced solve's data: the start ``s`` (N, K), the targets ``t`` on the opponent axes (N, 3),
+    the pens' absorbed light ``B`` (K, 3), hue weights (K,) and knee root densities (K,)."""
     K = len(pens)
     N = len(colours)
     T = _pen_transmittance(pens, paper)
@@ -566,12 +601,45 @@ def _priced_solve(colours: np.ndarray, pens: Sequence[Pen], *, paper: str, model
     # a coloured pen's lines are seen as coloured lines at the stipple spacing, not as a mixed tone:
     # each costs its hue (the spread of its cube-root light over the channels; 0 for black or grey)
     hue = float(HUE_COST if hue_cost is None else hue_cost) * np.ptp(np.cbrt(T), axis=1)  # (K,)
-    widths = [p.width_mm for p in pens]
-    smax = np.sqrt([model.peak(w, d_eps, kappa_eps)[0] for w in widths])
+    smax = np.sqrt([model.peak(p.width_mm, d_eps, kappa_eps)[0] for p in pens])
     paper_lin = np.clip(_ink.srgb_to_linear(hex_to_rgb(paper)), _ink.T_MIN, 1.0)
-    floor = 1e-4  # reflectance below which the cube root's slope is not followed
-    t = np.cbrt(np.clip(_ink.srgb_to_linear(colours) / paper_lin, floor, 1.0)) @ _OPPONENT.T
+    t = np.cbrt(np.clip(_ink.srgb_to_linear(colours) / paper_lin, _PRICED_FLOOR, 1.0)) @ _OPPONENT.T
     s = np.zeros((N, K)) if init is None else np.clip(np.asarray(init, dtype=np.float64), 0.0, smax)
+    return s, t, B, hue, smax
+
+
+def _priced_solve(colours: np.ndarray, pens: Sequence[Pen], *, paper: str, model: CoverageModel,
+                  d_eps: float, kappa_eps: float, price: float, init: np.ndarray | None = None,
+                  iterations: int = 20, hue_cost: float | None = None) -> np.ndarray:
+    """Square roots of the stipple densities (N, K) for target sRGB ``colours`` (N, 3); see
+    :func:`priced_coverages`. The compiled kernel (:mod:`tspbot.colour._tone_kernels`): the same
+    steps as :func:`_priced_solve_reference`, one row at a time."""
+    from tspbot.colour import _tone_kernels
+
+    # (model.peak, in _priced_setup, checks the widths and the path settings)
+    s, t, B, hue, smax = _priced_setup(colours, pens, paper=paper, model=model, d_eps=d_eps,
+                                       kappa_eps=kappa_eps, hue_cost=hue_cost, init=init)
+    s = np.ascontiguousarray(s)
+    gw = np.array([model.gain * p.width_mm * model.tour_constant for p in pens])
+    ell = model.turn_length / kappa_eps + model.simplify_length * d_eps
+    _tone_kernels.priced_solve(s, np.ascontiguousarray(t), np.ascontiguousarray(B), hue, smax, gw,
+                               float(ell), float(model.retention_exponent),
+                               float(model.overlap_exponent), _OPPONENT, float(price),
+                               _PRICED_FLOOR, int(iterations))
+    return s
+
+
+def _priced_solve_reference(colours: np.ndarray, pens: Sequence[Pen], *, paper: str,
+                            model: CoverageModel, d_eps: float, kappa_eps: float, price: float,
+                            init: np.ndarray | None = None, iterations: int = 20,
+                            hue_cost: float | None = None) -> np.ndarray:
+    """:func:`_priced_solve` in numpy, every row at once (the reference the kernel is tested
+    against)."""
+    s, t, B, hue, smax = _priced_setup(colours, pens, paper=paper, model=model, d_eps=d_eps,
+                                       kappa_eps=kappa_eps, hue_cost=hue_cost, init=init)
+    K = len(pens)
+    widths = [p.width_mm for p in pens]
+    floor = _PRICED_FLOOR
     eye = np.eye(K)
 
     def evaluate(x: np.ndarray, slopes: bool = True) -> tuple[np.ndarray, ...]:
@@ -656,6 +724,18 @@ def priced_coverages(rgb: np.ndarray, pens: Sequence[Pen], *, d_eps: float, kapp
     return np.ascontiguousarray(cov.reshape(len(pens), H, W))
 
 
+def _unique_codes(code: np.ndarray, n_codes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.unique(code, return_inverse=True, return_counts=True)`` for codes in ``[0, n_codes)``,
+    by counting rather than sorting where the codes are few against the pixels."""
+    if n_codes > 4 * len(code) + 4096:
+        return np.unique(code, return_inverse=True, return_counts=True)
+    counts = np.bincount(code, minlength=n_codes)
+    uniq = np.flatnonzero(counts)
+    rank = np.zeros(n_codes, dtype=np.int64)
+    rank[uniq] = np.arange(len(uniq))
+    return uniq, rank[code], counts[uniq]
+
+
 def drawable_plan(separation: Any, rgb: np.ndarray, *, mm_per_px: float, d_eps: float, kappa_eps: float,
                   n_points: int | None = None, max_points: int = 400_000, white: float = 0.04,
                   model: CoverageModel = DEFAULT_MODEL, price: float = AUTO_PRICE,
@@ -700,8 +780,9 @@ def drawable_plan(separation: Any, rgb: np.ndarray, *, mm_per_px: float, d_eps: 
         # the gamut, with their canvas area (mm²)
         q = np.rint(a_rgb.reshape(-1, 3) * (n_levels - 1)).astype(np.int64)
         code = (q[:, 0] * n_levels + q[:, 1]) * n_levels + q[:, 2]
-        _, first, back, cnt = np.unique(code, return_index=True, return_inverse=True, return_counts=True)
-        cols = q[first] / (n_levels - 1.0)
+        uniq, back, cnt = _unique_codes(code, n_levels ** 3)
+        cols = np.stack([uniq // n_levels ** 2, uniq // n_levels % n_levels, uniq % n_levels],
+                        axis=1) / (n_levels - 1.0)
         inked = grey_darkness(cols) >= white  # lighter colours stay paper
         target = _ink.linear_to_srgb(black_point(_ink.srgb_to_linear(cols[inked]), r_min))
         return cols, back.ravel(), inked, target, cnt[inked].astype(np.float64) * float(mm_per_px) ** 2
@@ -738,12 +819,13 @@ def drawable_plan(separation: Any, rgb: np.ndarray, *, mm_per_px: float, d_eps: 
         lam = hi_l if up else lo_l
     cols, back, inked, target, _w = quantised(levels)
     s = solve(target, lam, None, 25)
-    cov_c = np.zeros((len(cols), K))
+    cov_c = np.zeros((K, len(cols)))
     for k, p in enumerate(pens):
-        cov_c[inked, k] = model.coverage(s[:, k] ** 2, p.width_mm, d_eps, kappa_eps)
-    cov = np.ascontiguousarray(cov_c[back.ravel()].T.reshape(K, H, W))
-    plan = plan_tone(cov, pens, mm_per_px=mm_per_px, d_eps=d_eps, kappa_eps=kappa_eps,
-                     n_points=n_points, max_points=max_points, model=model, overrides=ov)
+        cov_c[k, inked] = model.coverage(s[:, k] ** 2, p.width_mm, d_eps, kappa_eps)
+    # plan_tone of the pixels' coverages, its model evaluated once per colour
+    plan = _plan_tone(np.clip(cov_c, 0.0, 1.0), pens, mm_per_px=mm_per_px, d_eps=d_eps,
+                      kappa_eps=kappa_eps, n_points=n_points, max_points=max_points, model=model,
+                      overrides=ov, index=back, shape=(H, W))
     for k, c in enumerate(plan.counts):
         if c == 0:  # a pen left out (too few points) draws nothing: the plan says so
             plan.targets[k] = 0.0
