@@ -105,8 +105,8 @@ def test_threshold_accepting_keeps_the_shortest_tour(monkeypatch):
 
     monkeypatch.setattr(_solver, "_ACCEPT", 50.0)
     monkeypatch.setattr(_solver, "_ACCEPT_END", 1e9)
-    # the shortest tour is caught at batch boundaries: with the default window the last of the
-    # five batches happens to end shortest on this instance, so nothing needs restoring
+    # the shortest tour is caught at batch boundaries: with a window of 300 the last of the five
+    # batches happens to end shortest on this instance and nothing needs restoring, so it is pinned
     monkeypatch.setattr(_solver, "_LOCAL", dict.fromkeys(_solver._LOCAL, 100))
     pts = random_points(400, 6)
     res = solve_tour(pts, max_kicks=10000, seed=3)

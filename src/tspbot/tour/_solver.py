@@ -32,9 +32,10 @@ _MINSEG = 1  # shortest segment a kick moves
 # tour-order window of a kick's cut points, by schedule: the double bridge's three segments lie
 # within this many positions after a random node. Wider kicks cost more to repair but move more:
 # at about the same CPU time, 300 beat 100 and 1000 on pla85900, 1000 beat 300 and 100 on
-# clustered sets (small ones too: _kick_window); 300 won on d18512 and ml10k; large stipple sets
-# keep 100 (docs/tour-tuning.md)
-_LOCAL = {"small": 300, "large": 100, "plateau": 300, "clustered": 1000}
+# clustered sets (small ones too: _kick_window). Stipple sets keep 100: 300 won on d18512 but made
+# the drawings' small pens 1.2-1.75x slower at their fixed kicks, with tours no shorter
+# (docs/tour-tuning.md)
+_LOCAL = {"small": 100, "large": 100, "plateau": 300, "clustered": 1000}
 _TRIES = 1  # random kicks sampled per kick; the least lengthening one is applied
 _OR3_MIN = 5_000  # points from which the or-3opt move is used
 _THREADS = 2  # disjoint tour ranges kicked in parallel (fixed, for determinism)
