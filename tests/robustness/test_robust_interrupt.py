@@ -143,12 +143,13 @@ def test_damaged_cache_entry_is_recomputed(tmp_path, image_file):
 def test_real_sigint_subprocess_then_resume(tmp_path):
     """Ctrl-C on a real `tspbot art` process during the tours: exit 130, no outputs; the rerun resumes."""
     img = tmp_path / "img.png"
-    img.write_bytes(png_bytes(sample_image(80, 96, seed=1)))
+    img.write_bytes(png_bytes(sample_image(40, 48, seed=1)))
     out = tmp_path / "out"
-    # enough points that the tours outlast a busy machine's delay in reading the progress line
-    # (with 3000 the run could finish before the signal was sent, and the test skipped)
-    cmd = [sys.executable, "-c", "import sys; from tspbot.cli import main; sys.exit(main())",
-           "art", str(img), "-o", str(out), "--points", "10000", "--seed", "1"]
+    # Ctrl-C as a terminal gives it: a child inherits an ignored SIGINT (some test workers ignore it,
+    # and then the run finished and the test skipped), so the child restores Python's own handler
+    cmd = [sys.executable, "-c", "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+           "from tspbot.cli import main; sys.exit(main())",
+           "art", str(img), "-o", str(out), "--points", "3000", "--seed", "1"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines = []
     deadline = time.monotonic() + 90
