@@ -21,6 +21,16 @@ def _state(n):
     )
 
 
+def _greedy_start(pts):
+    """Coordinates, candidate lists (8) and the greedy tour with its positions, for the kernels."""
+    x, y = pts[:, 0].copy(), pts[:, 1].copy()
+    neigh = _construct.candidate_lists(pts, 8)
+    tour = _construct.greedy_tour(pts, neigh).astype(np.int64)
+    pos = np.empty(pts.shape[0], np.int64)
+    pos[tour] = np.arange(pts.shape[0])
+    return x, y, neigh, tour, pos
+
+
 @pytest.mark.parametrize(
     "pts", [random_points(300, 1), clustered_points(300, 2), duplicate_points(300, 3)]
 )
@@ -146,11 +156,7 @@ def test_deeper_sequential_moves_are_exact_and_improve_a_3opt_optimum(pts, bread
     # the moves of depth 4-6 are searched in a virtual tour (reflections of offsets), then applied
     # as 2-opt moves: a wrong virtual neighbour would break the gain bookkeeping or the permutation
     n = pts.shape[0]
-    x, y = pts[:, 0].copy(), pts[:, 1].copy()
-    neigh = _construct.candidate_lists(pts, 8)
-    tour = _construct.greedy_tour(pts, neigh).astype(np.int64)
-    pos = np.empty(n, np.int64)
-    pos[tour] = np.arange(n)
+    x, y, neigh, tour, pos = _greedy_start(pts)
     q, inq, _, state = _state(n)
     journal = np.empty((1 << 16, 2), np.int64)
     state[ls._DEPTH] = 3
@@ -293,11 +299,7 @@ def test_kick_windows_stay_inside_their_window_and_fill_it():
     # window, issue 27: wider on clustered and plateau sets), and wide windows are really used
     n, local = 2000, 600
     pts = random_points(n, 13)
-    x, y = pts[:, 0].copy(), pts[:, 1].copy()
-    neigh = _construct.candidate_lists(pts, 8)
-    tour = _construct.greedy_tour(pts, neigh).astype(np.int64)
-    pos = np.empty(n, np.int64)
-    pos[tour] = np.arange(n)
+    x, y, neigh, tour, pos = _greedy_start(pts)
     q, inq, journal, state = _state(n)
     rng = np.array([5], np.uint64)
     spans = []
@@ -332,11 +334,7 @@ def test_ils_bookkeeping_on_a_plateau_with_a_wide_window():
     # bookkeeping stays exact and pure descent never lengthens the tour
     pts = np.stack(np.meshgrid(np.arange(30.0), np.arange(20.0)), -1).reshape(-1, 2)
     n = pts.shape[0]
-    x, y = pts[:, 0].copy(), pts[:, 1].copy()
-    neigh = _construct.candidate_lists(pts, 8)
-    tour = _construct.greedy_tour(pts, neigh).astype(np.int64)
-    pos = np.empty(n, np.int64)
-    pos[tour] = np.arange(n)
+    x, y, neigh, tour, pos = _greedy_start(pts)
     q, inq, journal, state = _state(n)
     state[ls._DEPTH] = 5
     state[ls._K3], state[ls._K4], state[ls._K5] = 3, 2, 1
