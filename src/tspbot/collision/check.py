@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from tspbot._threads import map_threads
+
 from . import _fk, _kernels, _stream
 from .geometry import CLOSED, OPEN, ArmBodies, CollisionModel
 
@@ -663,11 +665,9 @@ def check_plan(
     margin = _margin(model, None if margin_mm is None else margin_mm * 1e-3)
     t = _grid(plan, dt)
     names = list(plan.arms)
-    samples = [
-        arm_samples(plan.arms[a], robots[a], model.arms[a], model, list(cell.docks), t,
-                     gripper=cell.tool.gripper, base_world=model.bases[a])
-        for a in names
-    ]
+    # one thread per arm: its resampling and FK are numpy and nogil kernels
+    samples = map_threads(lambda a: arm_samples(plan.arms[a], robots[a], model.arms[a], model, list(cell.docks), t,
+                                                gripper=cell.tool.gripper, base_world=model.bases[a]), names)
     return check_samples(model, [robots[a] for a in names], [model.arms[a] for a in names], samples, t,
                          margin, w0=w0, c0=c0)
 

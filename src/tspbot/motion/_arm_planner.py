@@ -11,11 +11,12 @@ import itertools
 import numpy as np
 
 from tspbot.errors import IKError
+from tspbot._threads import map_threads
 from tspbot.geometry import ordered_distance
 
 from . import toolchange as tc
 from ._timeline import Options, Timeline
-from .timing import TimedPath, ptp, time_path
+from .timing import TimedPath, path_samples, ptp, time_path
 from .trajectory import GripperEvent
 
 __all__ = ["ArmPlanner", "Clearance", "clear_seeds", "follow", "follow_any", "ik_near", "split_at_corners",
@@ -321,40 +322,54 @@ class ArmPlanner:
 
         The stroke is cut at sharp corners first; a piece whose joint spline still strays from the
         planned polyline is cut again at the waypoint nearest to its worst sample (each piece starts and
-        ends at rest, passing exactly through its end waypoints), until it complies.
+        ends at rest, passing exactly through its end waypoints), until it complies. Where the samples
+        lie does not depend on their timing (:func:`~tspbot.motion.timing.path_samples`), so the
+        pieces are cut first and each final piece is timed once; the pieces of a round are checked,
+        and the final ones timed, on worker threads (their kernels release the GIL), and come out in
+        stroke order whatever the number of threads.
         """
         p = poses[:, :3, 3]
-        out: list[TimedPath] = []
         todo = []
         start = 0
         for piece in split_at_corners(q, poses):
             todo.append((start, start + len(piece) - 1))
             start += len(piece) - 1
-        todo.reverse()
+        final: list[tuple[int, int]] = []
         while todo:
-            a, b = todo.pop()
-            tp = self.time(q[a : b + 1])
-            if b - a >= 2 and len(tp.t) > 2:
-                tip = self.fk(tp.q)[:, :3, 3]
-                seg = np.ascontiguousarray(p[a : b + 1])
-                d = ordered_distance(np.ascontiguousarray(tip), seg, 4)
-                bad = np.flatnonzero(d > self.o.path_tol_m)
-                if len(bad):
-                    # Cut once per stretch of straying samples (at the waypoint nearest its worst
-                    # sample), so a long stroke is re-timed a few times, not once per violation.
-                    breaks = np.flatnonzero(np.diff(bad) > 1)
-                    cuts = set()
-                    for run in np.split(bad, breaks + 1):
-                        k = int(run[np.argmax(d[run])])
-                        c = a + int(np.argmin(np.linalg.norm(seg - tip[k], axis=1)))
-                        cuts.add(min(max(c, a + 1), b - 1))
-                    bounds = [a, *sorted(cuts), b]
-                    for lo, hi in reversed(list(itertools.pairwise(bounds))):
-                        if hi > lo:
-                            todo.append((lo, hi))
-                    continue
-            out.append(tp)
-        return out
+            cuts = []
+            for ab, parts in zip(todo, map_threads(lambda ab: self._piece_cuts(q, p, *ab), todo), strict=True):
+                if parts:
+                    cuts.extend(parts)
+                else:
+                    final.append(ab)
+            todo = cuts
+        final.sort()
+        return map_threads(lambda ab: self.time(q[ab[0] : ab[1] + 1]), final)
+
+    def _piece_cuts(self, q: np.ndarray, p: np.ndarray, a: int, b: int) -> list[tuple[int, int]]:
+        """The pieces that piece ``a..b`` of a stroke is cut into where its pen tip strays from the
+        planned polyline ``p`` by more than the path tolerance; none if it keeps it."""
+        if b - a < 2:
+            return []
+        qs = path_samples(q[a : b + 1], grid_factor=self.o.grid_factor)
+        if len(qs) <= 2:
+            return []
+        tip = self.fk(qs)[:, :3, 3]
+        seg = np.ascontiguousarray(p[a : b + 1])
+        d = ordered_distance(np.ascontiguousarray(tip), seg, 4)
+        bad = np.flatnonzero(d > self.o.path_tol_m)
+        if not len(bad):
+            return []
+        # Cut once per stretch of straying samples (at the waypoint nearest its worst sample), so a
+        # long stroke is cut a few times per round, not once per violation.
+        breaks = np.flatnonzero(np.diff(bad) > 1)
+        cuts = set()
+        for run in np.split(bad, breaks + 1):
+            k = int(run[np.argmax(d[run])])
+            c = a + int(np.argmin(np.linalg.norm(seg - tip[k], axis=1)))
+            cuts.add(min(max(c, a + 1), b - 1))
+        bounds = [a, *sorted(cuts), b]
+        return [(lo, hi) for lo, hi in itertools.pairwise(bounds) if hi > lo]
 
     def clear_ptp(self, q1: np.ndarray, region: int, kind: str, *, layer: str | None) -> None:
         """Joint move to ``q1`` that stays clear of the canvas: via a high point when the line dips."""

@@ -51,18 +51,35 @@ def dedupe(q: np.ndarray) -> np.ndarray:
     return q[keep]
 
 
+def spline_grid(q: np.ndarray, grid_factor: int) -> tuple[np.ndarray, NaturalSpline, np.ndarray]:
+    """Knots (chord length), natural cubic spline and grid of a joint path through distinct
+    waypoints ``q``: ``grid_factor`` grid points per waypoint interval, and the last knot."""
+    step = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    s_knots = np.concatenate([[0.0], np.cumsum(step)])
+    spline = NaturalSpline(s_knots, q)
+    k = np.arange(grid_factor) / grid_factor
+    s0, h = s_knots[:-1], np.diff(s_knots)
+    s = np.concatenate([(s0[:, None] + h[:, None] * k[None, :]).ravel(), s_knots[-1:]])
+    return s_knots, spline, s
+
+
+def grid_samples(q: np.ndarray, grid_factor: int) -> np.ndarray:
+    """The joint samples of :meth:`SplinePathTiming.samples` (the path's spline at its grid, ends
+    exact) for distinct waypoints ``q``: where the samples lie depends on the waypoints alone, not on
+    the timing, so a path can be checked before it is timed."""
+    _knots, spline, s = spline_grid(q, grid_factor)
+    out = spline(s)
+    out[0], out[-1] = q[0], q[-1]
+    return out
+
+
 class SplinePathTiming:
     """A joint path through waypoints (natural cubic spline in chord length) with its time-optimal timing."""
 
     def __init__(self, q: np.ndarray, vlim: np.ndarray, alim: np.ndarray, grid_factor: int):
         self.q_way = q
         self.dof = q.shape[1]
-        step = np.linalg.norm(np.diff(q, axis=0), axis=1)
-        self.s_knots = np.concatenate([[0.0], np.cumsum(step)])
-        self.spline = NaturalSpline(self.s_knots, q)
-        k = np.arange(grid_factor) / grid_factor
-        s0, h = self.s_knots[:-1], np.diff(self.s_knots)
-        self.s = np.concatenate([(s0[:, None] + h[:, None] * k[None, :]).ravel(), self.s_knots[-1:]])
+        self.s_knots, self.spline, self.s = spline_grid(q, grid_factor)
         self.vlim, self.alim = vlim, alim
         self.refinements = 0
         self._solve()
@@ -152,7 +169,7 @@ class SplinePathTiming:
     def samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(t, q, qd, qdd) at the grid points; qdd uses the control of the interval that starts there."""
         q = self.spline(self.s)
-        q[0], q[-1] = self.q_way[0], self.q_way[-1]
+        q[0], q[-1] = self.q_way[0], self.q_way[-1]  # as grid_samples
         qd = self.dq * self.sd[:, None]
         uu = np.concatenate([self.u, self.u[-1:]]) if len(self.u) else np.zeros(1)
         qdd = self.dq * uu[:, None] + self.ddq * self.x[:, None]

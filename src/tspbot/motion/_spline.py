@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from tspbot._threads import for_row_blocks
+
 __all__ = ["NaturalSpline"]
 
 
@@ -44,8 +46,14 @@ def _second_derivatives(s, y):
 
 @njit(cache=True, nogil=True)
 def _evaluate(s, y, M, x, nu):
+    out = np.empty((x.shape[0], y.shape[1]))
+    _evaluate_into(s, y, M, x, nu, out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _evaluate_into(s, y, M, x, nu, out):
     n, dof = y.shape
-    out = np.empty((x.shape[0], dof))
     for k in range(x.shape[0]):
         i = np.searchsorted(s, x[k], side="right") - 1
         i = min(max(i, 0), n - 2)
@@ -63,7 +71,6 @@ def _evaluate(s, y, M, x, nu):
                 out[k, j] = -m0 * a * a / (2.0 * h) + m1 * b * b / (2.0 * h) - c0 + c1
             else:
                 out[k, j] = m0 * a / h + m1 * b / h
-    return out
 
 
 class NaturalSpline:
@@ -84,4 +91,7 @@ class NaturalSpline:
 
     def __call__(self, x: np.ndarray, nu: int = 0) -> np.ndarray:
         x = np.ascontiguousarray(np.atleast_1d(x), dtype=np.float64)
-        return _evaluate(self.s, self.y, self.M, x, int(nu))
+        out = np.empty((x.shape[0], self.y.shape[1]))
+        nu = int(nu)
+        for_row_blocks(lambda lo, hi: _evaluate_into(self.s, self.y, self.M, x[lo:hi], nu, out[lo:hi]), len(x))
+        return out

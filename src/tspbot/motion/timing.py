@@ -23,9 +23,9 @@ import numpy as np
 
 from tspbot.errors import ParameterError
 
-from ._profiles import LinearProfile, SplinePathTiming, check_q, dedupe, joint_limits
+from ._profiles import LinearProfile, SplinePathTiming, check_q, dedupe, grid_samples, joint_limits
 
-__all__ = ["TimedPath", "ptp", "time_path"]
+__all__ = ["TimedPath", "path_samples", "ptp", "time_path"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,6 +146,27 @@ def time_path(
         "max_ratio_a": sp.max_ratio_a,
     }
     return TimedPath(t, qs, qd, qdd, stats, sp.evaluate)
+
+
+def path_samples(q: np.ndarray, *, grid_factor: int = 4) -> np.ndarray:
+    """The joint samples :func:`time_path` returns for waypoints ``q`` (its ``TimedPath.q``), without
+    timing them.
+
+    The samples lie on the path's spline at fixed path parameters; only their times come from the
+    time-optimal solve. So where the pen tip goes between waypoints can be checked, and a path cut,
+    before the (much costlier) timing. Same shapes and rules as :func:`time_path`: repeated
+    waypoints are merged, and a path with one distinct waypoint gives that single sample.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    if q.ndim != 2:
+        raise ParameterError(f"joint path must have shape (N, dof), got {q.shape}")
+    q = check_q(q, q.shape[1])
+    if not isinstance(grid_factor, (int, np.integer)) or grid_factor < 1:
+        raise ParameterError(f"grid_factor must be an integer >= 1, got {grid_factor!r}")
+    qq = dedupe(q)
+    if len(qq) < 2:
+        return q[:1].copy()
+    return grid_samples(qq, int(grid_factor))
 
 
 def ptp(

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from tspbot._threads import map_threads
 from tspbot.errors import ParameterError, ValidationError
 from tspbot.geometry import ordered_distance, polyline_distance
 
@@ -327,10 +328,13 @@ def validate(
             raise ParameterError(f"{name} must be a finite number >= 0, got {v!r}")
     rep = ValidationReport(ok=True, tolerances={"tolerance_mm": tolerance_mm, "limit_tol": limit_tol,
                                                 "max_step_rad": max_step_rad})
-    for name, arm in plan.arms.items():
-        robot = _robot_for(robots, name)
+    def check(name: str) -> tuple[dict[str, Any], list[str]]:
         curves = None if planned_curves is None else planned_curves.get(name)
-        info, errs = _check_arm(arm, robot, curves, tolerance_mm, limit_tol, max_step_rad)
+        return _check_arm(plan.arms[name], _robot_for(robots, name), curves, tolerance_mm, limit_tol, max_step_rad)
+
+    # the arms are checked on threads (their FK and distance kernels release the GIL), reported in order
+    names = list(plan.arms)
+    for name, (info, errs) in zip(names, map_threads(check, names), strict=True):
         rep.arms[name] = info
         rep.violations += errs
     if cell is not None:

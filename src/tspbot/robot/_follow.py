@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .._threads import for_row_blocks
 from ..errors import IKError, ParameterError
 from . import _kin
 
@@ -181,7 +182,9 @@ def _ur_branch_path(model: RobotModel, P: np.ndarray, F: np.ndarray, br: int, s:
                     free_yaw: bool, max_step: float) -> tuple[np.ndarray, np.ndarray]:
     """Branch ``br`` for every pose at once, unwrapped and checked; raises IKError where it fails."""
     q6_free = 0.0 if s is None else float(s[5])
-    q, ok = _kin.ur_branch_batch(F, br, q6_free, model.dh_a, model.dh_d, model.dh_alpha, True)
+    q, ok = np.empty((len(F), 6)), np.zeros(len(F), bool)
+    for_row_blocks(lambda lo, hi: _kin.ur_branch_batch_into(F[lo:hi], br, q6_free, model.dh_a, model.dh_d,
+                                                            model.dh_alpha, True, q[lo:hi], ok[lo:hi]), len(F))
     if not ok.all():
         i = int(np.argmin(ok))
         raise _ik_error(model, P, i, f"out of reach on branch {br}")

@@ -70,8 +70,15 @@ def dh_fk_framed(q, a, d, alpha, pre, post):
     """``pre @ flange(q_i) @ post`` (N, 4, 4) for ``q (N, dof)``: the base-to-DH and flange-to-tool
     transforms applied per sample in one pass (numpy's stacked 4 x 4 products of a mural's millions
     of samples cost more than the chain itself, and two full-size temporaries)."""
+    out = np.empty((q.shape[0], 4, 4))
+    dh_fk_framed_into(q, a, d, alpha, pre, post, out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def dh_fk_framed_into(q, a, d, alpha, pre, post, out):
+    """:func:`dh_fk_framed` written into ``out (N, 4, 4)`` (a block of a larger output)."""
     n = q.shape[0]
-    out = np.empty((n, 4, 4))
     T = np.empty((4, 4))
     M = np.empty((4, 4))
     for s in range(n):
@@ -83,7 +90,6 @@ def dh_fk_framed(q, a, d, alpha, pre, post):
             for j in range(4):
                 out[s, i, j] = (M[i, 0] * post[0, j] + M[i, 1] * post[1, j] + M[i, 2] * post[2, j]
                                 + M[i, 3] * post[3, j])
-    return out
 
 
 @njit(cache=True, nogil=True)
@@ -328,16 +334,23 @@ def ur_branch_batch(T, branch, q6_free, a, d, alpha, polish):
     n = T.shape[0]
     q = np.empty((n, 6))
     ok = np.zeros(n, dtype=np.bool_)
-    for i in range(n):
+    ur_branch_batch_into(T, branch, q6_free, a, d, alpha, polish, q, ok)
+    return q, ok
+
+
+@njit(cache=True, nogil=True)
+def ur_branch_batch_into(T, branch, q6_free, a, d, alpha, polish, q, ok):
+    """:func:`ur_branch_batch` written into ``q (N, 6)`` and ``ok (N,)`` (blocks of larger outputs)."""
+    for i in range(T.shape[0]):
         st = ur_branch(T[i], branch, q6_free, a, d, q[i])
         if st == 0:
             ok[i] = True
             if polish:
                 _polish(q[i], T[i], a, d, alpha, 1)
         else:
+            ok[i] = False
             for j in range(6):
                 q[i, j] = np.nan
-    return q, ok
 
 
 @njit(cache=True, nogil=True)

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from .._threads import for_row_blocks
 from ..errors import InputError, ParameterError
 from ..geometry import inv_pose, rot_z
 from . import _kin
@@ -144,9 +145,11 @@ class RobotModel:
     def _fk_framed(self, q: Any, post: np.ndarray) -> np.ndarray:
         q = self._check_q(q)
         flat = np.ascontiguousarray(q.reshape(-1, self.dof))
-        T = _kin.dh_fk_framed(flat, self.dh_a, self.dh_d, self.dh_alpha,
-                              np.ascontiguousarray(self.base_T_dh, dtype=float),
-                              np.ascontiguousarray(post, dtype=float))
+        pre = np.ascontiguousarray(self.base_T_dh, dtype=float)
+        post = np.ascontiguousarray(post, dtype=float)
+        T = np.empty((len(flat), 4, 4))
+        for_row_blocks(lambda lo, hi: _kin.dh_fk_framed_into(flat[lo:hi], self.dh_a, self.dh_d, self.dh_alpha,
+                                                             pre, post, T[lo:hi]), len(flat))
         return T.reshape((*q.shape[:-1], 4, 4))
 
     def fk_links(self, q: Any) -> np.ndarray:

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from tspbot._threads import map_threads
 from tspbot._memory import release_memory
 from tspbot.drawing import Drawing, Pen
 from tspbot.errors import ParameterError
@@ -180,11 +181,12 @@ def replay(
     if not (np.isfinite(contact_tol_mm) and contact_tol_mm > 0):
         raise ParameterError(f"contact_tol_mm must be a positive number, got {contact_tol_mm!r}")
     out = ReplayResult(contact_tol_mm=float(contact_tol_mm))
-    for traj in _plan.arm_trajectories(plan):
-        arm = str(getattr(traj, "arm", f"arm{len(out.arms)}"))
+    trajs = list(_plan.arm_trajectories(plan))
+    arms = [str(getattr(traj, "arm", f"arm{k}")) for k, traj in enumerate(trajs)]
+    # the arms' FK on threads (nogil kernels), the rest in order
+    tips = map_threads(lambda k: tip_in_canvas(trajs[k], cell, model=(models or {}).get(arms[k])), range(len(trajs)))
+    for traj, arm, p in zip(trajs, arms, tips, strict=True):
         t, _q, pen = _plan.trajectory_arrays(traj)
-        model = (models or {}).get(arm)
-        p = tip_in_canvas(traj, cell, model=model)
         out.tips[arm] = p
         touching = np.abs(p[:, 2]) <= contact_tol_mm
         down = pen == 1
