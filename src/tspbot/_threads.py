@@ -6,11 +6,20 @@ workqueue threading layer numba has here aborts on parallel kernels launched fro
 none of these kernels is a parallel one. Results come back in the order of the items, so what a
 caller builds from them does not depend on the number of threads. ``TSPBOT_THREADS`` sets that
 number (1: everything in the calling thread); the default is the machine's cores, at most 4.
+
+On glibc, each thread that allocates gets its own malloc arena, and the pages freed in those arenas
+stay resident: a 150k-point mural's plan peaked 70 MB higher with two threads than with one
+(1,494,344 against 1,423,412 kB) and back at 1,417,540 kB with one arena. So before the first
+threads start, the arenas are limited to one (``mallopt(M_ARENA_MAX, 1)``), unless
+``MALLOC_ARENA_MAX`` is set already. The threads' large arrays are numpy's, allocated rarely; the
+shared arena's lock costs them nothing measurable.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 import threading
 from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
@@ -39,6 +48,21 @@ def thread_count() -> int:
     return max(1, min(_MAX_DEFAULT, os.cpu_count() or 1))
 
 
+_M_ARENA_MAX = -8  # glibc's mallopt parameter
+
+
+def _one_malloc_arena() -> None:
+    """Keep every thread's allocations in glibc's one main arena (see the module docstring)."""
+    if not sys.platform.startswith("linux") or "MALLOC_ARENA_MAX" in os.environ:
+        return
+    import ctypes
+    import ctypes.util
+
+    # musl and other C libraries have no mallopt or ignore the parameter: nothing to limit
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").mallopt(_M_ARENA_MAX, 1)
+
+
 def _worker(fn: Callable[[T], R], item: T) -> R:
     _inside.active = True
     try:
@@ -62,6 +86,8 @@ def map_threads(fn: Callable[[T], R], items: Iterable[T]) -> list[R]:
         if _pool is None or _pool_size != n:
             if _pool is not None:
                 _pool.shutdown(wait=False)
+            else:
+                _one_malloc_arena()
             _pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="tspbot")
             _pool_size = n
         pool = _pool
