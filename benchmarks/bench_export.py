@@ -11,6 +11,15 @@ robot writer: CSV and ``csv.gz``, the ROS 2 bag with and without zstd chunks, th
 ``tracemalloc`` during the write (Python and numpy allocations above what the plan already holds).
 Writes ``benchmarks/results/export_robot.json``.
 
+``--numfmt`` (issue 26, "the paper-size job stays quick"): the goals (``.json.gz``) and the CSV
+written with the numba formatter (``fixed_rows``) and with the numpy one it replaced
+(``_fixed_rows_reference``, patched in for the "before" rows), in the same process, on the
+``--robot`` stream or on a pickled motion plan (``--plan motion.pkl``, e.g. the paper-size job's),
+the streams resampled once beforehand and shared as ``tspbot plan`` shares them;
+median wall and CPU time of the repeats, the formatter's own CPU time within them, the ratios, and
+whether both wrote the same bytes. Writes
+``benchmarks/results/export_numfmt.json``.
+
 Drawing: 4 pens (C, M, Y, K, 0.3 mm) on a 300 x 300 mm canvas, 25k points each in strokes of ~2.5k
 points (seeded random walks, steps ~1 mm), every stroke also as a C1 Bézier chain through its points.
 
@@ -111,8 +120,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--robot", action="store_true", help="Benchmark the robot writers instead.")
     ap.add_argument("--minutes", type=float, default=20.0, help="--robot: length of the stream.")
     ap.add_argument("--points", type=int, default=100_000)
+    ap.add_argument("--numfmt", action="store_true",
+                    help="Benchmark the robot writers' number formatter, before and after.")
+    ap.add_argument("--plan", type=Path, default=None,
+                    help="--numfmt: a pickled MotionPlan to write instead of the --robot stream.")
     args = ap.parse_args(argv)
     repeats = 3 if args.quick else 5
+    if args.numfmt:
+        return numfmt_main(args.minutes, 3, args.plan)
     if args.robot:
         return robot_main(args.minutes, repeats)
 
@@ -276,6 +291,84 @@ def robot_main(minutes: float, repeats: int) -> dict[str, Any]:
     out = {"minutes": minutes, "plan_samples": n, "repeats": repeats, "rows": rows}
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "export_robot.json").write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+def numfmt_main(minutes: float, repeats: int, plan_path: Path | None = None) -> dict[str, Any]:
+    """The goals and CSV writers with the numba formatter and with the numpy one (see --numfmt)."""
+    import filecmp
+    import os
+    import pickle
+    from unittest import mock
+
+    from tspbot.export import _traj, rosbag, trajectories
+    from tspbot.export._numfmt import _fixed_rows_reference, fixed_rows
+
+    if plan_path is not None:
+        with open(plan_path, "rb") as fh:
+            plan = pickle.load(fh)  # the caller's own file
+        what = f"plan {plan_path.name}"
+    else:
+        plan = robot_plan(minutes)
+        what = f"one UR5e arm, {minutes:g} min"
+    writers: dict[str, Callable[[Path], Any]] = {
+        "goals (.json.gz)": lambda d: rosbag.write_goals(plan, d),
+        "csv": lambda d: trajectories.write_trajectories(plan, d, formats=("csv",)),
+    }
+    formatters = {"numpy (before)": _fixed_rows_reference, "numba kernels": fixed_rows}
+    fixed_rows([(np.zeros(2), 9), ",", (np.zeros(2, np.int64), None), (np.zeros(2, np.int64), ["\n"])],
+               2)  # compile (or load) the kernels outside the timings
+    rows: dict[str, dict[str, Any]] = {}
+    # as in ``tspbot plan``: every writer takes the arms' streams from one shared resampling, so
+    # that the timings are the writers' own work (formatting, JSON, gzip, writing)
+    with tempfile.TemporaryDirectory() as tmp, _traj.shared_streams():
+        rosbag.write_goals(plan, Path(tmp))  # resample (and check) the streams once, untimed
+        for name, write in writers.items():
+            outs = {}
+            for fname, fmt in formatters.items():
+                out = Path(tmp) / f"{len(rows)}"
+                out.mkdir()
+                spent: list[float] = []  # the formatter's own CPU time, per repeat
+
+                def fmt_timed(*a: Any, fmt: Callable[..., Any] = fmt, spent: list[float] = spent) -> Any:
+                    c0 = time.process_time()
+                    try:
+                        return fmt(*a)
+                    finally:
+                        spent[-1] += time.process_time() - c0
+
+                def run(w: Callable[[Path], Any] = write, o: Path = out, spent: list[float] = spent) -> None:
+                    spent.append(0.0)
+                    w(o)
+
+                with mock.patch.object(rosbag, "fixed_rows", fmt_timed), \
+                        mock.patch.object(trajectories, "fixed_rows", fmt_timed):
+                    rows[f"{name}, {fname}"] = r = timed(run, repeats)
+                r["formatter_cpu_s"] = statistics.median(spent)
+                r["bytes"] = sum(f.stat().st_size for f in out.iterdir())
+                outs[fname] = out
+            a, b = outs.values()
+            same = all(filecmp.cmp(f, b / f.name, shallow=False) for f in a.iterdir())
+            after = rows[f"{name}, numba kernels"]
+            before = rows[f"{name}, numpy (before)"]
+            after["identical_bytes"] = same
+            after["wall_ratio_vs_before"] = after["wall_s"] / before["wall_s"]
+            after["cpu_ratio_vs_before"] = after["cpu_s"] / before["cpu_s"]
+            after["formatter_cpu_ratio_vs_before"] = (after["formatter_cpu_s"]
+                                                      / before["formatter_cpu_s"])
+    load = os.getloadavg()
+    print(f"robot writers' number formatter: {what}, median of {repeats}, "
+          f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+    print(f"{'case':36s} {'wall s':>7s} {'CPU s':>7s} {'fmt CPU s':>9s} {'MB':>7s} {'CPU ratio':>9s} "
+          f"{'fmt ratio':>9s} {'same bytes':>10s}")
+    for name, r in rows.items():
+        cr, fr = r.get("cpu_ratio_vs_before"), r.get("formatter_cpu_ratio_vs_before")
+        print(f"{name:36s} {r['wall_s']:7.3f} {r['cpu_s']:7.3f} {r['formatter_cpu_s']:9.3f} "
+              f"{r['bytes'] / 1e6:7.2f} {(f'{cr:.2f}x' if cr else '-'):>9s} "
+              f"{(f'{fr:.3f}x' if fr else '-'):>9s} {r.get('identical_bytes', '-')!s:>10s}")
+    out = {"what": what, "repeats": repeats, "loadavg": load, "rows": rows}
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "export_numfmt.json").write_text(json.dumps(out, indent=2) + "\n")
     return out
 
 

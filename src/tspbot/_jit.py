@@ -31,7 +31,8 @@ __all__ = ["Prewarm", "active", "cache_is_cold", "start", "wait"]
 STAGE_MODULES: dict[str, tuple[str, ...]] = {
     "tour": ("tspbot.tour._local_search", "tspbot.tour._crossings", "tspbot.tour._construct"),
     "path": ("tspbot.path._bezier_kernels", "tspbot.path._geom", "tspbot.path._dubins", "tspbot.geometry.bezier"),
-    "plan": ("tspbot.robot._kin", "tspbot.motion._topp", "tspbot.motion._spline"),
+    "plan": ("tspbot.robot._kin", "tspbot.motion._topp", "tspbot.motion._spline",
+             "tspbot.export._numfmt_kernels"),
 }
 
 def cache_is_cold(stage: str) -> bool:

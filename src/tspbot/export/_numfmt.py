@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+import operator
 import re
+from typing import NamedTuple
 
 import numpy as np
 
@@ -131,9 +133,144 @@ def fixed_rows(fields: list[Field], n: int) -> bytes | None:
     """``n`` rows of text, each the concatenation of ``fields`` (see :data:`Field`), as bytes.
 
     What ``"".join(fmt % row)`` gives with ``%.{d}f`` / ``%d`` for the numeric fields, digit for
-    digit, about ten times faster: the numbers must already be rounded to their decimals (as every
-    exported stream is), else None is returned and the caller formats with ``%`` itself.
+    digit: the numbers must already be rounded to their decimals (as every exported stream is),
+    else None is returned and the caller formats with ``%`` itself. Written by two numba kernels
+    (:mod:`tspbot.export._numfmt_kernels`: measure every row, then write the rows into one buffer
+    of exactly their size), 4-7 times less CPU than numpy's column-by-column digits
+    (:func:`_fixed_rows_reference`) on the paper-size job's CSV and goals.
+
+    Raises
+    ------
+    ValueError
+        A text contains NUL.
+    IndexError
+        A code lies outside its texts (negative codes count from the end, as numpy indexes).
     """
+    try:
+        packed = _pack(fields, n)
+    except Exception:
+        # an input the old formatter refused (NUL in a text, decimals it cannot take, a code it
+        # cannot index): it raises, or answers None for an earlier field, exactly as it did
+        return _fixed_rows_reference(fields, n)
+    if packed is None:  # outside the kernels' domain (n == 0, odd dtypes or decimals)
+        return _fixed_rows_reference(fields, n)
+    from tspbot.export import _numfmt_kernels as K
+
+    starts = np.empty(n + 1, dtype=np.int64)
+    _, why = K.rows_size(packed.kind, packed.arg, packed.dec, packed.scale, packed.thr,
+                         packed.fcols, packed.icols, packed.ccols, packed.tlen, packed.tab0,
+                         packed.ntab, starts)
+    if why == K.BAD_CODE:
+        return _fixed_rows_reference(fields, n)  # raises numpy's IndexError for it
+    if why != K.OK:
+        return None
+    out = np.empty(int(starts[n]), dtype=np.uint8)
+    K.rows_write(packed.kind, packed.arg, packed.dec, packed.scale, packed.thr, packed.fcols,
+                 packed.icols, packed.ccols, packed.blob, packed.tstart, packed.tlen, packed.tab0,
+                 packed.ntab, starts, out)
+    return out.tobytes()
+
+
+def warm_up() -> None:
+    """Load (or compile, once after an install) the :func:`fixed_rows` kernels: every column type
+    they take, on a two-row table (about 8 s of one core when numba's cache is cold, a few
+    milliseconds from the cache)."""
+    x = np.array([-1.5, 0.25])
+    fixed_rows([(x, 3), ",", (x * 4.0, None), ",", (np.array([-2, 7]), None),
+                (np.array([0, 1]), [",a\n", "\n"])], 2)
+
+
+class _Packed(NamedTuple):
+    """The fields of a :func:`fixed_rows` table as the kernels take them (one row per field)."""
+
+    kind: np.ndarray  # (F,) int64, the kernels' LIT, FIX, FLT_INT, INT, CODE or NONE
+    arg: np.ndarray  # (F,) int64: text entry (LIT) or row of fcols / icols / ccols
+    dec: np.ndarray  # (F,) int64 decimals of FIX fields
+    scale: np.ndarray  # (F,) float64: 10.0**dec, as Python computes it
+    thr: np.ndarray  # (F,) uint64: 10**(dec + 1), the kernels' first two-digit threshold
+    fcols: np.ndarray  # (Nf, n) float64 columns
+    icols: np.ndarray  # (Ni, n) int64 columns
+    ccols: np.ndarray  # (Nc, n) int64 codes
+    blob: np.ndarray  # every text's UTF-8 bytes, one after the other
+    tstart: np.ndarray  # (T,) int64 start of each text entry in blob
+    tlen: np.ndarray  # (T,) int64 bytes of each text entry
+    tab0: np.ndarray  # (F,) int64: first text entry of a CODE field's table
+    ntab: np.ndarray  # (F,) int64: entries of a CODE field's table
+
+
+def _pack(fields: list[Field], n: int) -> _Packed | None:
+    """The kernels' view of ``fields``; None where only :func:`_fixed_rows_reference` knows the
+    answer. Raises where that would raise (the caller then lets it)."""
+    from tspbot.export import _numfmt_kernels as K
+
+    n = operator.index(n)
+    if n <= 0 or not fields:
+        return None
+    # per field: kind, arg, decimals, scale, threshold, table start, table size
+    meta: list[tuple[int, int, int, float, int, int, int]] = []
+    texts: list[bytes] = []
+    fc: list[np.ndarray] = []
+    ic: list[np.ndarray] = []
+    cc: list[np.ndarray] = []
+    for f in fields:
+        if isinstance(f, str):
+            raw = f.encode("utf-8")
+            if b"\0" in raw:
+                raise ValueError("fixed_rows texts must not contain NUL")
+            meta.append((K.LIT, len(texts), 0, 1.0, 10, 0, 0))
+            texts.append(raw)
+        elif isinstance(f[1], list):
+            codes, strs = f
+            enc = [s.encode("utf-8") for s in strs]
+            if any(b"\0" in e for e in enc):
+                raise ValueError("fixed_rows texts must not contain NUL")
+            c = np.asarray(codes, np.int64)
+            if c.ndim != 1 or len(c) != n:
+                return None
+            meta.append((K.CODE, len(cc), 0, 1.0, 10, len(texts), max(1, len(enc))))
+            texts += enc or [b""]  # no texts: numpy's one-row table of nothing
+            cc.append(c)
+        else:
+            values = np.asarray(f[0]).reshape(-1)
+            d = 0 if f[1] is None else int(f[1])
+            if len(values) != n:
+                return None
+            if values.dtype.kind in "iub":
+                if f[1] is not None:
+                    meta.append((K.NONE, 0, 0, 1.0, 10, 0, 0))
+                elif values.dtype == np.uint64 and int(values.max()) > K.MAX_INT:
+                    meta.append((K.NONE, 0, 0, 1.0, 10, 0, 0))  # beyond int64: % writes it
+                else:
+                    meta.append((K.INT, len(ic), 0, 1.0, 10, 0, 0))
+                    ic.append(values)
+            elif values.dtype.kind == "f":
+                if not 0 <= d <= K.MAX_DECIMALS:
+                    return None
+                kind = K.FLT_INT if f[1] is None else K.FIX
+                meta.append((kind, len(fc), d, 10.0**d, K.threshold(d), 0, 0))
+                fc.append(values)
+            else:
+                return None
+    cols = []
+    for group, dtype in ((fc, np.float64), (ic, np.int64), (cc, np.int64)):
+        m = np.empty((len(group), n), dtype)
+        for k, v in enumerate(group):
+            m[k] = v
+        cols.append(m)
+    kind, arg, dec, _, _, tab0, ntab = (np.array(c, dtype=np.int64) for c in zip(*meta, strict=True))
+    scale = np.array([m[3] for m in meta], dtype=np.float64)
+    thr = np.array([m[4] for m in meta], dtype=np.uint64)
+    tlen = np.array([len(t) for t in texts], dtype=np.int64)
+    tstart = np.zeros(len(texts), np.int64)
+    np.cumsum(tlen[:-1], out=tstart[1:])
+    blob = np.frombuffer(b"".join(texts), dtype=np.uint8)
+    return _Packed(kind, arg, dec, scale, thr, *cols, blob, tstart, tlen, tab0, ntab)
+
+
+def _fixed_rows_reference(fields: list[Field], n: int) -> bytes | None:
+    """:func:`fixed_rows` by numpy alone (its first implementation): the kernels' reference in the
+    tests and the benchmark, and what :func:`fixed_rows` falls back to for inputs outside the
+    kernels' domain (which it then answers, or raises for, exactly as before)."""
     parts = []
     for f in fields:
         if isinstance(f, str):

@@ -450,19 +450,20 @@ def _dur_dict(seconds: float) -> dict[str, int]:
 _GOAL_BLOCK = 4096  # goal points formatted at a time
 
 
-def _points_json(q: np.ndarray, v: np.ndarray, ns: np.ndarray) -> str:
-    """The ``points`` of a goal as JSON text, without building a dict per point.
+def _points_json(q: np.ndarray, v: np.ndarray, ns: np.ndarray) -> bytes:
+    """The ``points`` of a goal as JSON text (UTF-8 bytes), without building a dict per point.
 
     Positions and velocities are written with 9 decimals: the stream is rounded to them (nrad,
     nrad/s), so the text parses back to exactly the stream's numbers, and ``%.9f`` formats three
     times faster than the shortest ``repr`` (a mural's goals hold tens of millions of numbers).
+    Bytes, not text: they go to the file as they are (decoding and encoding them again took about
+    a third of the time the kernels take to write them).
     """
     d = q.shape[1]
-    one = ('{"positions": [' + ", ".join(["%.9f"] * d) + '], "velocities": [' + ", ".join(["%.9f"] * d)
-           + '], "accelerations": [], "effort": [], "time_from_start": {"sec": %d, "nanosec": %d}}')
     if not len(q):
-        return ""
-    # the same text as the % below, formatted by numpy (the stream is rounded to 9 decimals)
+        return b""
+    # the same text as the % below, formatted by the fixed_rows kernels (the stream is rounded to
+    # 9 decimals)
     fields: list[Any] = ['{"positions": [']
     for name, a in (("positions", q), ("velocities", v)):
         if name == "velocities":
@@ -474,11 +475,13 @@ def _points_json(q: np.ndarray, v: np.ndarray, ns: np.ndarray) -> str:
                (ns // 1_000_000_000, None), ', "nanosec": ', (ns % 1_000_000_000, None), "}}, "]
     fast = fixed_rows(fields, len(q))
     if fast is not None:
-        return fast[:-2].decode("utf-8")  # rows joined by ", ": not after the last
+        return fast[:-2]  # rows joined by ", ": not after the last
+    one = ('{"positions": [' + ", ".join(["%.9f"] * d) + '], "velocities": [' + ", ".join(["%.9f"] * d)
+           + '], "accelerations": [], "effort": [], "time_from_start": {"sec": %d, "nanosec": %d}}')
     cols = np.empty((len(q), 2 * d + 2), dtype=object)  # floats, then two ints: one flat tuple for %
     cols[:, :d], cols[:, d : 2 * d] = q.tolist(), v.tolist()
     cols[:, 2 * d], cols[:, 2 * d + 1] = (ns // 1_000_000_000).tolist(), (ns % 1_000_000_000).tolist()
-    return ", ".join([one] * len(q)) % tuple(cols.ravel().tolist())
+    return (", ".join([one] * len(q)) % tuple(cols.ravel().tolist())).encode("utf-8")
 
 
 def _goal_head(a: _ArmOut, dt: Any) -> dict[str, Any]:
@@ -522,20 +525,22 @@ def goal_document(a: _ArmOut, dt: Any = None, goal_time_tolerance_s: float = 0.5
 
 
 def _goal_blocks(a: _ArmOut, dt: Any, goal_time_tolerance_s: float) -> Any:
-    """The goals file's JSON text in pieces: the head, then one goal per chunk."""
+    """The goals file's JSON text in pieces (UTF-8 bytes): the head, then one goal per chunk."""
     head = json.dumps(_goal_head(a, dt) | {"goals": []})
-    yield head[:-2]  # ...'"goals": [' without ']}'
+    yield head[:-2].encode("utf-8")  # ...'"goals": [' without ']}'
     mark = "\x00points\x00"
     for k, c in enumerate(a.chunks):
         pre, post = json.dumps(_goal(a, c, mark, goal_time_tolerance_s)).split(json.dumps(mark))
-        yield (", " if k else "") + pre + "["
+        yield ((", " if k else "") + pre + "[").encode("utf-8")
         # a motion without rest is one chunk however long: its points go out in blocks too
         for j0 in range(0, len(c.keep), _GOAL_BLOCK):
             keep = c.keep[j0:j0 + _GOAL_BLOCK]
             ns = np.round((a.tr.t[keep] - c.t0) * 1e9).astype(np.int64)
-            yield (", " if j0 else "") + _points_json(a.tr.q[keep], a.velocities(keep), ns)
-        yield "]" + post
-    yield "]}\n"
+            if j0:
+                yield b", "
+            yield _points_json(a.tr.q[keep], a.velocities(keep), ns)
+        yield ("]" + post).encode("utf-8")
+    yield b"]}\n"
 
 
 def write_goals(
@@ -575,7 +580,7 @@ def write_goals(
                          if compress else contextlib.nullcontext(fh))
             with sink as f:
                 for block in _goal_blocks(a, dt, goal_time_tolerance_s):
-                    f.write(block.encode("utf-8"))
+                    f.write(block)
         out.append(path)
         del a
     return out
