@@ -817,10 +817,21 @@ def write_art(result: ArtResult, out_dir: str | Path, *, progress: Progress | No
     The folder must be new, empty or tspbot's own (see :func:`tspbot.fsutil.output_dir`; ``force``
     writes beside foreign files without touching them); ``protect_files`` (the input image) are
     never overwritten. Returns the paths by name.
+
+    What does not depend on the preview (the drawing, the SVG, the stage pictures, ``pens.png``,
+    the separation's colour fidelity) is made on threads (``TSPBOT_THREADS``; 1 makes it in turn)
+    while the preview is rendered, and the preview's PNG while it is measured: zlib, Pillow, Agg
+    and numpy release the GIL. Each file is the one a single thread writes, and the report the same,
+    its warnings in the same order.
     """
+    from concurrent.futures import Future, ThreadPoolExecutor
+
+    from tspbot._threads import thread_count
     from tspbot.colour import color_fidelity, reconstruct
     from tspbot.export.svg import write_svg
+    from tspbot.sim.figures import write_art_figures
     from tspbot.sim.render import render_drawing, write_png
+    from tspbot.sim.stages import write_stage_images
 
     say = progress or (lambda _msg: None)
     out = Path(out_dir)
@@ -828,63 +839,103 @@ def write_art(result: ArtResult, out_dir: str | Path, *, progress: Progress | No
     report = result.report
     names: dict[str, str] = {"drawing": "drawing.json", "svg": "art.svg", "preview": "preview.png",
                              "report": "report.json"}
+
+    def picture(what: str, write: Callable[[], Any]) -> str | None:
+        """Pictures for the report: a failed write (full disk, ...) is an error, anything else a
+        warning (returned), never a reason to lose the drawing."""
+        try:
+            write()
+        except OSError:
+            raise
+        except Exception as exc:
+            return f"{what}: {type(exc).__name__}: {exc}"
+        return None
+
+    n_threads = thread_count()
+    pool = ThreadPoolExecutor(max_workers=n_threads, thread_name_prefix="tspbot-write")
+
+    def submit(fn: Callable[..., Any], *args: Any) -> Future[Any]:
+        if n_threads > 1:
+            return pool.submit(fn, *args)
+        done: Future[Any] = Future()  # one thread: in turn, in the order submitted
+        try:
+            done.set_result(fn(*args))
+        except Exception as exc:
+            done.set_exception(exc)
+        return done
+
     with fsutil.output_dir(out, "art", force=force, protect_files=protect_files,
                            legacy=ART_OUTPUTS) as tmp:
-        result.drawing.save(tmp)
-        write_svg(result.drawing, tmp / "art.svg")
-        preview = render_drawing(result.drawing, dpi=preview_dpi(result.drawing.size_mm))
-        write_png(preview, tmp / "preview.png")
         try:
-            from tspbot.sim.stages import write_stage_images
+            def separation_fidelity() -> tuple[float, dict[str, Any]]:
+                """The stipple spacing, and the colour fidelity of the separation itself (ink
+                model): it needs no preview."""
+                n = max(1, report["totals"]["points"])
+                h, w = result.image.shape[:2]
+                spacing_px = float(np.sqrt(h * w / n))
+                paper = getattr(result.separation, "paper", "#ffffff")
+                if (report.get("tone") or {}).get("model") == "drawn":
+                    from tspbot.colour.tone import reconstruct_area
 
-            write_stage_images(tmp, image=result.image, separation=result.separation,
-                               stipples_px=result.stipples_px, tours_mm=result.tours_mm,
-                               drawing=result.drawing)
-        except OSError:
-            raise  # a failed write (full disk, ...) is an error, not a missing picture
-        except Exception as exc:  # pictures for the report; never a reason to lose the drawing
-            report.setdefault("warnings", []).append(f"stage images: {type(exc).__name__}: {exc}")
-        if getattr(result.separation, "palette_toml", None):
-            fsutil.write_text(tmp / "palette.toml", result.separation.palette_toml)
-            names["palette"] = "palette.toml"
+                    # the drawn model's channels are area coverages of line layers, not ink amounts
+                    recon = reconstruct_area(result.separation.pens, result.separation.channels,
+                                             paper=paper)
+                else:
+                    recon = reconstruct(result.separation.pens, result.separation.channels,
+                                        paper=paper)
+                return spacing_px, color_fidelity(result.image, recon, sigma_px=spacing_px)
 
-        # Colour fidelity: of the separation itself (ink model), and of the rendered drawing.
-        try:
-            n = max(1, report["totals"]["points"])
-            h, w = result.image.shape[:2]
-            spacing_px = float(np.sqrt(h * w / n))
-            paper = getattr(result.separation, "paper", "#ffffff")
-            if (report.get("tone") or {}).get("model") == "drawn":
-                from tspbot.colour.tone import reconstruct_area
+            separation_job = submit(separation_fidelity)
+            # the stipples are those of the pens with points requested (report layers: one a pen)
+            pens = list(getattr(result.separation, "pens", None) or [])
+            asked = [int(la.get("points_requested", 1)) for la in report.get("layers") or []]
+            stipple_pens = ([p for p, k in zip(pens, asked, strict=True) if k > 0]
+                            if len(asked) == len(pens) else None)
+            stage_job = submit(picture, "stage images", lambda: write_stage_images(
+                tmp, image=result.image, separation=result.separation,
+                stipples_px=result.stipples_px, tours_mm=result.tours_mm, drawing=result.drawing,
+                stipple_pens=stipple_pens))
+            jobs = [submit(result.drawing.save, tmp), submit(write_svg, result.drawing, tmp / "art.svg")]
+            # pens.png needs only the layers' report (a copy: the report still changes meanwhile)
+            pens_job = submit(picture, "figures", lambda rep=dict(report): write_art_figures(
+                tmp, rep, names=("pens",)))
+            preview = render_drawing(result.drawing, dpi=preview_dpi(result.drawing.size_mm))
+            jobs.append(submit(write_png, preview, tmp / "preview.png"))
+            if getattr(result.separation, "palette_toml", None):
+                fsutil.write_text(tmp / "palette.toml", result.separation.palette_toml)
+                names["palette"] = "palette.toml"
 
-                # the drawn model's channels are area coverages of line layers, not ink amounts
-                recon = reconstruct_area(result.separation.pens, result.separation.channels, paper=paper)
-            else:
-                recon = reconstruct(result.separation.pens, result.separation.channels, paper=paper)
-            fid: dict[str, Any] = {"separation": color_fidelity(result.image, recon, sigma_px=spacing_px)}
-            fid["spacing_px"] = spacing_px
-            fid["drawing"] = _drawing_fidelity(result, preview, spacing_px)
-            fid["delta_e_mean"] = fid["drawing"]["delta_e_mean"]
-            fid["delta_e_p95"] = fid["drawing"]["delta_e_p95"]
-            report["color_fidelity"] = fid
-        except OSError:
-            raise
-        except Exception as exc:  # fidelity is a measurement; it must not lose the drawing
-            report["color_fidelity"] = {"error": f"{type(exc).__name__}: {exc}"}
-        try:
-            from tspbot.sim.figures import write_art_figures
+            # Colour fidelity: of the separation itself (ink model), and of the rendered drawing.
+            try:
+                spacing_px, fid_separation = separation_job.result()
+                fid: dict[str, Any] = {"separation": fid_separation, "spacing_px": spacing_px}
+                fid["drawing"] = _drawing_fidelity(result, preview, spacing_px)
+                fid["delta_e_mean"] = fid["drawing"]["delta_e_mean"]
+                fid["delta_e_p95"] = fid["drawing"]["delta_e_p95"]
+                report["color_fidelity"] = fid
+            except OSError:
+                raise
+            except Exception as exc:  # fidelity is a measurement; it must not lose the drawing
+                report["color_fidelity"] = {"error": f"{type(exc).__name__}: {exc}"}
+            # tone.png, of the fidelity just measured
+            tone_job = submit(picture, "figures", lambda rep=dict(report): write_art_figures(
+                tmp, rep, names=("tone",)))
+            # how long a pen plotter takes (the generic profile's machine; `tspbot export gcode`
+            # prints it for the chosen profile)
+            from tspbot.export.gcode import load_profile
+            from tspbot.export.plotter_time import plot_time
 
-            write_art_figures(tmp, report)  # pens.png, tone.png
-        except OSError:
-            raise
-        except Exception as exc:  # figures for the report; never a reason to lose the drawing
-            report.setdefault("warnings", []).append(f"figures: {type(exc).__name__}: {exc}")
-        # how long a pen plotter takes (the generic profile's machine; `tspbot export gcode`
-        # prints it for the chosen profile)
-        from tspbot.export.gcode import load_profile
-        from tspbot.export.plotter_time import plot_time
-
-        est = plot_time(result.drawing, load_profile(PLOTTER_PROFILE))
+            est = plot_time(result.drawing, load_profile(PLOTTER_PROFILE))
+            for job in jobs:
+                job.result()
+            # the warnings in the order of the pictures, one for the figures (as when one call
+            # drew both and stopped at the first error)
+            figure_warnings = [w for w in (pens_job.result(), tone_job.result()) if w]
+            for warning in [stage_job.result(), *figure_warnings[:1]]:
+                if warning:
+                    report.setdefault("warnings", []).append(warning)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)  # nothing writes once the folder goes
         report["plotter"] = {"profile": PLOTTER_PROFILE, **est.as_dict()}
         report["totals"]["plotter_min"] = report["plotter"]["plotter_min"]
         report["totals"]["write_s"] = round(time.perf_counter() - t0, 4)
@@ -963,9 +1014,12 @@ def _canvas_reference(drawing: Drawing) -> np.ndarray | None:
 def warm_up(cell: Any = "dual-ur5e") -> None:
     """Load (or compile, on the very first run) the robot half's kernels by planning a tiny drawing
     (two pens, 60 x 40 mm of wavy loops) in ``cell`` (a name or a Cell): placement, motion,
-    validation, simulation."""
+    validation, simulation, and the number formatting of the plan's stream writers."""
     from tspbot.drawing import Pen
+    from tspbot.export import _numfmt
     from tspbot.path import optimize_path
+
+    _numfmt.warm_up()
 
     layers = []
     for k, (name, color) in enumerate((("cyan", "#00aeef"), ("black", "#000000"))):

@@ -12,7 +12,12 @@ from tspbot.errors import ParameterError
 def lines_to_coverage(
     polylines: Sequence[np.ndarray], width_px: float, shape: tuple[int, int], px_per_mm: float
 ) -> np.ndarray:
-    """Ink coverage in [0, 1], shape (H, W) float32, of polylines (mm) drawn ``width_px`` wide."""
+    """Ink coverage in [0, 1], shape (H, W) float32, of polylines (mm) drawn ``width_px`` wide.
+
+    ``polylines`` may be one (N, 1, 2) array: N dots (stipples), drawn as the same N one-point
+    polylines would be, without a Python object per point. Agg releases the GIL while it draws, so
+    several layers can be rasterised on threads at once (:func:`tspbot.sim.render.render_traces`).
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection
     from matplotlib.figure import Figure
@@ -29,11 +34,16 @@ def lines_to_coverage(
     # not as scaled copies (a mural's layer has millions of vertices)
     ax.set_xlim(0, w / px_per_mm)
     ax.set_ylim(h / px_per_mm, 0)
-    lines = [np.asarray(p, dtype=np.float64) for p in polylines if len(p)]
-    # Agg draws nothing for zero-length lines: dots (a point, or all points equal) become discs
-    is_dot = [len(p) == 1 or not np.ptp(p, axis=0).any() for p in lines]
-    dots = np.array([p[0] for p, d in zip(lines, is_dot, strict=True) if d]).reshape(-1, 2)
-    lines = [p for p, d in zip(lines, is_dot, strict=True) if not d]
+    if isinstance(polylines, np.ndarray) and polylines.ndim == 3 and polylines.shape[1:] == (1, 2):
+        # N one-point polylines as one (N, 1, 2) array (stipples): all dots, no per-point loop
+        dots = np.asarray(polylines[:, 0], dtype=np.float64)
+        lines: list[np.ndarray] = []
+    else:
+        lines = [np.asarray(p, dtype=np.float64) for p in polylines if len(p)]
+        # Agg draws nothing for zero-length lines: dots (a point, or all points equal) become discs
+        is_dot = [len(p) == 1 or not (p != p[0]).any() for p in lines]
+        dots = np.array([p[0] for p, d in zip(lines, is_dot, strict=True) if d]).reshape(-1, 2)
+        lines = [p for p, d in zip(lines, is_dot, strict=True) if not d]
     if len(dots):
         ax.scatter(
             dots[:, 0], dots[:, 1], s=max(width_px, 0.5) ** 2, c="k", marker="o", linewidths=0

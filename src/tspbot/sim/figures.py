@@ -18,7 +18,7 @@ and a title.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +38,8 @@ __all__ = [
 ]
 
 DPI = 110
+#: Pixels from which :func:`png_bytes` writes a figure as RGB at a faster zlib level.
+LARGE_FIGURE_PX = 1_000_000
 _REACH_COLOURS = ("#7cc47f", "#82a8e6", "#c49ad8", "#f0b566")
 _SHARED = "#e57373"
 _UNREACHED = "#ebebeb"
@@ -57,14 +59,41 @@ def _figure(w_in: float, h_in: float) -> Any:
 
 
 def png_bytes(fig: Any, *, dpi: float = DPI) -> bytes:
-    """``fig`` as PNG (Agg) at ``dpi``."""
+    """``fig`` as PNG (Agg) at ``dpi``: the pixels ``fig.savefig(..., dpi=dpi)`` writes.
+
+    The figure is laid out (its constrained layout) and drawn in one pass: ``savefig`` draws a
+    laid-out figure twice, once with nothing rendered only to run the layout, which for these
+    figures cost about as much as the drawing (every tick, text and image made twice). Figures
+    under :data:`LARGE_FIGURE_PX` pixels are then encoded as ``savefig`` encodes them (the same
+    bytes); larger ones (``sim.png``), when opaque, as RGB at zlib level
+    :data:`tspbot.sim.render.PNG_COMPRESS_LEVEL`: the same pixels in 40 % of the time and a
+    smaller file.
+    """
     import io
 
+    import matplotlib as mpl
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image, PngImagePlugin
 
-    FigureCanvasAgg(fig)
+    from tspbot.sim.render import PNG_COMPRESS_LEVEL
+
+    canvas = FigureCanvasAgg(fig)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    dpi0 = fig.dpi
+    fig.dpi = dpi  # as savefig does, for the one draw
+    try:
+        canvas.draw()
+        rgba = np.asarray(canvas.buffer_rgba())
+        info = PngImagePlugin.PngInfo()  # what matplotlib writes into its PNGs
+        info.add_text("Software", f"Matplotlib version{mpl.__version__}, https://matplotlib.org/")
+        if rgba.shape[0] * rgba.shape[1] >= LARGE_FIGURE_PX and bool((rgba[..., 3] == 255).all()):
+            Image.fromarray(np.ascontiguousarray(rgba[..., :3])).save(
+                buf, format="png", pnginfo=info, dpi=(dpi, dpi), compress_level=PNG_COMPRESS_LEVEL
+            )
+        else:
+            Image.fromarray(rgba).save(buf, format="png", pnginfo=info, dpi=(dpi, dpi))
+    finally:
+        fig.dpi = dpi0
     return buf.getvalue()
 
 
@@ -271,24 +300,34 @@ def _binned_max(t: np.ndarray, y: np.ndarray, n_bins: int) -> tuple[np.ndarray, 
     return 0.5 * (edges[:-1] + edges[1:]), out
 
 
+def _row_max(a: np.ndarray) -> np.ndarray:
+    """``a.max(axis=1)`` of an (N, k) array, column against column: the same values (NaN included)
+    several times faster than numpy's reduction along a short last axis."""
+    out = a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        np.maximum(out, a[:, j], out=out)
+    return out
+
+
 def _limit_ratios(t: np.ndarray, qd: np.ndarray, vmax: np.ndarray, amax: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sample times (one per distinct time) and, at each, the largest joint speed and acceleration
     (``np.gradient`` of the speeds) as a percentage of its limit; block by block, so that a mural's
     millions of samples need no full-size (T, dof) temporaries."""
     keep = np.flatnonzero(np.concatenate([[True], np.diff(t) > 1e-9]))
-    tk = t[keep]
+    distinct = len(keep) == len(t)  # then blocks are views, not copies
+    tk = t if distinct else t[keep]
     n = len(keep)
     rv, ra = np.empty(n), np.zeros(n)
     block = 1 << 16
     for b0 in range(0, n, block):
         b1 = min(n, b0 + block)
         lo, hi = max(0, b0 - 1), min(n, b1 + 1)  # a neighbour each side: the same central differences
-        q = qd[keep[lo:hi]]
-        rv[b0:b1] = (np.abs(q[b0 - lo : b0 - lo + b1 - b0]) / vmax).max(axis=1) * 100
+        q = qd[lo:hi] if distinct else qd[keep[lo:hi]]
+        rv[b0:b1] = _row_max(np.abs(q[b0 - lo : b0 - lo + b1 - b0]) / vmax) * 100
         if n > 2:
             g = np.gradient(q, tk[lo:hi], axis=0) if hi - lo > 1 else np.zeros_like(q)
-            ra[b0:b1] = (np.abs(g[b0 - lo : b0 - lo + b1 - b0]) / amax).max(axis=1) * 100
+            ra[b0:b1] = _row_max(np.abs(g[b0 - lo : b0 - lo + b1 - b0]) / amax) * 100
     return tk, rv, ra
 
 
@@ -481,10 +520,21 @@ def sim_figure(sim: Any, drawing: Any, *, placement: Any = None, title: str | No
     return fig
 
 
-def write_art_figures(out_dir: str | Path, report: Mapping[str, Any]) -> dict[str, Path]:
-    """``pens.png`` and ``tone.png`` of an art report, where it has the data; paths by name."""
+def write_art_figures(out_dir: str | Path, report: Mapping[str, Any], *,
+                      names: tuple[str, ...] = ("pens", "tone")) -> dict[str, Path]:
+    """``pens.png`` and ``tone.png`` of an art report, where it has the data; paths by name.
+
+    ``names`` picks some of them (``pens`` needs only the report's layers, ``tone`` its fidelity
+    block, so that ``write_art`` draws the first while the second is being measured).
+    """
+    makers = {"pens": pens_figure, "tone": tone_figure}
+    unknown = sorted(set(names) - set(makers))
+    if unknown:
+        from tspbot.errors import ParameterError
+
+        raise ParameterError(f"no art figure named {', '.join(unknown)}; there are pens and tone")
     out: dict[str, Path] = {}
-    for name, make in (("pens", pens_figure), ("tone", tone_figure)):
+    for name, make in ((n, makers[n]) for n in makers if n in names):
         fig = make(report)
         if fig is not None:
             out[name] = save_figure(fig, Path(out_dir) / f"{name}.png")
@@ -501,11 +551,17 @@ def write_plan_figures(
     reach: Any = None,
     robots: Mapping[str, Any] | None = None,
 ) -> dict[str, Path]:
-    """``reach.png`` (when ``reach`` is given), ``timeline.png`` and ``joints.png``; paths by name."""
+    """``reach.png`` (when ``reach`` is given), ``timeline.png`` and ``joints.png``; paths by name.
+
+    The figures are made on threads (``TSPBOT_THREADS``; 1 makes them in turn): each has its own
+    figure and canvas, and their numpy work, Agg drawing and PNG encoding release the GIL. The files
+    are those one thread writes; the first error raised by a figure is raised here.
+    """
     from tspbot import robot as robot_mod
+    from tspbot._threads import thread_count
 
     d = Path(out_dir)
-    out: dict[str, Path] = {}
+    jobs: dict[str, Callable[[], Any]] = {}
     if reach is not None:
         regions = None
         bases = {}
@@ -515,14 +571,24 @@ def write_plan_figures(
         rep = getattr(placement, "report", None) or {}
         if isinstance(rep.get("regions"), list) and len(rep["regions"]) > 1:
             regions = [g for g in rep["regions"] if isinstance(g, (list, tuple)) and len(g) >= 4]
-        out["reach"] = save_figure(
-            reach_figure(
-                reach, cell, canvas=getattr(placement, "canvas", None), regions=regions, bases=bases
-            ),
-            d / "reach.png",
+        jobs["reach"] = lambda: reach_figure(
+            reach, cell, canvas=getattr(placement, "canvas", None), regions=regions, bases=bases
         )
-    out["timeline"] = save_figure(timeline_figure(plan, drawing), d / "timeline.png")
+    jobs["timeline"] = lambda: timeline_figure(plan, drawing)
     if robots is None:
         robots = {r.name: robot_mod.load(r.model, tcp=r.tcp_m) for r in cell.robots}
-    out["joints"] = save_figure(joints_figure(plan, robots), d / "joints.png")
-    return out
+    jobs["joints"] = lambda: joints_figure(plan, robots)
+
+    def write(name: str) -> Path:
+        return save_figure(jobs[name](), d / f"{name}.png")
+
+    n = min(thread_count(), len(jobs))
+    if n == 1:
+        return {name: write(name) for name in jobs}
+    from concurrent.futures import ThreadPoolExecutor
+
+    # joints first: the longest (its limit ratios are numpy work over every sample)
+    order = sorted(jobs, key=lambda name: name != "joints")
+    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="tspbot-figures") as pool:
+        futures = {name: pool.submit(write, name) for name in order}
+        return {name: futures[name].result() for name in jobs}

@@ -7,7 +7,8 @@ yellow gives green as it does with transparent inks on paper.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections import deque
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,11 @@ from tspbot.sim._raster import lines_to_coverage, multiply_layer
 __all__ = ["image_size", "render_drawing", "render_traces", "write_png"]
 
 _MM_PER_INCH = 25.4
+
+#: zlib level of the PNGs written here. 3, not Pillow's 6: on the Starry Night job's preview and
+#: stage pictures it writes in half the time, and the files together come out no larger (the
+#: pixels are the same; PNG is lossless).
+PNG_COMPRESS_LEVEL = 3
 
 
 def resolution(dpi: float | None, px_per_mm: float | None) -> float:
@@ -83,12 +89,56 @@ def render_traces(
     )
     out = np.empty((*shape, 3), dtype=np.float32)
     out[:] = bg
-    for pen, lines in items:  # one layer's coverage at a time: a mural's layers are large
-        multiply_layer(out, lines_to_coverage(lines, pen.width_mm * ppm, shape, ppm), pen.rgb)
+    for pen, cov in zip((pen for pen, _ in items), _coverages(items, shape, ppm), strict=True):
+        multiply_layer(out, cov, pen.rgb)  # in the layers' order: the same float32 products
     out *= 255.0
     np.rint(out, out=out)
     np.clip(out, 0, 255, out=out)
     return out.astype(np.uint8)
+
+
+#: Bytes of the layers rasterised at once (each a float32 coverage and Agg's RGBA buffer, about
+#: 12 bytes a pixel while it is made): a preview's layers go side by side, a mural's one at a time.
+_LAYER_BUDGET = 512 << 20
+
+
+def _layer_threads(n_layers: int, shape: tuple[int, int]) -> int:
+    """How many layers to rasterise at once: the threads tspbot uses, within :data:`_LAYER_BUDGET`."""
+    from tspbot._threads import thread_count
+
+    per_layer = 12 * shape[0] * shape[1]
+    # n in flight and the one being composited
+    return max(1, min(n_layers, thread_count(), _LAYER_BUDGET // max(1, per_layer) - 1))
+
+
+def _coverages(
+    items: Sequence[tuple[Pen, Sequence[np.ndarray]]], shape: tuple[int, int], ppm: float
+) -> Iterator[np.ndarray]:
+    """Each layer's coverage (:func:`lines_to_coverage`), in the layers' order.
+
+    Agg releases the GIL while it draws, so layers are rasterised on threads, the next ones while
+    the caller composites this one; at most :func:`_layer_threads` + 1 coverages are alive at
+    once, and each is the one a single thread would make.
+    """
+    def one(item: tuple[Pen, Sequence[np.ndarray]]) -> np.ndarray:
+        pen, lines = item
+        return lines_to_coverage(lines, pen.width_mm * ppm, shape, ppm)
+
+    n = _layer_threads(len(items), shape)
+    if n == 1:
+        for item in items:  # one layer's coverage at a time: a mural's layers are large
+            yield one(item)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="tspbot-render") as pool:
+        pending = deque(pool.submit(one, item) for item in items[:n])
+        for k in range(n, len(items) + n):
+            cov = pending.popleft().result()
+            if k < len(items):  # the next layer is drawn while the caller composites this one
+                pending.append(pool.submit(one, items[k]))
+            yield cov
+            del cov
 
 
 def render_drawing(
@@ -139,7 +189,7 @@ def write_png(image: np.ndarray, path: str | Path) -> Path:
             f"write_png needs an (H, W[, 3|4]) uint8 array, got {a.dtype} {a.shape}"
         )
     buf = io.BytesIO()
-    Image.fromarray(a).save(buf, format="PNG", optimize=False, compress_level=6)
+    Image.fromarray(a).save(buf, format="PNG", optimize=False, compress_level=PNG_COMPRESS_LEVEL)
     return fsutil.write_bytes(path, buf.getvalue())
 
 

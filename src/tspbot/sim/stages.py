@@ -72,6 +72,7 @@ def stage_images(
     stipples_px: Sequence[np.ndarray] | None = None,
     tours_mm: Sequence[np.ndarray] | None = None,
     drawing: Any = None,
+    stipple_pens: Sequence[Any] | None = None,
     max_px: int = 900,
 ) -> list[tuple[str, np.ndarray]]:
     """Captioned (H, W, 3) uint8 pictures of whichever art stages are given.
@@ -88,6 +89,9 @@ def stage_images(
         Tour vertices per pen in canvas mm, in tour order; needs ``drawing`` (canvas, pens).
     drawing : Drawing, optional
         Canvas size and pens for the tours.
+    stipple_pens : sequence of Pen, optional
+        The pen of each of ``stipples_px`` (default: the separation's pens, one each); the art
+        stage stipples only the pens it draws.
     max_px : int
         Longer side of each picture.
     """
@@ -118,9 +122,11 @@ def stage_images(
         n = max(1, sum(len(np.asarray(p).reshape(-1, 2)) for p in stipples_px))
         # dots of a quarter of the mean spacing, at least 1.5 output px (image px units)
         dot = max(1.5 / ppu, 0.25 * float(np.sqrt(h * w / n)))
+        # each pen's points as one (N, 1, 2) array of one-point polylines: dots, drawn at once
         items = [
-            (Pen(p.name, p.color, dot), [q[None] for q in np.asarray(pts).reshape(-1, 2)])
-            for p, pts in zip(pens, stipples_px, strict=True)
+            (Pen(p.name, p.color, dot), np.asarray(pts, dtype=np.float64).reshape(-1, 1, 2))
+            for p, pts in zip(pens if stipple_pens is None else stipple_pens, stipples_px,
+                              strict=True)
         ]
         out.append(("stipples", render_traces(items, float(w), float(h), px_per_mm=ppu)))
     if tours_mm is not None:
