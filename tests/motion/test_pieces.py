@@ -100,7 +100,9 @@ def test_pieces_cut_before_timing_match_timing_every_candidate(ur5e, stroke, tol
         got = _planner(ur5e, tol_mm * 1e-3).verified_pieces(q, poses)
         assert len(got) == len(ref)
         for g, r in zip(got, ref, strict=True):
-            assert np.array_equal(g.t, r.t) and np.array_equal(g.q, r.q) and np.array_equal(g.qd, r.qd)
+            assert np.array_equal(g.t, r.t)
+            assert np.array_equal(g.q, r.q)
+            assert np.array_equal(g.qd, r.qd)
     # the pieces chain end to end over the whole stroke, and every sample keeps the tolerance
     pl = _planner(ur5e, tol_mm * 1e-3)
     np.testing.assert_array_equal(got[0].q[0], q[0])
