@@ -89,8 +89,13 @@ def render_traces(
     )
     out = np.empty((*shape, 3), dtype=np.float32)
     out[:] = bg
-    for pen, cov in zip((pen for pen, _ in items), _coverages(items, shape, ppm), strict=True):
+    coverages = _coverages(items, shape, ppm)
+    for pen, _lines in items:
+        # not zip(): it holds the last coverage while it fetches the next (a mural's layer at a time)
+        cov = next(coverages)
         multiply_layer(out, cov, pen.rgb)  # in the layers' order: the same float32 products
+        del cov
+    coverages.close()  # its threads' pool, now rather than when it is collected
     out *= 255.0
     np.rint(out, out=out)
     np.clip(out, 0, 255, out=out)
