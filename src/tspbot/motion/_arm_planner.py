@@ -10,8 +10,8 @@ import itertools
 
 import numpy as np
 
-from tspbot.errors import IKError
 from tspbot._threads import map_threads
+from tspbot.errors import IKError
 from tspbot.geometry import ordered_distance
 
 from . import toolchange as tc
