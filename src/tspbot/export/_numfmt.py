@@ -9,6 +9,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from tspbot.export import _numfmt_kernels as K
+
 _TRAIL = re.compile(r"(\.\d*?[1-9])0+\b|\.0+\b")
 _NEGZERO = re.compile(r"(?<![\d.])-0(?![\d.])")
 _SEP_OK = re.compile(r"[^\w.\-]+")
@@ -46,9 +48,10 @@ def number(x: float, decimals: int = 3) -> str:
 #: (``decimals`` None: an integer, ``%d``), or per-row text ``(codes (n,) int, texts)``.
 Field = str | tuple[np.ndarray, int | None] | tuple[np.ndarray, list[str]]
 
-# Largest |value| * 10**decimals written: the double nearest to K / 10**d then lies well within
-# half a unit of the last decimal of K, so ``%.{d}f`` prints exactly the digits of K.
-_MAX_SCALED = float(2**50)
+# Largest |value| * 10**decimals written: the double nearest to k / 10**d then lies well within
+# half a unit of the last decimal of k, so ``%.{d}f`` prints exactly the digits of k. One value
+# for the numpy reference and the kernels.
+_MAX_SCALED = K.MAX_SCALED
 
 
 def _text_bytes(text: str) -> np.ndarray:
@@ -154,8 +157,6 @@ def fixed_rows(fields: list[Field], n: int) -> bytes | None:
         return _fixed_rows_reference(fields, n)
     if packed is None:  # outside the kernels' domain (n == 0, odd dtypes or decimals)
         return _fixed_rows_reference(fields, n)
-    from tspbot.export import _numfmt_kernels as K
-
     starts = np.empty(n + 1, dtype=np.int64)
     _, why = K.rows_size(packed.kind, packed.arg, packed.dec, packed.scale, packed.thr,
                          packed.fcols, packed.icols, packed.ccols, packed.tlen, packed.tab0,
@@ -201,8 +202,6 @@ class _Packed(NamedTuple):
 def _pack(fields: list[Field], n: int) -> _Packed | None:
     """The kernels' view of ``fields``; None where only :func:`_fixed_rows_reference` knows the
     answer. Raises where that would raise (the caller then lets it)."""
-    from tspbot.export import _numfmt_kernels as K
-
     n = operator.index(n)
     if n <= 0 or not fields:
         return None

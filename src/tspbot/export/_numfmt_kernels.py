@@ -37,7 +37,7 @@ OK = 0
 BAD_NUMBER = 1  # a number % must write itself: the whole table is None
 BAD_CODE = 2  # a code outside its table (numpy's indexing raises IndexError)
 
-MAX_SCALED = float(2**50)  # as _numfmt._MAX_SCALED
+MAX_SCALED = float(2**50)  # largest |x| * 10**d written (see _numfmt)
 MAX_INT = 2**62  # |k| above this: left to %
 MAX_DECIMALS = 18  # 10**19 is the largest power of ten a uint64 holds (thresholds go one above)
 

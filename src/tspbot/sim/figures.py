@@ -558,7 +558,7 @@ def write_plan_figures(
     are those one thread writes; the first error raised by a figure is raised here.
     """
     from tspbot import robot as robot_mod
-    from tspbot._threads import thread_count
+    from tspbot._threads import map_threads
 
     d = Path(out_dir)
     jobs: dict[str, Callable[[], Any]] = {}
@@ -582,13 +582,7 @@ def write_plan_figures(
     def write(name: str) -> Path:
         return save_figure(jobs[name](), d / f"{name}.png")
 
-    n = min(thread_count(), len(jobs))
-    if n == 1:
-        return {name: write(name) for name in jobs}
-    from concurrent.futures import ThreadPoolExecutor
-
     # joints first: the longest (its limit ratios are numpy work over every sample)
     order = sorted(jobs, key=lambda name: name != "joints")
-    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="tspbot-figures") as pool:
-        futures = {name: pool.submit(write, name) for name in order}
-        return {name: futures[name].result() for name in jobs}
+    paths = dict(zip(order, map_threads(write, order), strict=True))
+    return {name: paths[name] for name in jobs}
